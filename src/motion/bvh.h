@@ -1,0 +1,73 @@
+/* BVH (Biovision hierarchy) reading and writing.
+ * The reader parses from a memory buffer in one pass without per-token
+ * allocation; tn_bvh_read_file is a thin wrapper that reads the file into
+ * memory. Every problem is reported into the caller's tn_diag as
+ * path:line:col with what was expected. Hostile files are bounded: joint
+ * count, depth, name length and frames x channels are checked before any
+ * allocation they would cause. */
+#ifndef TN_MOTION_BVH_H
+#define TN_MOTION_BVH_H
+
+#include "core/diag.h"
+#include "motion/clip.h"
+
+#include <stddef.h>
+#include <stdio.h>
+
+typedef enum tn_bvh_root_mode {
+  TN_BVH_ROOT_AUTO,    /* detect add vs replace from the data */
+  TN_BVH_ROOT_ADD,     /* positions are added to OFFSET (Blender-style) */
+  TN_BVH_ROOT_REPLACE, /* positions replace OFFSET (Rokoko/Mixamo-style) */
+} tn_bvh_root_mode;
+
+typedef struct tn_bvh_read_opts {
+  tn_bvh_root_mode root_mode;
+  /* Metres per file unit; 0 = guess from the skeleton's height (the unit
+   * among m, cm, mm, inch and CMU's 1/0.45 inch that makes it most nearly
+   * human-sized). */
+  double unit_m;
+  int max_joints;  /* 0 = TN_SKEL_MAX_JOINTS */
+  long max_frames; /* 0 = TN_CLIP_MAX_FRAMES */
+} tn_bvh_read_opts;
+
+/* What the reader found, for `tendon info`. */
+typedef struct tn_bvh_info {
+  tn_bvh_root_mode root_mode; /* the mode used (ADD or REPLACE) */
+  int root_mode_detected;     /* 1 when chosen by detection */
+  double unit_m;              /* metres per file unit used */
+  int unit_guessed;           /* 1 when unit_m was guessed */
+  int frames_declared;        /* the Frames: value */
+  int frame_lines;            /* data lines present */
+} tn_bvh_info;
+
+/* Default options (auto root mode, guessed unit). */
+void tn_bvh_read_opts_init(tn_bvh_read_opts *o);
+
+/* Parse a BVH document from buf[0..len) (need not be NUL-terminated).
+ * path names the input in diagnostics. opts and info may be NULL.
+ * Returns 0 and sets *out, or TN_EPARSE / TN_ELIMIT / TN_ENOMEM with *out
+ * NULL and the reasons in diag. Warnings (for example more data lines than
+ * Frames: says) are added to diag on success too. */
+int tn_bvh_read_mem(const char *buf, size_t len, const char *path,
+                    const tn_bvh_read_opts *opts, tn_clip **out,
+                    tn_bvh_info *info, tn_diag *diag);
+/* Read a file ("-" is stdin). TN_ENOENT / TN_EIO with a diag message when it
+ * cannot be read, otherwise as tn_bvh_read_mem. */
+int tn_bvh_read_file(const char *path, const tn_bvh_read_opts *opts,
+                     tn_clip **out, tn_bvh_info *info, tn_diag *diag);
+
+typedef struct tn_bvh_write_opts {
+  /* Rotation order for every joint; -1 keeps each joint's own order. */
+  int order;
+  /* Output length unit in metres per unit; 0 = the skeleton's unit_m. */
+  double unit_m;
+  int precision; /* significant digits for values; 0 = 9 */
+} tn_bvh_write_opts;
+
+void tn_bvh_write_opts_init(tn_bvh_write_opts *o);
+/* Write c as BVH to f. Euler angles are unwrapped frame to frame (each frame's
+ * angles are the equivalent triple closest to the previous frame's), so a
+ * file read and written in its own orders reproduces its angles. 0 or TN_EIO. */
+int tn_bvh_write(const tn_clip *c, const tn_bvh_write_opts *opts, FILE *f);
+
+#endif
