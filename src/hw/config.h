@@ -41,9 +41,12 @@ static inline const char *tn_hw_config_option(const tn_hw_device_config *c,
 }
 
 /* The drivers tendon knows, for rig validation ("unknown driver, did you
- * mean ..."). NULL-terminated. */
-static const char *const tn_hw_driver_names[] = {
-    "maestro", "dynamixel", "ssc32",    "feetech", "lx16a",
-    "modbus",  "cia402",    "odrive",   "cubemars", "pca9685", 0};
+ * mean ..."). NULL-terminated, static. */
+static inline const char *const *tn_hw_driver_names(void) {
+  static const char *const names[] = {
+      "maestro", "dynamixel", "ssc32",    "feetech", "lx16a",
+      "modbus",  "cia402",    "odrive",   "cubemars", "pca9685", 0};
+  return names;
+}
 
 #endif
