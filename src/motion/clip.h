@@ -11,6 +11,8 @@
 
 #include "motion/skeleton.h"
 
+#include <stddef.h>
+
 #define TN_CLIP_MAX_FRAMES 10000000
 
 typedef struct tn_clip {
