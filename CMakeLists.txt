@@ -153,7 +153,8 @@ if(TN_TESTS)
   endif()
   add_library(tn_testutil STATIC tests/common/testutil.c)
   target_include_directories(tn_testutil PUBLIC ${CMAKE_SOURCE_DIR}/tests/common)
-  target_link_libraries(tn_testutil PUBLIC tn_core PkgConfig::CMOCKA m)
+  target_include_directories(tn_testutil PUBLIC ${CMAKE_SOURCE_DIR}/src)
+  target_link_libraries(tn_testutil PUBLIC PkgConfig::CMOCKA m)
   target_compile_definitions(tn_testutil PRIVATE
       TN_MOCAP_DIR_DEFAULT="${TN_MOCAP_DIR}"
       TN_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
@@ -168,7 +169,15 @@ if(TN_TESTS)
         target_link_libraries(${name} PRIVATE tn_testutil tendon_static)
         add_dependencies(${name} tendon demo_clip)
       else()
-        target_link_libraries(${name} PRIVATE tn_testutil tn_${mod} ${TN_EXTERNAL_LIBS})
+        # Object libraries pass on their objects only to direct dependents,
+        # so a module's tests link the module and each module it may use.
+        set(objs tn_${mod})
+        foreach(dep IN LISTS TN_DEPS_${mod})
+          if(TARGET tn_${dep})
+            list(APPEND objs tn_${dep})
+          endif()
+        endforeach()
+        target_link_libraries(${name} PRIVATE tn_testutil ${objs} ${TN_EXTERNAL_LIBS})
       endif()
       target_compile_definitions(${name} PRIVATE
           TN_TENDON_BIN="$<TARGET_FILE:tendon>" TN_DEMO_CLIP="${TN_DEMO_CLIP}")
