@@ -1,0 +1,398 @@
+/* The link front end: URI splitting, line-setting arithmetic, backend lookup
+ * by scheme, and the tn_link_* wrappers that check arguments, keep counters
+ * and run the fault hook. It holds no transport code; that is in
+ * link_<scheme>.c. */
+#define TN_LOG_TAG "link"
+#include "hw/link.h"
+
+#include "core/alloc.h"
+#include "core/err.h"
+
+#include <errno.h>
+#include <limits.h>
+#include <stdarg.h>
+#include <stdalign.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define TN_LINK(scheme) extern const tn_link_ops tn_link_##scheme;
+#include "hw/links.def"
+#undef TN_LINK
+
+static const tn_link_ops *const backends[] = {
+#define TN_LINK(scheme) &tn_link_##scheme,
+#include "hw/links.def"
+#undef TN_LINK
+    NULL};
+
+struct tn_link {
+  const tn_link_ops *ops;
+  tn_line_settings line;
+  tn_link_stats stats;
+  tn_link_err last;
+  tn_link_fault_fn fault;
+  void *fault_user;
+  char uri[TN_LINK_URI_MAX + 64];
+  alignas(max_align_t) unsigned char priv[];
+};
+
+const tn_link_ops *const *tn_link_backends(void) { return backends; }
+
+/* ---- URIs ---------------------------------------------------------------- */
+
+static int copy_part(char *dst, size_t cap, const char *src, size_t n) {
+  if (n >= cap)
+    return TN_EINVAL;
+  memcpy(dst, src, n);
+  dst[n] = '\0';
+  return 0;
+}
+
+int tn_link_uri_parse(const char *uri, tn_link_uri *out) {
+  if (!uri || !out)
+    return TN_EINVAL;
+  memset(out, 0, sizeof *out);
+  const char *colon = strchr(uri, ':');
+  if (!colon || colon == uri)
+    return TN_EINVAL;
+  for (const char *p = uri; p < colon; p++)
+    if (!((*p >= 'a' && *p <= 'z') || (*p >= '0' && *p <= '9')))
+      return TN_EINVAL;
+  if (copy_part(out->scheme, sizeof out->scheme, uri, (size_t)(colon - uri)))
+    return TN_EINVAL;
+  const char *target = colon + 1;
+  const char *q = strchr(target, '?');
+  size_t tlen = q ? (size_t)(q - target) : strlen(target);
+  if (copy_part(out->target, sizeof out->target, target, tlen))
+    return TN_EINVAL;
+  if (!q)
+    return 0;
+  const char *p = q + 1;
+  while (*p) {
+    const char *amp = strchr(p, '&');
+    size_t len = amp ? (size_t)(amp - p) : strlen(p);
+    const char *eq = memchr(p, '=', len);
+    if (!eq || eq == p)
+      return TN_EINVAL;
+    if (out->n_params == TN_LINK_MAX_PARAMS)
+      return TN_EINVAL;
+    tn_link_param *kv = &out->params[out->n_params++];
+    if (copy_part(kv->key, sizeof kv->key, p, (size_t)(eq - p)) ||
+        copy_part(kv->value, sizeof kv->value, eq + 1,
+                  len - (size_t)(eq - p) - 1))
+      return TN_EINVAL;
+    if (!amp)
+      break;
+    p = amp + 1;
+  }
+  return 0;
+}
+
+const char *tn_link_uri_param(const tn_link_uri *u, const char *key) {
+  for (int i = 0; i < u->n_params; i++)
+    if (strcmp(u->params[i].key, key) == 0)
+      return u->params[i].value;
+  return NULL;
+}
+
+/* ---- line settings -------------------------------------------------------- */
+
+int tn_line_bits_per_byte(const tn_line_settings *s) {
+  return 1 + s->data_bits + (s->parity != TN_PARITY_NONE) + s->stop_bits;
+}
+
+tn_ns tn_line_byte_time_ns(const tn_line_settings *s) {
+  if (!s || s->baud == 0)
+    return 0;
+  int64_t bits = tn_line_bits_per_byte(s);
+  return (bits * TN_NS_PER_S + s->baud / 2) / s->baud;
+}
+
+static int parse_ulong(const char *s, unsigned long lo, unsigned long hi,
+                       unsigned long *out) {
+  if (!s || *s < '0' || *s > '9')
+    return -1;
+  errno = 0;
+  char *end;
+  unsigned long v = strtoul(s, &end, 10);
+  if (errno || *end || v < lo || v > hi)
+    return -1;
+  *out = v;
+  return 0;
+}
+
+int tn_line_from_uri(const tn_link_uri *u, tn_line_settings *s) {
+  const char *v;
+  unsigned long n;
+  if ((v = tn_link_uri_param(u, "baud"))) {
+    if (parse_ulong(v, 50, 12000000, &n))
+      return TN_EINVAL;
+    s->baud = (uint32_t)n;
+  }
+  if ((v = tn_link_uri_param(u, "data"))) {
+    if (parse_ulong(v, 5, 8, &n))
+      return TN_EINVAL;
+    s->data_bits = (uint8_t)n;
+  }
+  if ((v = tn_link_uri_param(u, "stop"))) {
+    if (parse_ulong(v, 1, 2, &n))
+      return TN_EINVAL;
+    s->stop_bits = (uint8_t)n;
+  }
+  if ((v = tn_link_uri_param(u, "parity"))) {
+    if (!strcmp(v, "none") || !strcmp(v, "n"))
+      s->parity = TN_PARITY_NONE;
+    else if (!strcmp(v, "odd") || !strcmp(v, "o"))
+      s->parity = TN_PARITY_ODD;
+    else if (!strcmp(v, "even") || !strcmp(v, "e"))
+      s->parity = TN_PARITY_EVEN;
+    else
+      return TN_EINVAL;
+  }
+  return 0;
+}
+
+/* ---- errors --------------------------------------------------------------- */
+
+static void err_vset(tn_link_err *e, int code, int os_errno, const char *fmt,
+                     va_list ap) {
+  e->code = code;
+  e->os_errno = os_errno;
+  int n = vsnprintf(e->msg, sizeof e->msg, fmt, ap);
+  if (n < 0)
+    e->msg[0] = '\0';
+  else if (os_errno && (size_t)n < sizeof e->msg)
+    snprintf(e->msg + n, sizeof e->msg - (size_t)n, ": %s",
+             strerror(os_errno));
+}
+
+#if defined(__GNUC__)
+__attribute__((format(printf, 4, 5)))
+#endif
+static int err_set(tn_link_err *e, int code, int os_errno, const char *fmt,
+                   ...) {
+  if (!e)
+    return code;
+  va_list ap;
+  va_start(ap, fmt);
+  err_vset(e, code, os_errno, fmt, ap);
+  va_end(ap);
+  return code;
+}
+
+int tn_link_fail(tn_link *l, int code, int os_errno, const char *fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  err_vset(&l->last, code, os_errno, fmt, ap);
+  va_end(ap);
+  return code;
+}
+
+const tn_link_err *tn_link_last_err(const tn_link *l) { return &l->last; }
+
+/* ---- open / close --------------------------------------------------------- */
+
+int tn_link_open(const char *uri, const tn_line_settings *line_default,
+                 int timeout_ms, tn_link **out, tn_link_err *err) {
+  if (err)
+    memset(err, 0, sizeof *err);
+  if (!out)
+    return err_set(err, TN_EINVAL, 0, "no output pointer");
+  *out = NULL;
+  if (!uri)
+    return err_set(err, TN_EINVAL, 0, "no link URI");
+  tn_link_uri u;
+  if (tn_link_uri_parse(uri, &u))
+    return err_set(err, TN_EINVAL, 0,
+                   "bad link URI '%s' (expected scheme:target[?key=value&...],"
+                   " e.g. serial:/dev/ttyACM0?baud=115200)",
+                   uri);
+  const tn_link_ops *ops = NULL;
+  for (int i = 0; backends[i]; i++)
+    if (strcmp(backends[i]->scheme, u.scheme) == 0)
+      ops = backends[i];
+  if (!ops) {
+    char known[96] = "";
+    size_t k = 0;
+    for (int i = 0; backends[i] && k < sizeof known; i++) {
+      int n = snprintf(known + k, sizeof known - k, "%s%s", i ? ", " : "",
+                       backends[i]->scheme);
+      if (n < 0)
+        break;
+      k += (size_t)n;
+    }
+    return err_set(err, TN_ENOTSUP, 0,
+                   "unknown link scheme '%s' in '%s' (known: %s)", u.scheme,
+                   uri, known);
+  }
+  tn_line_settings line = line_default ? *line_default : TN_LINE_DEFAULT;
+  if (!(ops->caps & TN_LINK_CAP_LINE) && !tn_link_uri_param(&u, "baud"))
+    line.baud = 0;
+  if (tn_line_from_uri(&u, &line))
+    return err_set(err, TN_EINVAL, 0,
+                   "bad line setting in '%s' (baud 50..12000000, data 5..8, "
+                   "parity none|odd|even, stop 1|2)",
+                   uri);
+  if (ops->priv_size > SIZE_MAX - sizeof(tn_link))
+    return err_set(err, TN_EOVERFLOW, 0, "backend state too large");
+  tn_link *l = tn_calloc(1, sizeof *l + ops->priv_size);
+  if (!l)
+    return err_set(err, TN_ENOMEM, 0, "out of memory opening '%s'", uri);
+  l->ops = ops;
+  l->line = line;
+  snprintf(l->uri, sizeof l->uri, "%s", uri);
+  tn_ns deadline =
+      tn_clock_now() + (timeout_ms > 0 ? timeout_ms : 2000) * TN_NS_PER_MS;
+  int rc = ops->open(l, &u, &line, deadline);
+  if (rc < 0) {
+    if (err) {
+      *err = l->last;
+      if (err->code != rc) /* a backend that forgot to say why */
+        err_set(err, rc, 0, "open %s: %s", u.target, tn_strerror(rc));
+    }
+    tn_free(l);
+    return rc;
+  }
+  *out = l;
+  return 0;
+}
+
+void tn_link_close(tn_link *l) {
+  if (!l)
+    return;
+  l->ops->close(l);
+  tn_free(l);
+}
+
+/* ---- wrappers ------------------------------------------------------------- */
+
+static int count_err(tn_link *l, int rc) {
+  if (rc == TN_ETIMEOUT)
+    l->stats.timeouts++;
+  else if (rc < 0)
+    l->stats.errors++;
+  return rc;
+}
+
+int tn_link_write(tn_link *l, const void *buf, size_t len, tn_ns deadline) {
+  if (!l || (!buf && len))
+    return TN_EINVAL;
+  if (!l->ops->write)
+    return TN_ENOTSUP;
+  if (l->ops->max_frame && len > l->ops->max_frame)
+    return TN_ELIMIT;
+  const uint8_t *p = buf;
+  uint8_t scratch[TN_LINK_FAULT_MAX];
+  if (l->fault) {
+    if (len > sizeof scratch)
+      return TN_ELIMIT;
+    memcpy(scratch, p, len);
+    int rc = l->fault(l->fault_user, TN_LINK_OP_WRITE, scratch, &len);
+    if (rc < 0)
+      return count_err(l, rc);
+    p = scratch;
+  }
+  if (len == 0)
+    return 0;
+  size_t sent = 0;
+  int rc = l->ops->write(l, p, len, &sent, deadline);
+  l->stats.bytes_tx += rc < 0 ? sent : len;
+  if (rc < 0)
+    return count_err(l, rc);
+  l->stats.writes++;
+  return 0;
+}
+
+int tn_link_read(tn_link *l, void *buf, size_t len, tn_ns deadline,
+                 tn_ns interbyte_ns) {
+  if (!l || !buf || len == 0 || len > INT_MAX)
+    return TN_EINVAL;
+  if (!l->ops->read)
+    return TN_ENOTSUP;
+  int rc = l->ops->read(l, buf, len, deadline, interbyte_ns);
+  if (rc < 0)
+    return count_err(l, rc);
+  l->stats.bytes_rx += (uint64_t)rc;
+  if (l->fault) {
+    size_t n = (size_t)rc;
+    int f = l->fault(l->fault_user, TN_LINK_OP_READ, buf, &n);
+    if (f < 0)
+      return count_err(l, f);
+    rc = (int)(n < (size_t)rc ? n : (size_t)rc);
+    if (rc == 0)
+      return count_err(l, TN_ETIMEOUT);
+  }
+  l->stats.reads++;
+  if ((size_t)rc < len)
+    l->stats.partial_reads++;
+  return rc;
+}
+
+int tn_link_drain(tn_link *l) {
+  if (!l)
+    return TN_EINVAL;
+  return l->ops->drain ? count_err(l, l->ops->drain(l)) : 0;
+}
+
+int tn_link_flush(tn_link *l) {
+  if (!l)
+    return TN_EINVAL;
+  return l->ops->flush ? count_err(l, l->ops->flush(l)) : 0;
+}
+
+int tn_link_set_line(tn_link *l, const tn_line_settings *s) {
+  if (!l || !s || s->baud < 50 || s->baud > 12000000 || s->data_bits < 5 ||
+      s->data_bits > 8 || s->stop_bits < 1 || s->stop_bits > 2)
+    return TN_EINVAL;
+  if (!l->ops->set_line || !(l->ops->caps & TN_LINK_CAP_LINE))
+    return TN_ENOTSUP;
+  int rc = l->ops->set_line(l, s);
+  if (rc == 0)
+    l->line = *s;
+  return count_err(l, rc);
+}
+
+int tn_link_control(tn_link *l, const tn_link_setup *c, void *data,
+                    tn_ns deadline) {
+  if (!l || !c || (!data && c->length))
+    return TN_EINVAL;
+  if (!l->ops->control)
+    return TN_ENOTSUP;
+  int rc = l->ops->control(l, c, data, deadline);
+  if (rc < 0)
+    return count_err(l, rc);
+  if (c->request_type & 0x80)
+    l->stats.bytes_rx += (uint64_t)rc;
+  else
+    l->stats.bytes_tx += (uint64_t)rc;
+  return rc;
+}
+
+/* ---- accessors ------------------------------------------------------------ */
+
+const tn_line_settings *tn_link_line(const tn_link *l) { return &l->line; }
+tn_ns tn_link_byte_time_ns(const tn_link *l) {
+  return tn_line_byte_time_ns(&l->line);
+}
+const tn_link_ops *tn_link_get_ops(const tn_link *l) { return l->ops; }
+const char *tn_link_uri_text(const tn_link *l) { return l->uri; }
+void tn_link_stats_get(const tn_link *l, tn_link_stats *out) {
+  *out = l->stats;
+}
+void tn_link_set_fault(tn_link *l, tn_link_fault_fn fn, void *user) {
+  l->fault = fn;
+  l->fault_user = user;
+}
+void *tn_link_priv(tn_link *l) { return l->priv; }
+void tn_link_line_set_current(tn_link *l, const tn_line_settings *s) {
+  l->line = *s;
+}
+
+int tn_deadline_poll_ms(tn_ns deadline) {
+  tn_ns left = deadline - tn_clock_now();
+  if (left <= 0)
+    return 0;
+  tn_ns ms = (left + TN_NS_PER_MS - 1) / TN_NS_PER_MS;
+  return ms > INT_MAX ? INT_MAX : (int)ms;
+}

@@ -1,0 +1,219 @@
+/* Pseudo-terminal pair and responder thread for the hw tests (hwtest.h).
+ * Blocking waits are all poll() with timeouts, so a test that goes wrong
+ * fails instead of hanging. */
+#include "hwtest.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <poll.h>
+#include <pty.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <termios.h>
+#include <time.h>
+#include <unistd.h>
+
+static int make_raw(int fd) {
+  struct termios t;
+  if (tcgetattr(fd, &t) < 0)
+    return -1;
+  cfmakeraw(&t);
+  return tcsetattr(fd, TCSANOW, &t);
+}
+
+tn_hwtest_pty *tn_hwtest_pty_open(unsigned baud) {
+  tn_hwtest_pty *p = calloc(1, sizeof *p);
+  if (!p)
+    return NULL;
+  p->stop_pipe[0] = p->stop_pipe[1] = -1;
+  if (openpty(&p->master, &p->slave, p->slave_path, NULL, NULL) < 0) {
+    free(p);
+    return NULL;
+  }
+  make_raw(p->slave);
+  make_raw(p->master);
+  fcntl(p->master, F_SETFL, fcntl(p->master, F_GETFL) | O_NONBLOCK);
+  snprintf(p->uri, sizeof p->uri, "serial:%s?baud=%u", p->slave_path, baud);
+  pthread_mutex_init(&p->mu, NULL);
+  return p;
+}
+
+static void log_bytes(tn_hwtest_pty *p, const uint8_t *b, size_t n) {
+  pthread_mutex_lock(&p->mu);
+  for (size_t i = 0; i < n; i++, p->log_n++)
+    if (p->log_n < sizeof p->log)
+      p->log[p->log_n] = b[i];
+  pthread_mutex_unlock(&p->mu);
+}
+
+static void write_all(int fd, const uint8_t *b, size_t n) {
+  while (n) {
+    ssize_t w = write(fd, b, n);
+    if (w > 0) {
+      b += w;
+      n -= (size_t)w;
+    } else if (w < 0 && (errno == EAGAIN || errno == EINTR)) {
+      struct pollfd pf = {.fd = fd, .events = POLLOUT};
+      poll(&pf, 1, 100);
+    } else {
+      return;
+    }
+  }
+}
+
+static void *responder(void *arg) {
+  tn_hwtest_pty *p = arg;
+  for (;;) {
+    struct pollfd pf[2] = {{.fd = p->master, .events = POLLIN},
+                           {.fd = p->stop_pipe[0], .events = POLLIN}};
+    if (poll(pf, 2, 1000) < 0 && errno != EINTR)
+      break;
+    if (pf[1].revents)
+      break;
+    if (!(pf[0].revents & POLLIN)) {
+      if (pf[0].revents & (POLLHUP | POLLERR)) {
+        /* No slave open right now (between opens): don't spin. */
+        struct timespec ts = {0, 1000000};
+        nanosleep(&ts, NULL);
+      }
+      continue;
+    }
+    ssize_t r = read(p->master, p->pending + p->n_pending,
+                     sizeof p->pending - p->n_pending);
+    if (r <= 0)
+      continue;
+    log_bytes(p, p->pending + p->n_pending, (size_t)r);
+    p->n_pending += (size_t)r;
+    for (;;) {
+      uint8_t tx[1024];
+      size_t tx_len = 0;
+      size_t used =
+          p->fn(p->user, p->pending, p->n_pending, tx, sizeof tx, &tx_len);
+      if (tx_len)
+        write_all(p->master, tx, tx_len);
+      if (used == 0 || used > p->n_pending)
+        break;
+      memmove(p->pending, p->pending + used, p->n_pending - used);
+      p->n_pending -= used;
+      if (p->n_pending == 0)
+        break;
+    }
+    if (p->n_pending == sizeof p->pending)
+      p->n_pending = 0;
+  }
+  return NULL;
+}
+
+int tn_hwtest_responder_start(tn_hwtest_pty *p, tn_hwtest_fn fn, void *user) {
+  if (p->running)
+    return -1;
+  if (pipe(p->stop_pipe) < 0)
+    return -1;
+  p->fn = fn;
+  p->user = user;
+  p->n_pending = 0;
+  if (pthread_create(&p->thread, NULL, responder, p) != 0)
+    return -1;
+  p->running = 1;
+  return 0;
+}
+
+void tn_hwtest_responder_stop(tn_hwtest_pty *p) {
+  if (!p || !p->running)
+    return;
+  ssize_t w = write(p->stop_pipe[1], "x", 1);
+  (void)w;
+  pthread_join(p->thread, NULL);
+  close(p->stop_pipe[0]);
+  close(p->stop_pipe[1]);
+  p->stop_pipe[0] = p->stop_pipe[1] = -1;
+  p->running = 0;
+}
+
+size_t tn_hwtest_received(tn_hwtest_pty *p, uint8_t *buf, size_t cap) {
+  pthread_mutex_lock(&p->mu);
+  size_t n = p->log_n;
+  size_t k = n < cap ? n : cap;
+  if (k > sizeof p->log)
+    k = sizeof p->log;
+  memcpy(buf, p->log, k);
+  pthread_mutex_unlock(&p->mu);
+  return n;
+}
+
+void tn_hwtest_received_clear(tn_hwtest_pty *p) {
+  pthread_mutex_lock(&p->mu);
+  p->log_n = 0;
+  pthread_mutex_unlock(&p->mu);
+}
+
+size_t tn_hwtest_master_read(tn_hwtest_pty *p, uint8_t *buf, size_t n,
+                             int timeout_ms) {
+  size_t got = 0;
+  struct timespec t0;
+  clock_gettime(CLOCK_MONOTONIC, &t0);
+  while (got < n) {
+    ssize_t r = read(p->master, buf + got, n - got);
+    if (r > 0) {
+      log_bytes(p, buf + got, (size_t)r);
+      got += (size_t)r;
+      continue;
+    }
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    long el = (t.tv_sec - t0.tv_sec) * 1000 + (t.tv_nsec - t0.tv_nsec) / 1000000;
+    if (el >= timeout_ms)
+      break;
+    struct pollfd pf = {.fd = p->master, .events = POLLIN};
+    poll(&pf, 1, (int)(timeout_ms - el));
+  }
+  return got;
+}
+
+int tn_hwtest_master_write(tn_hwtest_pty *p, const void *buf, size_t n) {
+  write_all(p->master, buf, n);
+  return 0;
+}
+
+void tn_hwtest_pty_hangup(tn_hwtest_pty *p) {
+  tn_hwtest_responder_stop(p);
+  if (p->master >= 0)
+    close(p->master);
+  if (p->slave >= 0)
+    close(p->slave);
+  p->master = p->slave = -1;
+}
+
+void tn_hwtest_pty_close(tn_hwtest_pty *p) {
+  if (!p)
+    return;
+  tn_hwtest_pty_hangup(p);
+  pthread_mutex_destroy(&p->mu);
+  free(p);
+}
+
+int tn_hwtest_hex(const char *text, uint8_t *out, size_t cap) {
+  size_t n = 0;
+  int half = -1;
+  for (const char *s = text; *s; s++) {
+    char c = *s;
+    if (c == ' ' || c == ',' || c == '\n')
+      continue;
+    int d = (c >= '0' && c <= '9')   ? c - '0'
+            : (c >= 'a' && c <= 'f') ? c - 'a' + 10
+            : (c >= 'A' && c <= 'F') ? c - 'A' + 10
+                                     : -1;
+    if (d < 0)
+      return -1;
+    if (half < 0) {
+      half = d;
+    } else {
+      if (n == cap)
+        return -1;
+      out[n++] = (uint8_t)(half * 16 + d);
+      half = -1;
+    }
+  }
+  return half < 0 ? (int)n : -1;
+}

@@ -1,0 +1,454 @@
+/* Link tests over real OS endpoints: pseudo-terminal pairs for serial:
+ * (line settings read back from the kernel, exclusive open, deadlines,
+ * inter-byte gaps, unplug) and a loopback listener for tcp:. Timing is
+ * asserted only as bounds (never "took 50.0 ms"), so a loaded machine can
+ * make a test slow but not wrong. */
+#include "hwtest.c"
+
+#include "testutil.h"
+
+#include "core/err.h"
+#include "hw/link.h"
+#include "hw/link_serial_os.h"
+
+#include <arpa/inet.h>
+#include <errno.h>
+#include <netinet/in.h>
+#include <stdio.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <termios.h>
+#include <unistd.h>
+
+/* Generous: CI machines under sanitizers stall for tens of milliseconds. */
+#define SLACK_NS (500 * TN_NS_PER_MS)
+
+static tn_link *open_ok(const char *uri) {
+  tn_link *l = NULL;
+  tn_link_err e;
+  int rc = tn_link_open(uri, NULL, 1000, &l, &e);
+  if (rc != 0)
+    fprintf(stderr, "open %s: %s (%s)\n", uri, e.msg, tn_err_name(rc));
+  assert_int_equal(rc, 0);
+  assert_non_null(l);
+  return l;
+}
+
+static void test_byte_time(void **state) {
+  (void)state;
+  tn_line_settings s = TN_LINE_DEFAULT;
+  assert_int_equal(tn_line_bits_per_byte(&s), 10);
+  /* 10 bits / 115200 bit/s = 86.805.. us */
+  assert_int_equal(tn_line_byte_time_ns(&s), 86806);
+  s.baud = 1000000;
+  s.parity = TN_PARITY_EVEN;
+  assert_int_equal(tn_line_byte_time_ns(&s), 11000);
+  s.baud = 9600;
+  s.data_bits = 7;
+  s.stop_bits = 2;
+  /* 1 + 7 + 1 + 2 = 11 bits at 9600: 1145.83 us */
+  assert_int_equal(tn_line_byte_time_ns(&s), 1145833);
+  s.baud = 0;
+  assert_int_equal(tn_line_byte_time_ns(&s), 0);
+}
+
+static void test_uri_parse(void **state) {
+  (void)state;
+  tn_link_uri u;
+  assert_int_equal(
+      tn_link_uri_parse("serial:/dev/ttyACM0?baud=1000000&parity=none&stop=1"
+                        "&data=8",
+                        &u),
+      0);
+  assert_string_equal(u.scheme, "serial");
+  assert_string_equal(u.target, "/dev/ttyACM0");
+  assert_int_equal(u.n_params, 4);
+  assert_string_equal(tn_link_uri_param(&u, "baud"), "1000000");
+  assert_string_equal(tn_link_uri_param(&u, "data"), "8");
+  assert_null(tn_link_uri_param(&u, "bitrate"));
+  tn_line_settings s = TN_LINE_DEFAULT;
+  assert_int_equal(tn_line_from_uri(&u, &s), 0);
+  assert_int_equal(s.baud, 1000000);
+  assert_int_equal(tn_link_uri_parse("tcp:127.0.0.1:5000", &u), 0);
+  assert_string_equal(u.target, "127.0.0.1:5000");
+  assert_int_equal(u.n_params, 0);
+  assert_int_equal(tn_link_uri_parse("slcan:/dev/ttyACM1?bitrate=1000000", &u),
+                   0);
+  assert_string_equal(u.scheme, "slcan");
+  assert_int_equal(tn_link_uri_parse("usb:1ffb:0089", &u), 0);
+  assert_string_equal(u.target, "1ffb:0089");
+  /* no scheme, empty scheme, a parameter without '=' */
+  assert_int_equal(tn_link_uri_parse("/dev/ttyACM0", &u), TN_EINVAL);
+  assert_int_equal(tn_link_uri_parse(":x", &u), TN_EINVAL);
+  assert_int_equal(tn_link_uri_parse("serial:/dev/x?baud", &u), TN_EINVAL);
+  assert_int_equal(tn_link_uri_parse("Serial:/dev/x", &u), TN_EINVAL);
+}
+
+static void expect_open_fails(const char *uri, int code, const char *needle) {
+  tn_link *l = (tn_link *)0x1;
+  tn_link_err e;
+  int rc = tn_link_open(uri, NULL, 500, &l, &e);
+  if (rc != code || (needle && !strstr(e.msg, needle)))
+    fprintf(stderr, "%s -> %s: '%s'\n", uri, tn_err_name(rc), e.msg);
+  assert_int_equal(rc, code);
+  assert_int_equal(e.code, code);
+  assert_null(l);
+  if (needle)
+    assert_non_null(strstr(e.msg, needle));
+}
+
+static void test_uri_errors(void **state) {
+  (void)state;
+  expect_open_fails("serial:/dev/null?baud=fast", TN_EINVAL, "baud");
+  expect_open_fails("serial:/dev/null?baud=0", TN_EINVAL, "baud");
+  expect_open_fails("serial:/dev/null?baud=99000000", TN_EINVAL, "baud");
+  expect_open_fails("serial:/dev/null?parity=mark", TN_EINVAL, "parity");
+  expect_open_fails("serial:/dev/null?data=9", TN_EINVAL, NULL);
+  expect_open_fails("serial:/dev/null?speed=9600", TN_EINVAL, "'speed'");
+  expect_open_fails("serial:", TN_EINVAL, "no port");
+  expect_open_fails("foo:bar", TN_ENOTSUP, "unknown link scheme 'foo'");
+  expect_open_fails("foo:bar", TN_ENOTSUP, "serial, tcp");
+  expect_open_fails("/dev/ttyACM0", TN_EINVAL, "bad link URI");
+  expect_open_fails("tcp:127.0.0.1", TN_EINVAL, "HOST:PORT");
+  expect_open_fails("tcp:127.0.0.1:", TN_EINVAL, "HOST:PORT");
+  expect_open_fails("tcp:127.0.0.1:0", TN_EINVAL, "HOST:PORT");
+  expect_open_fails("tcp:127.0.0.1:65536", TN_EINVAL, "HOST:PORT");
+  expect_open_fails("tcp::5000", TN_EINVAL, "HOST:PORT");
+  expect_open_fails("tcp:127.0.0.1:5000?nodelay=0", TN_EINVAL, "nodelay");
+}
+
+static void test_open_errors_keep_errno(void **state) {
+  (void)state;
+  tn_link *l;
+  tn_link_err e;
+  int rc = tn_link_open("serial:/dev/tendon-no-such-port", NULL, 500, &l, &e);
+  assert_int_equal(rc, TN_ENOENT);
+  assert_int_equal(e.os_errno, ENOENT);
+  assert_string_equal(e.msg,
+                      "open /dev/tendon-no-such-port: No such file or directory");
+  /* /dev/null opens but is not a terminal */
+  rc = tn_link_open("serial:/dev/null", NULL, 500, &l, &e);
+  assert_int_equal(rc, TN_EINVAL);
+  assert_int_equal(e.os_errno, ENOTTY);
+}
+
+static void test_serial_line_settings(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  assert_non_null(p);
+  tn_link *l = open_ok(p->uri);
+  struct termios t;
+  assert_int_equal(tcgetattr(p->slave, &t), 0);
+  assert_int_equal(cfgetospeed(&t), B115200);
+  assert_int_equal(t.c_cflag & CSIZE, CS8);
+  assert_int_equal(t.c_cflag & (PARENB | CSTOPB | CRTSCTS), 0);
+  assert_int_equal(t.c_lflag & (ICANON | ECHO), 0);
+  assert_int_equal(tn_link_line(l)->baud, 115200);
+  assert_int_equal(tn_link_byte_time_ns(l), 86806);
+
+  tn_line_settings s = {.baud = 1000000, .data_bits = 7, .stop_bits = 2,
+                        .parity = TN_PARITY_ODD};
+  assert_int_equal(tn_link_set_line(l, &s), 0);
+  assert_int_equal(tcgetattr(p->slave, &t), 0);
+  assert_int_equal(cfgetospeed(&t), B1000000);
+  /* The pty driver forces CS8 and clears PARENB whatever is asked
+   * (pty_set_termios), so framing bits cannot be read back here; stop bits
+   * survive. */
+  assert_int_equal(t.c_cflag & CSTOPB, CSTOPB);
+  assert_int_equal(tn_link_line(l)->data_bits, 7);
+  assert_int_equal(tn_link_line(l)->parity, TN_PARITY_ODD);
+  /* 1 + 7 + 1 + 2 = 11 bits at 1 Mbit/s */
+  assert_int_equal(tn_link_byte_time_ns(l), 11000);
+  tn_link_close(l);
+
+  /* Rates without a Bxxx constant go through termios2/BOTHER; read them
+   * back with TCGETS2 from the other end of the pair. */
+  static const unsigned other[] = {4500000, 250000};
+  for (size_t i = 0; i < 2; i++) {
+    char uri[256];
+    snprintf(uri, sizeof uri, "serial:%s?baud=%u&parity=even", p->slave_path,
+             other[i]);
+    l = open_ok(uri);
+    uint32_t is = 0, os = 0;
+    assert_int_equal(tn_serial_get_baud2(p->master, &is, &os), 0);
+    assert_int_equal(os, other[i]);
+    assert_int_equal(is, other[i]);
+    assert_int_equal(tn_link_line(l)->baud, other[i]);
+    tn_link_close(l);
+  }
+  static const unsigned std[] = {2000000, 3000000, 4000000, 57600};
+  static const speed_t codes[] = {B2000000, B3000000, B4000000, B57600};
+  for (size_t i = 0; i < 4; i++) {
+    char uri[256];
+    snprintf(uri, sizeof uri, "serial:%s?baud=%u", p->slave_path, std[i]);
+    l = open_ok(uri);
+    assert_int_equal(tcgetattr(p->master, &t), 0);
+    assert_int_equal(cfgetospeed(&t), codes[i]);
+    tn_link_close(l);
+  }
+  tn_hwtest_pty_close(p);
+}
+
+static void test_serial_exclusive(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  assert_non_null(p);
+  tn_link *a = open_ok(p->uri), *b = NULL;
+  tn_link_err e;
+  assert_int_equal(tn_link_open(p->uri, NULL, 500, &b, &e), TN_EBUSY);
+  assert_null(b);
+  assert_non_null(strstr(e.msg, p->slave_path));
+  tn_link_close(a);
+  b = open_ok(p->uri); /* free again once the first is closed */
+  tn_link_close(b);
+  tn_hwtest_pty_close(p);
+}
+
+static void test_serial_write_read(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  tn_link *l = open_ok(p->uri);
+  const uint8_t cmd[] = {0x84, 0x02, 0x70, 0x2E, 0x00, 0xFF, 0x0A, 0x0D};
+  assert_int_equal(
+      tn_link_write(l, cmd, sizeof cmd, tn_clock_now() + TN_NS_PER_S), 0);
+  uint8_t got[8];
+  assert_int_equal(tn_hwtest_master_read(p, got, sizeof got, 1000), 8);
+  /* raw mode: 0x0A and 0x0D arrive untranslated, 0xFF unstripped */
+  assert_memory_equal(got, cmd, sizeof cmd);
+  tn_hwtest_master_write(p, "\x70\x17\x11", 3);
+  uint8_t r[3];
+  assert_int_equal(tn_link_read(l, r, 3, tn_clock_now() + TN_NS_PER_S,
+                                5 * TN_NS_PER_MS),
+                   3);
+  assert_memory_equal(r, "\x70\x17\x11", 3);
+  tn_link_stats st;
+  tn_link_stats_get(l, &st);
+  assert_int_equal(st.bytes_tx, 8);
+  assert_int_equal(st.bytes_rx, 3);
+  assert_int_equal(st.timeouts, 0);
+  /* flush discards what arrived unread */
+  tn_hwtest_master_write(p, "\x55\x55", 2);
+  uint8_t one;
+  assert_int_equal(tn_link_read(l, &one, 1, tn_clock_now() + TN_NS_PER_S, 0),
+                   1);
+  assert_int_equal(one, 0x55);
+  assert_int_equal(tn_link_flush(l), 0);
+  assert_int_equal(tn_link_read(l, &one, 1,
+                                tn_clock_now() + 20 * TN_NS_PER_MS, 0),
+                   TN_ETIMEOUT);
+  assert_int_equal(tn_link_drain(l), 0);
+  tn_link_close(l);
+  tn_hwtest_pty_close(p);
+}
+
+static void test_serial_deadline(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  tn_link *l = open_ok(p->uri);
+  uint8_t buf[4];
+  tn_ns t0 = tn_clock_now();
+  int rc = tn_link_read(l, buf, sizeof buf, t0 + 60 * TN_NS_PER_MS,
+                        2 * TN_NS_PER_MS);
+  tn_ns dt = tn_clock_now() - t0;
+  assert_int_equal(rc, TN_ETIMEOUT);
+  assert_true(dt >= 60 * TN_NS_PER_MS - TN_NS_PER_MS);
+  assert_true(dt < 60 * TN_NS_PER_MS + SLACK_NS);
+  tn_link_stats st;
+  tn_link_stats_get(l, &st);
+  assert_int_equal(st.timeouts, 1);
+  assert_int_equal(tn_link_last_err(l)->code, TN_ETIMEOUT);
+  /* a deadline already past returns at once */
+  t0 = tn_clock_now();
+  assert_int_equal(tn_link_read(l, buf, 1, t0 - TN_NS_PER_MS, 0), TN_ETIMEOUT);
+  assert_true(tn_clock_now() - t0 < SLACK_NS);
+  tn_link_close(l);
+  tn_hwtest_pty_close(p);
+}
+
+static void test_serial_interbyte(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  tn_link *l = open_ok(p->uri);
+  tn_hwtest_master_write(p, "\xAA\xBB\xCC", 3);
+  uint8_t buf[16];
+  tn_ns t0 = tn_clock_now();
+  /* 16 asked for, 3 sent: the 20 ms gap ends the read long before the 5 s
+   * deadline, with the partial frame. */
+  int rc = tn_link_read(l, buf, sizeof buf, t0 + 5 * TN_NS_PER_S,
+                        20 * TN_NS_PER_MS);
+  tn_ns dt = tn_clock_now() - t0;
+  assert_int_equal(rc, 3);
+  assert_memory_equal(buf, "\xAA\xBB\xCC", 3);
+  assert_true(dt >= 20 * TN_NS_PER_MS - TN_NS_PER_MS);
+  assert_true(dt < 20 * TN_NS_PER_MS + SLACK_NS);
+  tn_link_stats st;
+  tn_link_stats_get(l, &st);
+  assert_int_equal(st.partial_reads, 1);
+  /* interbyte 0: wait for all bytes until the deadline, then partial */
+  tn_hwtest_master_write(p, "\x01", 1);
+  t0 = tn_clock_now();
+  rc = tn_link_read(l, buf, 2, t0 + 40 * TN_NS_PER_MS, 0);
+  assert_int_equal(rc, 1);
+  assert_true(tn_clock_now() - t0 >= 40 * TN_NS_PER_MS - TN_NS_PER_MS);
+  tn_link_close(l);
+  tn_hwtest_pty_close(p);
+}
+
+static void test_serial_unplug(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  tn_link *l = open_ok(p->uri);
+  tn_hwtest_pty_hangup(p); /* master closed: the device is gone */
+  uint8_t buf[2];
+  tn_ns t0 = tn_clock_now();
+  int rc = tn_link_read(l, buf, 2, t0 + 5 * TN_NS_PER_S, 0);
+  assert_int_equal(rc, TN_EGONE);
+  /* reported, not waited out: well inside the 5 s deadline */
+  assert_true(tn_clock_now() - t0 < SLACK_NS);
+  rc = tn_link_write(l, "\x84", 1, tn_clock_now() + TN_NS_PER_S);
+  assert_int_equal(rc, TN_EGONE);
+  tn_link_stats st;
+  tn_link_stats_get(l, &st);
+  assert_int_equal(st.errors, 2);
+  tn_link_close(l);
+  tn_hwtest_pty_close(p);
+}
+
+static int corrupt_fault(void *user, tn_link_op op, uint8_t *buf, size_t *len) {
+  int *mode = user;
+  if (*mode == 1 && op == TN_LINK_OP_WRITE && *len > 1) {
+    buf[1] ^= 0x40;
+    *len -= 1;
+  }
+  if (*mode == 2 && op == TN_LINK_OP_READ)
+    return TN_ECRC;
+  return 0;
+}
+
+static void test_fault_injection(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  tn_link *l = open_ok(p->uri);
+  int mode = 1;
+  tn_link_set_fault(l, corrupt_fault, &mode);
+  assert_int_equal(tn_link_write(l, "\x84\x02\x70", 3,
+                                 tn_clock_now() + TN_NS_PER_S),
+                   0);
+  uint8_t got[3];
+  assert_int_equal(tn_hwtest_master_read(p, got, 2, 1000), 2);
+  assert_int_equal(got[0], 0x84);
+  assert_int_equal(got[1], 0x42);
+  assert_int_equal(tn_hwtest_master_read(p, got, 1, 30), 0); /* truncated */
+  mode = 2;
+  tn_hwtest_master_write(p, "\x10", 1);
+  assert_int_equal(tn_link_read(l, got, 1, tn_clock_now() + TN_NS_PER_S, 0),
+                   TN_ECRC);
+  tn_link_set_fault(l, NULL, NULL);
+  tn_link_close(l);
+  tn_hwtest_pty_close(p);
+}
+
+static void test_wrapper_checks(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  tn_link *l = open_ok(p->uri);
+  uint8_t b;
+  assert_int_equal(tn_link_write(l, NULL, 1, 0), TN_EINVAL);
+  assert_int_equal(tn_link_write(l, NULL, 0, 0), 0);
+  assert_int_equal(tn_link_read(l, &b, 0, 0, 0), TN_EINVAL);
+  assert_int_equal(tn_link_read(l, NULL, 1, 0, 0), TN_EINVAL);
+  tn_link_setup c = {.request_type = 0x40, .request = 0x85};
+  assert_int_equal(tn_link_control(l, &c, NULL, 0), TN_ENOTSUP);
+  tn_line_settings bad = TN_LINE_DEFAULT;
+  bad.data_bits = 9;
+  assert_int_equal(tn_link_set_line(l, &bad), TN_EINVAL);
+  assert_string_equal(tn_link_get_ops(l)->scheme, "serial");
+  assert_string_equal(tn_link_uri_text(l), p->uri);
+  tn_link_close(l);
+  tn_link_close(NULL);
+  tn_hwtest_pty_close(p);
+}
+
+/* ---- tcp ----------------------------------------------------------------- */
+
+static int listen_loopback(int *port) {
+  int s = socket(AF_INET, SOCK_STREAM, 0);
+  assert_true(s >= 0);
+  struct sockaddr_in a = {.sin_family = AF_INET,
+                          .sin_addr.s_addr = htonl(INADDR_LOOPBACK)};
+  assert_int_equal(bind(s, (struct sockaddr *)&a, sizeof a), 0);
+  assert_int_equal(listen(s, 4), 0);
+  socklen_t al = sizeof a;
+  assert_int_equal(getsockname(s, (struct sockaddr *)&a, &al), 0);
+  *port = ntohs(a.sin_port);
+  return s;
+}
+
+static void test_tcp_link(void **state) {
+  (void)state;
+  int port;
+  int ls = listen_loopback(&port);
+  char uri[64];
+  snprintf(uri, sizeof uri, "tcp:127.0.0.1:%d?baud=1000000", port);
+  tn_link *l = open_ok(uri);
+  int peer = accept(ls, NULL, NULL);
+  assert_true(peer >= 0);
+  /* baud only informs the budget */
+  assert_int_equal(tn_link_byte_time_ns(l), 10000);
+  assert_int_equal(tn_link_write(l, "\xFF\xFF\x01", 3,
+                                 tn_clock_now() + TN_NS_PER_S),
+                   0);
+  uint8_t got[3];
+  assert_int_equal(recv(peer, got, 3, MSG_WAITALL), 3);
+  assert_memory_equal(got, "\xFF\xFF\x01", 3);
+  assert_int_equal(send(peer, "\x01\x02", 2, 0), 2);
+  uint8_t r[8];
+  assert_int_equal(tn_link_read(l, r, sizeof r, tn_clock_now() + TN_NS_PER_S,
+                                10 * TN_NS_PER_MS),
+                   2);
+  assert_memory_equal(r, "\x01\x02", 2);
+  tn_ns t0 = tn_clock_now();
+  assert_int_equal(tn_link_read(l, r, 1, t0 + 30 * TN_NS_PER_MS, 0),
+                   TN_ETIMEOUT);
+  assert_true(tn_clock_now() - t0 >= 29 * TN_NS_PER_MS);
+  close(peer);
+  assert_int_equal(tn_link_read(l, r, 1, tn_clock_now() + TN_NS_PER_S, 0),
+                   TN_ECLOSED);
+  tn_link_close(l);
+  /* nothing listening any more: refused, reported with the errno */
+  close(ls);
+  tn_link_err e;
+  l = NULL;
+  int rc = tn_link_open(uri, NULL, 500, &l, &e);
+  assert_true(rc < 0);
+  assert_null(l);
+  assert_int_equal(e.os_errno, ECONNREFUSED);
+  assert_non_null(strstr(e.msg, "connect 127.0.0.1:"));
+
+  snprintf(uri, sizeof uri, "tcp:127.0.0.1:%d", port);
+  ls = listen_loopback(&port);
+  snprintf(uri, sizeof uri, "tcp:127.0.0.1:%d", port);
+  l = open_ok(uri);
+  assert_int_equal(tn_link_byte_time_ns(l), 0); /* no line rate named */
+  tn_link_close(l);
+  close(ls);
+}
+
+int main(void) {
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_byte_time),
+      cmocka_unit_test(test_uri_parse),
+      cmocka_unit_test(test_uri_errors),
+      cmocka_unit_test(test_open_errors_keep_errno),
+      cmocka_unit_test(test_serial_line_settings),
+      cmocka_unit_test(test_serial_exclusive),
+      cmocka_unit_test(test_serial_write_read),
+      cmocka_unit_test(test_serial_deadline),
+      cmocka_unit_test(test_serial_interbyte),
+      cmocka_unit_test(test_serial_unplug),
+      cmocka_unit_test(test_fault_injection),
+      cmocka_unit_test(test_wrapper_checks),
+      cmocka_unit_test(test_tcp_link),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}
