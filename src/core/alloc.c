@@ -91,7 +91,13 @@ char *tn_strndup(const char *s, size_t n) {
   return d;
 }
 
-char *tn_strdup(const char *s) { return tn_strndup(s, SIZE_MAX); }
+char *tn_strdup(const char *s) {
+  size_t len = strlen(s);
+  char *d = tn_malloc(len + 1);
+  if (d)
+    memcpy(d, s, len + 1);
+  return d;
+}
 
 int tn_mul_size(size_t a, size_t b, size_t *out) {
   if (a != 0 && b > SIZE_MAX / a)
