@@ -234,10 +234,11 @@ int tn_retarget_puppet(const tn_retarget_rig *rig, const tn_traj *traj,
  * |x[i+1] - 2 x[i] + x[i-1]| / h^2 <= acc_max (limits 0 = unlimited); the
  * filter works to limits shrunk by TN_RT_LIMIT_MARGIN (relative) so rounding
  * cannot push a difference past them. rep (may be NULL) gets the counts,
- * the ranges and the correction. */
+ * the ranges and the correction (rep->driven is kept). Returns 0, TN_EINVAL
+ * (bad arguments, min > max) or TN_ENOMEM; x is unchanged after an error. */
 #define TN_RT_LIMIT_MARGIN 1e-9
-void tn_retarget_limit(double *x, int n, int stride, double h,
-                       const tn_retarget_joint *j,
-                       tn_retarget_joint_report *rep);
+int tn_retarget_limit(double *x, int n, int stride, double h,
+                      const tn_retarget_joint *j,
+                      tn_retarget_joint_report *rep);
 
 #endif
