@@ -1,0 +1,570 @@
+/* libfyaml document access for the rig loaders: parse errors into tn_diag,
+ * node positions, typed getters with uniform messages, unknown-key checks
+ * with "did you mean". It does not know the rig schema (rig.c does).
+ * libfyaml 0.7 gives positions only for tokens, so a collection is located
+ * by the first scalar inside it; for a block mapping that is exactly where
+ * it starts. */
+#include "rig/rig_yaml.h"
+
+#include "core/alloc.h"
+#include "core/err.h"
+#include "rig/rig.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+
+/* A rig file has a few thousand nodes; aliases can make the walk revisit a
+ * subtree many times, so the walk is capped rather than the file. */
+#define NODE_BUDGET 2000000L
+
+static void quiet_output(struct fy_diag *diag, void *user, const char *buf,
+                         size_t len) {
+  (void)diag;
+  (void)user;
+  (void)buf;
+  (void)len;
+}
+
+/* libfyaml messages sometimes end with a newline or carry the position
+ * again; keep one clean line. */
+static void clean_msg(const char *msg, char *out, size_t size) {
+  size_t n = 0;
+  for (const char *p = msg ? msg : ""; *p && n + 1 < size; p++)
+    out[n++] = (*p == '\n' || *p == '\r' || *p == '\t') ? ' ' : *p;
+  while (n > 0 && out[n - 1] == ' ')
+    n--;
+  out[n] = '\0';
+}
+
+int tn_rig_yaml_parse(tn_rig_yaml *y, const char *path, tn_diag *d,
+                      const char *buf, size_t len) {
+  memset(y, 0, sizeof *y);
+  y->path = path ? path : "";
+  y->d = d;
+  y->budget = NODE_BUDGET;
+  struct fy_diag_cfg dcfg;
+  fy_diag_cfg_default(&dcfg);
+  dcfg.fp = NULL;
+  dcfg.output_fn = quiet_output;
+  dcfg.user = NULL;
+  dcfg.level = FYET_ERROR;
+  dcfg.colorize = false;
+  struct fy_diag *fyd = fy_diag_create(&dcfg);
+  if (!fyd) {
+    y->nomem = 1;
+    return TN_ENOMEM;
+  }
+  fy_diag_set_collect_errors(fyd, true);
+  struct fy_parse_cfg cfg;
+  memset(&cfg, 0, sizeof cfg);
+  /* No mmap, no file access (search_path NULL): the text is all we read. */
+  cfg.flags = FYPCF_QUIET | FYPCF_DISABLE_MMAP_OPT | FYPCF_DEFAULT_VERSION_AUTO;
+  cfg.diag = fyd;
+  /* The document keeps pointers into the text, which stays alive until
+   * tn_rig_yaml_done. */
+  y->doc = fy_document_build_from_string(&cfg, buf, len);
+  int reported = 0;
+  void *it = NULL;
+  struct fy_diag_error *e;
+  while ((e = fy_diag_errors_iterate(fyd, &it)) != NULL) {
+    if (e->type < FYET_ERROR)
+      continue;
+    char msg[300];
+    clean_msg(e->msg, msg, sizeof msg);
+    /* Collected errors carry 1-based positions already (unlike fy_mark). */
+    tn_diag_error(d, y->path, e->line > 0 ? e->line : 1,
+                  e->column > 0 ? e->column : 1, "%s", msg);
+    y->errors++;
+    reported++;
+  }
+  int failed = !y->doc || fy_diag_got_error(fyd);
+  fy_diag_unref(fyd);
+  if (failed) {
+    if (!reported) {
+      tn_diag_error(d, y->path, 1, 1, "not a valid YAML document");
+      y->errors++;
+    }
+    if (y->doc) {
+      fy_document_destroy(y->doc);
+      y->doc = NULL;
+    }
+    return TN_EPARSE;
+  }
+  return 0;
+}
+
+void tn_rig_yaml_done(tn_rig_yaml *y) {
+  if (y->doc)
+    fy_document_destroy(y->doc);
+  y->doc = NULL;
+}
+
+int tn_rig_yaml_read_file(const char *path, size_t max_bytes, tn_diag *d,
+                          char **buf, size_t *len) {
+  *buf = NULL;
+  *len = 0;
+  FILE *f = fopen(path, "rb");
+  if (!f) {
+    int e = errno;
+    tn_diag_error(d, path, 0, 0, "%s", strerror(e));
+    return tn_err_from_errno(e);
+  }
+  size_t cap = 4096, n = 0;
+  char *b = tn_malloc(cap + 1);
+  if (!b) {
+    fclose(f);
+    return TN_ENOMEM;
+  }
+  for (;;) {
+    size_t k = fread(b + n, 1, cap - n, f);
+    n += k;
+    if (n < cap) {
+      if (ferror(f)) {
+        int e = errno;
+        tn_diag_error(d, path, 0, 0, "read error: %s", strerror(e));
+        tn_free(b);
+        fclose(f);
+        return TN_EIO;
+      }
+      break;
+    }
+    if (cap >= max_bytes) {
+      tn_diag_error(d, path, 0, 0, "file larger than %zu bytes", max_bytes);
+      tn_free(b);
+      fclose(f);
+      return TN_ELIMIT;
+    }
+    size_t ncap = cap * 2 > max_bytes ? max_bytes : cap * 2;
+    char *nb = tn_realloc(b, ncap + 1);
+    if (!nb) {
+      tn_free(b);
+      fclose(f);
+      return TN_ENOMEM;
+    }
+    b = nb;
+    cap = ncap;
+  }
+  fclose(f);
+  b[n] = '\0';
+  *buf = b;
+  *len = n;
+  return 0;
+}
+
+struct fy_node *tn_rig_yaml_deref(tn_rig_yaml *y, struct fy_node *n) {
+  if (!n || !fy_node_is_alias(n))
+    return n;
+  struct fy_node *r = fy_node_resolve_alias(n);
+  if (!r)
+    tn_rig_yaml_error(y, n, NULL, "alias cannot be resolved");
+  return r;
+}
+
+/* Depth-bounded search for the first scalar with a token. */
+static int find_loc(struct fy_node *n, int depth, int *line, int *col) {
+  if (!n || depth > 8)
+    return 0;
+  if (fy_node_is_scalar(n)) {
+    struct fy_token *t = fy_node_get_scalar_token(n);
+    const struct fy_mark *m = t ? fy_token_start_mark(t) : NULL;
+    if (!m)
+      return 0;
+    *line = m->line + 1;
+    *col = m->column + 1;
+    return 1;
+  }
+  void *it = NULL;
+  int tries = 0;
+  if (fy_node_is_mapping(n)) {
+    struct fy_node_pair *p;
+    while ((p = fy_node_mapping_iterate(n, &it)) != NULL && tries++ < 4) {
+      if (find_loc(fy_node_pair_key(p), depth + 1, line, col) ||
+          find_loc(fy_node_pair_value(p), depth + 1, line, col))
+        return 1;
+    }
+  } else if (fy_node_is_sequence(n)) {
+    struct fy_node *c;
+    while ((c = fy_node_sequence_iterate(n, &it)) != NULL && tries++ < 4)
+      if (find_loc(c, depth + 1, line, col))
+        return 1;
+  }
+  return 0;
+}
+
+void tn_rig_yaml_loc(struct fy_node *n, int *line, int *col) {
+  *line = 0;
+  *col = 0;
+  if (!find_loc(n, 0, line, col)) {
+    *line = 0;
+    *col = 0;
+  }
+}
+
+static void vreport(tn_rig_yaml *y, tn_diag_level lv, struct fy_node *n,
+                    struct fy_node *fallback, const char *fmt, va_list ap) {
+  int line = 0, col = 0;
+  tn_rig_yaml_loc(n, &line, &col);
+  if (!line)
+    tn_rig_yaml_loc(fallback, &line, &col);
+  if (!line) {
+    line = 1;
+    col = 1;
+  }
+  char buf[480];
+  vsnprintf(buf, sizeof buf, fmt, ap);
+  tn_diag_add(y->d, lv, y->path, line, col, "%s", buf);
+  if (lv == TN_DIAG_ERROR)
+    y->errors++;
+}
+
+void tn_rig_yaml_error(tn_rig_yaml *y, struct fy_node *n,
+                       struct fy_node *fallback, const char *fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  vreport(y, TN_DIAG_ERROR, n, fallback, fmt, ap);
+  va_end(ap);
+}
+
+void tn_rig_yaml_warning(tn_rig_yaml *y, struct fy_node *n,
+                         struct fy_node *fallback, const char *fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  vreport(y, TN_DIAG_WARNING, n, fallback, fmt, ap);
+  va_end(ap);
+}
+
+int tn_rig_yaml_spend(tn_rig_yaml *y) {
+  if (y->budget > 0) {
+    y->budget--;
+    return 0;
+  }
+  if (!y->budget_reported) {
+    y->budget_reported = 1;
+    tn_diag_error(y->d, y->path, 1, 1,
+                  "file too complex (more than %ld node visits; check for "
+                  "aliases that repeat large sections)",
+                  NODE_BUDGET);
+    y->errors++;
+  }
+  return -1;
+}
+
+const char *tn_rig_yaml_kind(struct fy_node *n) {
+  if (!n)
+    return "nothing";
+  if (fy_node_is_mapping(n))
+    return "a mapping";
+  if (fy_node_is_sequence(n))
+    return "a sequence";
+  return "a string";
+}
+
+int tn_rig_yaml_is_null(struct fy_node *n) {
+  if (!n)
+    return 1;
+  if (!fy_node_is_scalar(n) || fy_node_is_alias(n))
+    return 0;
+  if (fy_node_get_style(n) != FYNS_PLAIN)
+    return 0;
+  size_t len = 0;
+  const char *s = fy_node_get_scalar(n, &len);
+  if (!s || len == 0)
+    return 1;
+  return (len == 1 && s[0] == '~') ||
+         (len == 4 && (!memcmp(s, "null", 4) || !memcmp(s, "Null", 4) ||
+                       !memcmp(s, "NULL", 4)));
+}
+
+int tn_rig_yaml_is_map(struct fy_node *n) { return n && fy_node_is_mapping(n); }
+int tn_rig_yaml_is_seq(struct fy_node *n) { return n && fy_node_is_sequence(n); }
+
+const char *tn_rig_yaml_text(struct fy_node *n) {
+  if (!n || !fy_node_is_scalar(n) || fy_node_is_alias(n))
+    return NULL;
+  size_t len = 0;
+  const char *raw = fy_node_get_scalar(n, &len);
+  if (!raw || memchr(raw, '\0', len))
+    return NULL;
+  return fy_node_get_scalar0(n);
+}
+
+/* Short printable excerpt of a scalar for messages. */
+static const char *excerpt(struct fy_node *n, char *buf, size_t size) {
+  const char *s = tn_rig_yaml_text(n);
+  if (!s)
+    return tn_rig_yaml_kind(n);
+  size_t k = 0;
+  for (; s[k] && k + 4 < size && k < 40; k++)
+    buf[k] = (s[k] >= 32 && s[k] < 127) ? s[k] : '?';
+  if (s[k]) {
+    buf[k++] = '.';
+    buf[k++] = '.';
+    buf[k++] = '.';
+  }
+  buf[k] = '\0';
+  return buf;
+}
+
+int tn_rig_yaml_str(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
+                    const char *what, const char **out) {
+  const char *s = tn_rig_yaml_text(n);
+  if (!s || tn_rig_yaml_is_null(n)) {
+    tn_rig_yaml_error(y, n, at, "'%s' must be a string, not %s", what,
+                      n && fy_node_is_scalar(n) && !tn_rig_yaml_is_null(n)
+                          ? "text with a NUL byte"
+                          : tn_rig_yaml_kind(tn_rig_yaml_is_null(n) ? NULL : n));
+    return -1;
+  }
+  *out = s;
+  return 0;
+}
+
+int tn_rig_yaml_num(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
+                    const char *what, double *out) {
+  char ex[64];
+  const char *s = tn_rig_yaml_text(n);
+  if (!s || tn_rig_yaml_is_null(n)) {
+    tn_rig_yaml_error(y, n, at, "'%s' must be a number, not %s", what,
+                      tn_rig_yaml_kind(tn_rig_yaml_is_null(n) ? NULL : n));
+    return -1;
+  }
+  /* YAML spells infinities and NaN .inf / .nan; strtod spells them inf /
+   * nan. Both are refused with the same message. */
+  const char *p = s;
+  if (*p == '+' || *p == '-')
+    p++;
+  if (*p == '.')
+    p++;
+  if (!strncasecmp(p, "inf", 3) || !strncasecmp(p, "nan", 3)) {
+    tn_rig_yaml_error(y, n, at, "'%s' must be a finite number, not '%s'", what,
+                      excerpt(n, ex, sizeof ex));
+    return -1;
+  }
+  /* Hex floats are not YAML numbers; refuse them rather than guess. */
+  if ((p[0] == '0' && (p[1] == 'x' || p[1] == 'X')) || !*s) {
+    tn_rig_yaml_error(y, n, at, "'%s' must be a number, not '%s'", what,
+                      excerpt(n, ex, sizeof ex));
+    return -1;
+  }
+  errno = 0;
+  char *end = NULL;
+  double v = strtod(s, &end);
+  if (end == s || *end != '\0') {
+    tn_rig_yaml_error(y, n, at, "'%s' must be a number, not '%s'", what,
+                      excerpt(n, ex, sizeof ex));
+    return -1;
+  }
+  if ((errno == ERANGE && fabs(v) > 1.0) || !isfinite(v)) {
+    tn_rig_yaml_error(y, n, at, "'%s' must be a finite number, not '%s'", what,
+                      excerpt(n, ex, sizeof ex));
+    return -1;
+  }
+  *out = v;
+  return 0;
+}
+
+int tn_rig_yaml_int(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
+                    const char *what, long lo, long hi, long *out) {
+  char ex[64];
+  const char *s = tn_rig_yaml_text(n);
+  if (!s || tn_rig_yaml_is_null(n)) {
+    tn_rig_yaml_error(y, n, at, "'%s' must be an integer, not %s", what,
+                      tn_rig_yaml_kind(tn_rig_yaml_is_null(n) ? NULL : n));
+    return -1;
+  }
+  errno = 0;
+  char *end = NULL;
+  long v = strtol(s, &end, 0);
+  /* strtol base 0 reads "010" as octal; YAML 1.2 writes octal 0o10, so a
+   * leading zero is decimal here. */
+  const char *q = s + (*s == '-' || *s == '+');
+  if (q[0] == '0' && q[1] >= '0' && q[1] <= '9')
+    v = strtol(s, &end, 10);
+  if (end == s || *end != '\0' || errno == ERANGE) {
+    tn_rig_yaml_error(y, n, at, "'%s' must be an integer, not '%s'", what,
+                      excerpt(n, ex, sizeof ex));
+    return -1;
+  }
+  if (v < lo || v > hi) {
+    tn_rig_yaml_error(y, n, at, "'%s' must be in %ld..%ld, not %ld", what, lo,
+                      hi, v);
+    return -1;
+  }
+  *out = v;
+  return 0;
+}
+
+int tn_rig_yaml_vec3(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
+                     const char *what, double out[3]) {
+  if (!tn_rig_yaml_is_seq(n) || fy_node_sequence_item_count(n) != 3) {
+    tn_rig_yaml_error(y, n, at, "'%s' must be a list of three numbers [x, y, z]",
+                      what);
+    return -1;
+  }
+  void *it = NULL;
+  struct fy_node *c;
+  int i = 0, bad = 0;
+  while (i < 3 && (c = tn_rig_yaml_next_item(y, n, &it)) != NULL) {
+    double v = 0;
+    if (tn_rig_yaml_num(y, tn_rig_yaml_deref(y, c), c, what, &v))
+      bad = 1;
+    out[i++] = v;
+  }
+  return bad || i != 3 ? -1 : 0;
+}
+
+int tn_rig_yaml_word(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
+                     const char *what, const char *const *words, int *out) {
+  const char *s;
+  if (tn_rig_yaml_str(y, n, at, what, &s))
+    return -1;
+  for (int i = 0; words[i]; i++)
+    if (!strcmp(s, words[i])) {
+      *out = i;
+      return 0;
+    }
+  char list[256];
+  size_t k = 0;
+  list[0] = '\0';
+  for (int i = 0; words[i] && k < sizeof list - 40; i++)
+    k += (size_t)snprintf(list + k, sizeof list - k, "%s%s", i ? ", " : "",
+                          words[i]);
+  char ex[64];
+  const char *near = tn_rig_did_you_mean(s, words);
+  if (near)
+    tn_rig_yaml_error(y, n, at, "unknown %s '%s'; did you mean '%s'?", what,
+                      excerpt(n, ex, sizeof ex), near);
+  else
+    tn_rig_yaml_error(y, n, at, "unknown %s '%s' (expected one of: %s)", what,
+                      excerpt(n, ex, sizeof ex), list);
+  return -1;
+}
+
+void tn_rig_yaml_keys(tn_rig_yaml *y, struct fy_node *map, const char *what,
+                      const char *const *allowed) {
+  void *it = NULL;
+  struct fy_node_pair *p;
+  while ((p = tn_rig_yaml_next_pair(y, map, &it)) != NULL) {
+    struct fy_node *k = fy_node_pair_key(p);
+    const char *s = tn_rig_yaml_text(k);
+    if (!s || tn_rig_yaml_is_null(k)) {
+      tn_rig_yaml_error(y, k, fy_node_pair_value(p),
+                        "keys in %s must be plain words, not %s", what,
+                        tn_rig_yaml_kind(k));
+      continue;
+    }
+    int ok = 0;
+    for (int i = 0; allowed[i] && !ok; i++)
+      ok = !strcmp(s, allowed[i]);
+    if (ok)
+      continue;
+    char ex[64];
+    const char *near = tn_rig_did_you_mean(s, allowed);
+    if (near) {
+      tn_rig_yaml_error(y, k, NULL, "unknown key '%s' in %s; did you mean '%s'?",
+                        excerpt(k, ex, sizeof ex), what, near);
+    } else {
+      char list[320];
+      size_t n = 0;
+      list[0] = '\0';
+      for (int i = 0; allowed[i] && n < sizeof list - 40; i++)
+        n += (size_t)snprintf(list + n, sizeof list - n, "%s%s", i ? ", " : "",
+                              allowed[i]);
+      tn_rig_yaml_error(y, k, NULL, "unknown key '%s' in %s (expected: %s)",
+                        excerpt(k, ex, sizeof ex), what, list);
+    }
+  }
+}
+
+struct fy_node *tn_rig_yaml_get(tn_rig_yaml *y, struct fy_node *map,
+                                const char *key, struct fy_node **key_node) {
+  if (key_node)
+    *key_node = NULL;
+  if (!tn_rig_yaml_is_map(map))
+    return NULL;
+  void *it = NULL;
+  struct fy_node_pair *p;
+  while ((p = tn_rig_yaml_next_pair(y, map, &it)) != NULL) {
+    const char *s = tn_rig_yaml_text(fy_node_pair_key(p));
+    if (s && !strcmp(s, key)) {
+      if (key_node)
+        *key_node = fy_node_pair_key(p);
+      return tn_rig_yaml_deref(y, fy_node_pair_value(p));
+    }
+  }
+  return NULL;
+}
+
+struct fy_node_pair *tn_rig_yaml_next_pair(tn_rig_yaml *y, struct fy_node *map,
+                                           void **iter) {
+  if (!tn_rig_yaml_is_map(map) || tn_rig_yaml_spend(y))
+    return NULL;
+  return fy_node_mapping_iterate(map, iter);
+}
+
+struct fy_node *tn_rig_yaml_next_item(tn_rig_yaml *y, struct fy_node *seq,
+                                      void **iter) {
+  if (!tn_rig_yaml_is_seq(seq) || tn_rig_yaml_spend(y))
+    return NULL;
+  return fy_node_sequence_iterate(seq, iter);
+}
+
+char *tn_rig_yaml_strdup(tn_rig_yaml *y, const char *s) {
+  char *r = tn_strdup(s ? s : "");
+  if (!r)
+    y->nomem = 1;
+  return r;
+}
+
+/* --- near-miss suggestions (public in rig.h) ------------------------------ */
+
+int tn_rig_edit_distance(const char *a, const char *b, int cap) {
+  size_t la = strlen(a), lb = strlen(b);
+  if (la > 64 || lb > 64)
+    return strcmp(a, b) ? cap + 1 : 0;
+  if ((la > lb ? la - lb : lb - la) > (size_t)cap)
+    return cap + 1;
+  int row[65];
+  for (size_t j = 0; j <= lb; j++)
+    row[j] = (int)j;
+  for (size_t i = 1; i <= la; i++) {
+    int diag = row[0];
+    row[0] = (int)i;
+    int best = row[0];
+    for (size_t j = 1; j <= lb; j++) {
+      int up = row[j];
+      int cost = a[i - 1] == b[j - 1] ? 0 : 1;
+      int v = diag + cost;
+      if (up + 1 < v)
+        v = up + 1;
+      if (row[j - 1] + 1 < v)
+        v = row[j - 1] + 1;
+      row[j] = v;
+      diag = up;
+      if (v < best)
+        best = v;
+    }
+    if (best > cap)
+      return cap + 1;
+  }
+  return row[lb] > cap ? cap + 1 : row[lb];
+}
+
+const char *tn_rig_did_you_mean(const char *s, const char *const *cands) {
+  const char *best = NULL;
+  int bd = 3;
+  size_t ls = strlen(s);
+  for (int i = 0; cands[i]; i++) {
+    int dist = tn_rig_edit_distance(s, cands[i], 2);
+    if (dist < bd && (size_t)dist * 2 < (ls > strlen(cands[i]) ? ls : strlen(cands[i]))) {
+      bd = dist;
+      best = cands[i];
+    }
+  }
+  return best;
+}
