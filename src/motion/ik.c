@@ -365,11 +365,21 @@ static int solve_jacobian(const tn_ik_chain *c, tn_ik_work *w,
   state s = eval(c, w, q, eff, n_eff, rs);
   int it = 0;
   int biased = o->ref && o->ref_gain > 0 && o->solver != TN_IK_JT;
-  double last_step = DBL_MAX;
-  /* With a reference pose, keep iterating after the tolerance is met while
-   * the null-space steps still move the pose toward the reference. */
-  for (; it < o->max_iter && (!met(&s, o) || (biased && last_step > 1e-7));
-       it++) {
+  /* With a reference pose, a few more iterations after the tolerance is met
+   * let the null-space steps pull the pose toward the reference; across
+   * warm-started frames the pull accumulates. */
+  int bias_extra = biased ? 3 : 0;
+  double checkpoint = s.cost;
+  for (; it < o->max_iter; it++) {
+    if (met(&s, o) && bias_extra-- <= 0)
+      break;
+    /* Stuck (typically in a local minimum against a limit): let the caller
+     * restart elsewhere rather than crawl. */
+    if (o->solver != TN_IK_JT && it > 0 && it % 10 == 0) {
+      if (!met(&s, o) && s.cost > 0.25 * checkpoint)
+        break;
+      checkpoint = s.cost;
+    }
     memset(w->locked, 0, sizeof w->locked);
     fill_jacobian(c, w, eff, n_eff, rs);
     int m = s.m;
@@ -413,9 +423,6 @@ static int solve_jacobian(const tn_ik_chain *c, tn_ik_work *w,
       w->qn[j] = clampd(q[j] + w->dq[j], c->joints[j].min, c->joints[j].max);
     state sn = eval(c, w, w->qn, eff, n_eff, rs);
     if (sn.cost < s.cost || (z && met(&sn, o))) {
-      last_step = 0;
-      for (int j = 0; j < n; j++)
-        last_step = fmax(last_step, fabs(w->qn[j] - q[j]));
       memcpy(q, w->qn, sizeof *q * (size_t)n);
       s = sn;
       if (o->solver == TN_IK_DLS)
@@ -787,8 +794,15 @@ static int solve_analytic(const tn_ik_chain *c, tn_ik_work *w,
   double cur[3] = {0, 0, 0};
   for (int i = 0; i < k; i++)
     cur[i] = q[path[i]] * sg[i];
+  /* A hinge solution outside the hinge's range is worth trying only when
+   * no solution is inside it. */
+  int any_in = 0;
+  for (int s = 0; s < nth; s++)
+    any_in |= outside(fit_range(th[s], H->min, H->max, q[h]), H->min, H->max) == 0;
   for (int s = 0; s < nth; s++) {
     double thv = fit_range(th[s], H->min, H->max, q[h]);
+    if (any_in && outside(thv, H->min, H->max) > 0)
+      continue;
     double thc = clampd(thv, H->min, H->max);
     tn_vec3 wv = tn_v3_add(u, tn_q_rotate(tn_q_axis_angle(a, thc), v));
     /* Base rotations R = R_ax0(a0) R_ax1(a1) R_ax2(a2) with R wv = t. */
@@ -851,8 +865,8 @@ static int solve_analytic(const tn_ik_chain *c, tn_ik_work *w,
     }
     for (int ci = 0; ci < ncand; ci++) {
       if (k == 3) {
-        if (ci > 0 && best_viol == 0)
-          break; /* the preferred bend plane was within the limits */
+        if (ci > 0 && best_viol <= outside(thv, H->min, H->max))
+          break; /* the preferred bend plane was within the base limits */
         double phi = phi0 + ci * (2 * TN_PI / 24);
         tn_quat R = tn_q_mul(tn_q_axis_angle(tn, phi), R0);
         tn_euler_from_quat_near(R, (tn_euler_order)order, cur, cand[ci]);
@@ -867,8 +881,14 @@ static int solve_analytic(const tn_ik_chain *c, tn_ik_work *w,
         viol += outside(ang, J->min, J->max);
         qq[path[i]] = clampd(ang, J->min, J->max);
       }
-      tn_vec3 x = tn_ik_effector_pos(c, qq, eff->joint, eff->point);
-      double err = tn_v3_len(tn_v3_sub(x, eff->target));
+      /* With three base axes and nothing clamped the construction is exact
+       * (or, for an unreachable target, as close as every other unclamped
+       * candidate), so FK is needed only to rank clamped ones. */
+      double err = 0;
+      if (k < 3 || viol > 0) {
+        tn_vec3 x = tn_ik_effector_pos(c, qq, eff->joint, eff->point);
+        err = tn_v3_len(tn_v3_sub(x, eff->target));
+      }
       double change = 0;
       for (int i = 0; i <= k; i++)
         change += fabs(qq[path[i]] - q[path[i]]);
@@ -882,9 +902,7 @@ static int solve_analytic(const tn_ik_chain *c, tn_ik_work *w,
   }
   memcpy(q, best_q, sizeof *q * (size_t)w->n);
   *iters = 1;
-  double rs = o->rot_scale_m > 0 ? o->rot_scale_m : 0.1;
-  state s = eval(c, w, q, eff, 1, rs);
-  return met(&s, o);
+  return 0; /* tn_ik_solve measures the result */
 }
 
 /* xorshift64*, for the restarts. */
