@@ -16,6 +16,8 @@ void tn_fk_pose(const tn_skeleton *s, const tn_quat *rot, const tn_vec3 *pos,
   tn_quat scratch[TN_SKEL_MAX_JOINTS];
   tn_quat *wr = world_rot ? world_rot : scratch;
   int n = s->n_joints;
+  /* tn_skeleton_add refuses joints beyond the maximum, so this only guards
+   * the scratch array against a skeleton built by hand. */
   if (!world_rot && n > TN_SKEL_MAX_JOINTS)
     n = TN_SKEL_MAX_JOINTS;
   const tn_joint *jt = s->joints;

@@ -234,6 +234,26 @@ static void test_info_forced_options(void **state) {
   free(dir);
 }
 
+static void test_stdin(void **state) {
+  (void)state;
+  /* '-' reads standard input for every command; diagnostics name it '-'. */
+  char *argv[] = {(char *)tn_test_tendon_bin(), "fk", "-", "--frames", "0:1",
+                  NULL};
+  char *out = NULL, *err = NULL;
+  assert_int_equal(tn_test_run(argv, tiny_bvh, &out, &err, 60), 0);
+  rows r = parse_csv(out);
+  assert_int_equal(r.n, 3);
+  assert_pos(&r, 0, "Mid_end", -9, 102, -2, 1e-6);
+  free(r.v);
+  free(out);
+  free(err);
+  char *argv2[] = {(char *)tn_test_tendon_bin(), "info", "-", NULL};
+  assert_int_equal(tn_test_run(argv2, "HIERARCHY\nROOT", &out, &err, 60), 1);
+  assert_non_null(strstr(err, "tendon: -:2:"));
+  free(out);
+  free(err);
+}
+
 static void test_info_cmu_01_01(void **state) {
   (void)state;
   TN_REQUIRE_MOCAP();
@@ -644,6 +664,7 @@ int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_info_demo),
       cmocka_unit_test(test_info_forced_options),
+      cmocka_unit_test(test_stdin),
       cmocka_unit_test(test_info_cmu_01_01),
       cmocka_unit_test(test_fk_demo_frame0_by_hand),
       cmocka_unit_test(test_fk_frames_and_joints),
