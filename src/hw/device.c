@@ -343,8 +343,11 @@ int tn_dev_read_status(tn_dev *d, int ch, tn_dev_status *out) {
   out->error_bits = 0;
   out->moving = -1;
   int rc = count(d, d->ops->read_status(d, ch, out));
-  if (rc == 0)
+  if (rc == 0) {
     d->stats.last_error_bits = out->error_bits;
+    if (out->error_bits)
+      d->stats.err[TN_DEV_ERR_DEVICE]++;
+  }
   return rc;
 }
 

@@ -184,12 +184,14 @@ struct tn_dev_ops {
   int (*set_accel)(tn_dev *d, int ch, double accel_rad_s2);
 
   /* Optional (TN_ENOTSUP). Present positions of n channels into
-   * angle_rad[i] (decoded with the calibration, not clamped). On failure the
-   * outputs are unspecified. */
+   * angle_rad[i] (decoded with the calibration, not clamped; NaN for a
+   * channel that has no position, e.g. a Maestro output that is off). On
+   * failure the outputs are unspecified. */
   int (*read_positions)(tn_dev *d, const int *ch, double *angle_rad, int n);
 
   /* Optional (TN_ENOTSUP). Status of channel ch, or of the device when
-   * ch < 0. error_bits also go to stats.last_error_bits. */
+   * ch < 0. error_bits also go to stats.last_error_bits, and a non-zero
+   * value counts one TN_DEV_ERR_DEVICE (the wrapper does both). */
   int (*read_status)(tn_dev *d, int ch, tn_dev_status *out);
 
   /* Optional (TN_ENOTSUP). The name of error bit `bit` of error_bits, or

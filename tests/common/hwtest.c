@@ -36,6 +36,7 @@ tn_hwtest_pty *tn_hwtest_pty_open(unsigned baud) {
   fcntl(p->master, F_SETFL, fcntl(p->master, F_GETFL) | O_NONBLOCK);
   snprintf(p->uri, sizeof p->uri, "serial:%s?baud=%u", p->slave_path, baud);
   pthread_mutex_init(&p->mu, NULL);
+  pthread_cond_init(&p->cv, NULL);
   return p;
 }
 
@@ -44,6 +45,7 @@ static void log_bytes(tn_hwtest_pty *p, const uint8_t *b, size_t n) {
   for (size_t i = 0; i < n; i++, p->log_n++)
     if (p->log_n < sizeof p->log)
       p->log[p->log_n] = b[i];
+  pthread_cond_broadcast(&p->cv);
   pthread_mutex_unlock(&p->mu);
 }
 
@@ -148,6 +150,24 @@ void tn_hwtest_received_clear(tn_hwtest_pty *p) {
   pthread_mutex_unlock(&p->mu);
 }
 
+size_t tn_hwtest_wait_received(tn_hwtest_pty *p, size_t n, int timeout_ms) {
+  struct timespec until;
+  clock_gettime(CLOCK_REALTIME, &until);
+  until.tv_sec += timeout_ms / 1000;
+  until.tv_nsec += (long)(timeout_ms % 1000) * 1000000L;
+  if (until.tv_nsec >= 1000000000L) {
+    until.tv_sec++;
+    until.tv_nsec -= 1000000000L;
+  }
+  pthread_mutex_lock(&p->mu);
+  while (p->log_n < n)
+    if (pthread_cond_timedwait(&p->cv, &p->mu, &until) != 0)
+      break;
+  size_t got = p->log_n;
+  pthread_mutex_unlock(&p->mu);
+  return got;
+}
+
 size_t tn_hwtest_master_read(tn_hwtest_pty *p, uint8_t *buf, size_t n,
                              int timeout_ms) {
   size_t got = 0;
@@ -189,6 +209,7 @@ void tn_hwtest_pty_close(tn_hwtest_pty *p) {
   if (!p)
     return;
   tn_hwtest_pty_hangup(p);
+  pthread_cond_destroy(&p->cv);
   pthread_mutex_destroy(&p->mu);
   free(p);
 }

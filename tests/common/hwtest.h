@@ -32,6 +32,7 @@ typedef struct tn_hwtest_pty {
   size_t n_pending;
   /* every byte the device side received, for assertions */
   pthread_mutex_t mu;
+  pthread_cond_t cv;
   uint8_t log[16384];
   size_t log_n;
 } tn_hwtest_pty;
@@ -46,6 +47,9 @@ void tn_hwtest_responder_stop(tn_hwtest_pty *p);
  * total count received (may exceed cap). */
 size_t tn_hwtest_received(tn_hwtest_pty *p, uint8_t *buf, size_t cap);
 void tn_hwtest_received_clear(tn_hwtest_pty *p);
+/* Wait until the device side has received at least n bytes, or timeout_ms
+ * passed; returns the count received. */
+size_t tn_hwtest_wait_received(tn_hwtest_pty *p, size_t n, int timeout_ms);
 /* Without a responder: read exactly n bytes on the device side within
  * timeout_ms; returns the count read (< n on timeout). */
 size_t tn_hwtest_master_read(tn_hwtest_pty *p, uint8_t *buf, size_t n,
