@@ -269,9 +269,19 @@ int tn_blend_clips(const tn_clip *a, const tn_clip *b, double weight,
     }
     if (w == 0)
       continue;
-    double t = bf ? bf[f] * b->frame_time_s : (double)f * a->frame_time_s;
-    tn_clip_sample(b, t, rb, pb);
-    mix_pose(a->skel, tn_clip_rot(a, f), tn_clip_pos(a, f), rb, pb, w,
+    double u = bf ? bf[f] : (double)f * a->frame_time_s / b->frame_time_s;
+    const tn_quat *qb = rb;
+    const tn_vec3 *vb = pb;
+    double fu = nearbyint(u);
+    /* On a frame of b (to rounding), take it as stored: sampling at
+     * 2.9999999999999996 would slerp by a last-bit fraction. */
+    if (fabs(u - fu) < 1e-9 && fu < (double)b->n_frames) {
+      qb = tn_clip_rot(b, (int)fu);
+      vb = tn_clip_pos(b, (int)fu);
+    } else {
+      tn_clip_sample(b, u * b->frame_time_s, rb, pb);
+    }
+    mix_pose(a->skel, tn_clip_rot(a, f), tn_clip_pos(a, f), qb, vb, w,
              tn_clip_rot(*out, f), tn_clip_pos(*out, f));
   }
   if (err) {
