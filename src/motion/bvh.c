@@ -783,7 +783,8 @@ int tn_bvh_read_mem(const char *buf, size_t len, const char *path,
   if ((err = parse_hierarchy(&ps, s, max_joints)))
     goto fail;
   if (s->n_channels == 0) {
-    err = fail_at(&ps, 1, 1, TN_EPARSE, "the hierarchy declares no CHANNELS");
+    err = fail_at(&ps, ps.line, col_of(&ps, ps.p), TN_EPARSE,
+                  "the hierarchy declares no CHANNELS");
     goto fail;
   }
   /* tn_skeleton_finish re-derives what read_channels already checked. */
@@ -807,6 +808,7 @@ int tn_bvh_read_mem(const char *buf, size_t len, const char *path,
     err = fail_tok(&ps, &t, TN_EPARSE, "'Frames:'");
     goto fail;
   }
+  skip_space(&ps);
   int frames_line = ps.line, frames_col = col_of(&ps, ps.p);
   double fr;
   if ((err = read_number(&ps, &fr, "Frames:")))
@@ -818,8 +820,9 @@ int tn_bvh_read_mem(const char *buf, size_t len, const char *path,
   }
   if (fr > (double)max_frames) {
     err = fail_at(&ps, frames_line, frames_col, TN_ELIMIT,
-                  "Frames: %.0f exceeds the limit of %ld frames", fr,
-                  max_frames);
+                  fr < 1e15 ? "Frames: %.0f exceeds the limit of %ld frames"
+                            : "Frames: %g exceeds the limit of %ld frames",
+                  fr, max_frames);
     goto fail;
   }
   int n_frames = (int)fr;
@@ -849,7 +852,8 @@ int tn_bvh_read_mem(const char *buf, size_t len, const char *path,
 
   /* Bound everything Frames: would allocate by what the input can hold,
    * before allocating: every value takes at least a digit and a separator,
-   * so a file claiming 10^7 frames in a few bytes fails here. */
+   * so a file claiming 10^7 frames in a few bytes fails here. Small claims
+   * go on to fail at the line where the data end, which says more. */
   size_t remaining = (size_t)(ps.end - ps.p);
   size_t n_values, n_entries, clip_bytes;
   if (tn_mul_size((size_t)n_frames, (size_t)s->n_channels, &n_values) ||
@@ -860,7 +864,8 @@ int tn_bvh_read_mem(const char *buf, size_t len, const char *path,
                   s->n_channels);
     goto fail;
   }
-  if (n_values > 0 && n_values - 1 > remaining / 2) {
+  if (n_values > 0 && n_values - 1 > remaining / 2 &&
+      clip_bytes > ((size_t)1 << 20)) {
     err = fail_at(&ps, frames_line, frames_col, TN_EPARSE,
                   "Frames: says %d frames of %d values, but the %zu bytes "
                   "left in the file cannot hold them",
@@ -1089,8 +1094,8 @@ static void write_joint(FILE *f, const tn_skeleton *s, const wjoint *w, int j,
   put_indent(f, depth);
   fputs("{\n", f);
   put_indent(f, depth + 1);
-  fprintf(f, "OFFSET %.*g %.*g %.*g\n", prec, jt->offset.x * scale, prec,
-          jt->offset.y * scale, prec, jt->offset.z * scale);
+  fprintf(f, "OFFSET %.*g %.*g %.*g\n", prec, jt->offset.x * scale + 0.0,
+          prec, jt->offset.y * scale + 0.0, prec, jt->offset.z * scale + 0.0);
   if (!(jt->end_site && w[j].first_child < 0)) {
     int n = (w[j].pos ? 3 : 0) + (w[j].rot ? 3 : 0);
     put_indent(f, depth + 1);
@@ -1202,8 +1207,10 @@ int tn_bvh_write(const tn_clip *c, const tn_bvh_write_opts *opts, FILE *f) {
       const tn_joint *jt = &s->joints[j];
       if (w[j].pos) {
         tn_vec3 p = w[j].replace ? pos[j] : tn_v3_sub(pos[j], jt->offset);
-        fprintf(f, "%s%.*g %.*g %.*g", first ? "" : " ", prec, p.x * scale,
-                prec, p.y * scale, prec, p.z * scale);
+        /* + 0.0 turns -0 into 0: "-0" reads fine but diffs badly. */
+        fprintf(f, "%s%.*g %.*g %.*g", first ? "" : " ", prec,
+                p.x * scale + 0.0, prec, p.y * scale + 0.0, prec,
+                p.z * scale + 0.0);
         first = 0;
       }
       if (w[j].rot) {
@@ -1214,8 +1221,9 @@ int tn_bvh_write(const tn_clip *c, const tn_bvh_write_opts *opts, FILE *f) {
         else
           tn_euler_from_quat_near(rot[j], w[j].order, pr, a);
         memcpy(pr, a, sizeof a);
-        fprintf(f, "%s%.*g %.*g %.*g", first ? "" : " ", prec, a[0] / TN_DEG,
-                prec, a[1] / TN_DEG, prec, a[2] / TN_DEG);
+        fprintf(f, "%s%.*g %.*g %.*g", first ? "" : " ", prec,
+                a[0] / TN_DEG + 0.0, prec, a[1] / TN_DEG + 0.0, prec,
+                a[2] / TN_DEG + 0.0);
         first = 0;
       }
     }
