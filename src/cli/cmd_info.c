@@ -49,8 +49,15 @@ static void channel_list(const tn_joint *j, char *buf, size_t size) {
   }
 }
 
+/* Where the root position convention came from: the data, the user, or
+ * neither (a file without root position channels, or data that cannot tell
+ * the two apart, gets the reader's default). */
+static const char *root_mode_source(const tn_bvh_info *in, int forced) {
+  return forced ? "forced" : in->root_mode_detected ? "detected" : "default";
+}
+
 static void print_text(const char *path, const tn_clip *c, const tn_bvh_info *in,
-                       int n_end) {
+                       int n_end, int forced) {
   const tn_skeleton *s = c->skel;
   double h_m = tn_skeleton_height(s);
   const char *unit = tn_cli_unit_name(in->unit_m);
@@ -71,7 +78,7 @@ static void print_text(const char *path, const tn_clip *c, const tn_bvh_info *in
   printf("unit:          %.9g m per file unit (%s%s)\n", in->unit_m,
          unit ? unit : "custom", in->unit_guessed ? ", guessed" : ", given");
   printf("root position: %s OFFSET (%s)\n", root_mode_name(in->root_mode),
-         in->root_mode_detected ? "detected" : "forced");
+         root_mode_source(in, forced));
   printf("\n%-4s %-28s %-28s %-5s %s\n", "#", "joint", "parent", "order",
          "channels");
   for (int i = 0; i < s->n_joints; i++) {
@@ -87,7 +94,7 @@ static void print_text(const char *path, const tn_clip *c, const tn_bvh_info *in
 }
 
 static void print_json(const char *path, const tn_clip *c, const tn_bvh_info *in,
-                       int n_end) {
+                       int n_end, int forced) {
   const tn_skeleton *s = c->skel;
   double h_m = tn_skeleton_height(s);
   const char *unit = tn_cli_unit_name(in->unit_m);
@@ -108,8 +115,10 @@ static void print_json(const char *path, const tn_clip *c, const tn_bvh_info *in
   else
     printf("null");
   printf(",\n \"unit_guessed\": %s,\n", in->unit_guessed ? "true" : "false");
-  printf(" \"root_position\": \"%s\",\n \"root_position_detected\": %s,\n",
-         root_mode_name(in->root_mode), in->root_mode_detected ? "true" : "false");
+  printf(" \"root_position\": \"%s\",\n \"root_position_detected\": %s,\n"
+         " \"root_position_source\": \"%s\",\n",
+         root_mode_name(in->root_mode), in->root_mode_detected ? "true" : "false",
+         root_mode_source(in, forced));
   /* joint_names and rotation_orders are parallel: ROOT and JOINT entries in
    * file order; End Sites are listed separately. */
   const char *keys[] = {"joint_names", "rotation_orders", "parents"};
@@ -190,10 +199,11 @@ int tn_cmd_info(int argc, char **argv) {
   int n_end = 0;
   for (int i = 0; i < c->skel->n_joints; i++)
     n_end += c->skel->joints[i].end_site != 0;
+  int forced = opts.root_mode != TN_BVH_ROOT_AUTO;
   if (json)
-    print_json(path, c, &info, n_end);
+    print_json(path, c, &info, n_end, forced);
   else
-    print_text(path, c, &info, n_end);
+    print_text(path, c, &info, n_end, forced);
   tn_clip_free(c);
   return tn_cli_close_out(stdout, "-") == 0 ? TN_EXIT_OK : TN_EXIT_FAIL;
 }

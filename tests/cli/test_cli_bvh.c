@@ -182,6 +182,7 @@ static void test_info_demo(void **state) {
   assert_json_str(out, "root", "Hips");
   assert_json_str(out, "unit", "cm");
   assert_json_str(out, "root_position", "add");
+  assert_json_str(out, "root_position_source", "detected");
   /* Head_end 175 cm above the floor-level feet tip: the extent is Y. */
   assert_true(fabs(json_num(out, "height_m") - json_num(out, "height") * 0.01) < 1e-9);
   assert_non_null(strstr(out, "\"joint_names\": [\"Hips\", \"Spine\", \"Spine1\""));
@@ -214,6 +215,7 @@ static void test_info_forced_options(void **state) {
   assert_non_null(strstr(out, "\"unit_guessed\": false"));
   assert_json_str(out, "root_position", "replace");
   assert_non_null(strstr(out, "\"root_position_detected\": false"));
+  assert_json_str(out, "root_position_source", "forced");
   assert_int_equal((int)json_num(out, "joints"), 2);
   assert_int_equal((int)json_num(out, "end_sites"), 1);
   assert_int_equal((int)json_num(out, "channels"), 9);

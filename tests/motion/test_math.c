@@ -164,6 +164,11 @@ static void test_euler_round_trip_random(void **state) {
       assert_true(e[1] >= -TN_PI / 2 && e[1] <= TN_PI / 2);
       assert_true(e[2] > -TN_PI && e[2] <= TN_PI);
       assert_true(q_diff(tn_quat_from_euler(e, (tn_euler_order)o), p) < 1e-12);
+      /* q and -q are one rotation: the same angles. */
+      double en[3];
+      tn_euler_from_quat(tn_q_neg(p), (tn_euler_order)o, en);
+      for (int i = 0; i < 3; i++)
+        assert_true(fabs(tn_wrap_pi(en[i] - e[i])) < 1e-12);
     }
 }
 
