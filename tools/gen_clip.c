@@ -1,4 +1,4 @@
-/* Writes the bundled demo clip: a 15-joint humanoid (MotionBuilder-style
+/* Writes the bundled demo clip: a 17-joint humanoid (MotionBuilder-style
  * CMU joint names, centimetres, Y up, T-pose zero pose, ZXY rotation
  * channels) that stands, breathes, looks around and waves with its right
  * hand for six seconds at 60 frames per second. The project makes this clip
@@ -115,7 +115,7 @@ int main(int argc, char **argv) {
     rot[4][0] = 6.0 * sin(2 * PI * 0.15 * t);   /* Head rolls */
     rot[5][0] = -75.0;                          /* LeftArm down at the side */
     rot[6][1] = -10.0;
-    rot[8][0] = -75.0 + 140.0 * up;             /* RightArm down, then up */
+    rot[8][0] = 75.0 - 140.0 * up;              /* RightArm down, then up */
     rot[9][0] = up * 25.0 * sin(2 * PI * 1.2 * t); /* RightForeArm waves */
     rot[10][2] = up * 15.0 * sin(2 * PI * 1.2 * t + 0.5);
     rot[12][1] = 3.0;                           /* knees soft */

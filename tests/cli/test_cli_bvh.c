@@ -289,7 +289,7 @@ static void test_fk_demo_frame0_by_hand(void **state) {
   for (int i = 0; i < r.n; i++)
     assert_int_equal(r.v[i].frame, 0);
   /* gen_clip.c at t = 0: root (0, 95, 0), every sine is 0; LeftArm and
-   * RightArm Z = -75 deg, LeftForeArm X = -10, both knees X = 3. */
+   * RightArm Z = +75 deg, LeftForeArm X = -10, both knees X = 3. */
   const double e = 2e-6;
   assert_pos(&r, 0, "Hips", 0, 95, 0, e);
   assert_pos(&r, 0, "Spine1", 0, 125, 0, e);
@@ -303,9 +303,9 @@ static void test_fk_demo_frame0_by_hand(void **state) {
   assert_pos(&r, 0, "LeftForeArm", 18 + 28 * c75, 143 - 28 * s75, 0, e);
   assert_pos(&r, 0, "LeftHand", 18 + 53 * c75, 143 - 53 * s75, 0, e);
   assert_pos(&r, 0, "LeftHand_end", 18 + 68 * c75, 143 - 68 * s75, 0, e);
-  /* Rz(-75) on (-28,0,0) gives (-28 cos75, +28 sin75, 0). */
-  assert_pos(&r, 0, "RightForeArm", -18 - 28 * c75, 143 + 28 * s75, 0, e);
-  assert_pos(&r, 0, "RightHand_end", -18 - 68 * c75, 143 + 68 * s75, 0, e);
+  /* Rz(+75) on (-28,0,0) gives (-28 cos75, -28 sin75, 0): the arm hangs. */
+  assert_pos(&r, 0, "RightForeArm", -18 - 28 * c75, 143 - 28 * s75, 0, e);
+  assert_pos(&r, 0, "RightHand_end", -18 - 68 * c75, 143 - 68 * s75, 0, e);
   /* Leg: LeftLeg at (9, 48, 0); its X = 3 deg turns the shin (0,-42,0) to
    * (0, -42 cos3, -42 sin3) and the foot's End Site (0,-6,14) to
    * (0, -6 cos3 - 14 sin3, -6 sin3 + 14 cos3). */
