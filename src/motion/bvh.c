@@ -254,19 +254,29 @@ static inline int parse_number(const char **pp, const char *end, double *out) {
   return 1;
 }
 
+/* Values beyond this are rejected as out of range. No real file comes close
+ * (lengths in mm stay below 1e5, angles below 1e4 degrees), and the bound
+ * keeps every sum and product the reader and writer form (means of
+ * positions, dot products with offsets, unit scaling) far from overflow, so
+ * a clip that reads is finite and writes back readable. */
+#define MAX_VALUE 1e100
+
 /* Next word as a number; the token is reported on failure. */
 static int read_number(parser *ps, double *out, const char *what) {
   skip_space(ps);
   const char *s = ps->p;
-  if (parse_number(&ps->p, ps->end, out))
+  int ok = parse_number(&ps->p, ps->end, out);
+  if (ok && fabs(*out) <= MAX_VALUE)
     return 0;
+  ps->p = s;
   tok t = {s, 0, ps->line, col_of(ps, s)};
   const char *q = s;
   while (q < ps->end && !is_space((unsigned char)*q))
     q++;
   t.n = (size_t)(q - s);
   char exp[96];
-  snprintf(exp, sizeof exp, "a number after '%s'", what);
+  snprintf(exp, sizeof exp, "a number after '%s'%s", what,
+           ok ? " within +-1e100" : "");
   return fail_tok(ps, &t, TN_EPARSE, exp);
 }
 
@@ -673,7 +683,11 @@ static int parse_frames(parser *ps, tn_clip *c, const joint_map *maps,
                                 : "",
                        nch, ps->line, k);
       }
-      if (!parse_number(&p, end, &vals[k])) {
+      const char *vs = p;
+      int ok = parse_number(&p, end, &vals[k]);
+      int big = ok && !(fabs(vals[k]) <= MAX_VALUE);
+      if (!ok || big) {
+        p = vs;
         ps->p = p;
         tok t = {p, 0, ps->line, col_of(ps, p)};
         const char *q = p;
@@ -683,8 +697,9 @@ static int parse_frames(parser *ps, tn_clip *c, const joint_map *maps,
         char shown[112];
         return fail_at(ps, t.line, t.col, TN_EPARSE,
                        "expected a number (value %d of %d on line %d), "
-                       "found %s",
-                       k + 1, nch, ps->line, tok_show(&t, shown));
+                       "found %s%s",
+                       k + 1, nch, ps->line, tok_show(&t, shown),
+                       big ? " (beyond +-1e100)" : "");
       }
     }
     while (p < end && is_blank((unsigned char)*p))

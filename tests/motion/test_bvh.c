@@ -12,6 +12,7 @@
 #include "motion/bvh.h"
 #include "motion/fk.h"
 
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -798,12 +799,21 @@ static void test_numbers_vs_strtod(void **state) {
       s[o++] = '.';
     for (int k = 0; k < nfrac; k++)
       s[o++] = (char)('0' + tn_test_rng_u64(&rng) % 10);
-    if (i % 37 == 0) /* extreme exponents */
-      o += snprintf(s + o, 12, "e%d", (int)((r >> 13) % 600) - 300);
+    if (i % 37 == 0) /* extreme exponents, into the subnormals; values
+                        beyond 1e100 are rejected by design */
+      o += snprintf(s + o, 12, "e%d", (int)((r >> 13) % 400) - 320);
     else if ((r >> 11) % 3 == 0)
       o += snprintf(s + o, 12, "%c%d", (r >> 40) & 1 ? 'e' : 'E',
                     (int)((r >> 13) % 80) - 40);
     s[o] = 0;
+    static const char *const fixed[] = {
+        ".0083333", "-5.48723e-09", "+.5", "5.", "-0", "0.0E+0",
+        "0.000000000000000000000000000001234", "1e-320", "2.2250738585072014e-308",
+        "123456789012345678901234567890", "9007199254740993", "0.1", "1e22",
+        "1e23", "8.98846567431158e99", "-999999999999999999999.5e-3",
+        "3.14159265358979323846264338327950288"};
+    if (i < (int)(sizeof fixed / sizeof fixed[0]))
+      snprintf(s, 64, "%s", fixed[i]);
     len += (size_t)snprintf(text + len, cap - len, "%s%s", s,
                             i % 3 == 2 ? "\n" : " ");
   }
@@ -824,7 +834,7 @@ static void test_numbers_vs_strtod(void **state) {
       exact++;
       continue;
     }
-    double rel = fabs(got - want) / fabs(want);
+    double rel = fabs(got - want) / fmax(fabs(want), DBL_MIN);
     if (rel > worst)
       worst = rel;
     if (rel > 1e-15)
@@ -1010,6 +1020,11 @@ static const bad_case bad[] = {
      20, 12, "found 'inf'"},
     {"overflow in data", HIER L16_18 L19 "4 5 6 90 0 0 0 90 1e400\n", 0,
      TN_EPARSE, 20, 19, "found '1e400'"},
+    {"huge value in data", HIER L16_18 L19 "4 5 6 90 0 0 0 90 -2e100\n", 0,
+     TN_EPARSE, 20, 19, "found '-2e100' (beyond +-1e100)"},
+    {"huge OFFSET", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 1e101 0\n", 0,
+     TN_EPARSE, 4, 12,
+     "expected a number after 'OFFSET' within +-1e100, found '1e101'"},
     {"NUL in data", HIER L16_18 "1 2 \0 0 0 0 0 0 0\n" L20,
      sizeof(HIER L16_18 "1 2 \0 0 0 0 0 0 0\n" L20) - 1, TN_EPARSE, 19, 5,
      "found '\\x00'"},
