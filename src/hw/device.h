@@ -60,7 +60,7 @@ typedef struct tn_dev_info {
   int id;                /* the ID that answered */
   uint32_t model_number; /* protocol's model number, 0 if it has none */
   char model[48];        /* "Mini Maestro 12", "XM430-W350", "SSC-32U" */
-  char firmware[32];     /* version text, "" when the device cannot say */
+  char firmware[64];     /* version text, "" when the device cannot say */
 } tn_dev_info;
 
 /* Device or channel status. */
