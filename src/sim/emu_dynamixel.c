@@ -465,11 +465,11 @@ static void instruction(tn_emu *e, dxl *d, int id, uint8_t inst,
         servo *x = find_servo(d, want);
         if (!x)
           continue;
-        uint8_t pr[3] = {x->ct[0], x->ct[1], x->ct[2]};
+        uint8_t pr[3] = {x->ct[0], x->ct[1], x->ct[6]};
         tc = status(d, x, e, tc, 0, pr, two ? 3 : 0);
       }
     } else {
-      uint8_t pr[3] = {s->ct[0], s->ct[1], s->ct[2]};
+      uint8_t pr[3] = {s->ct[0], s->ct[1], s->ct[6]};
       status(d, s, e, t, 0, pr, two ? 3 : 0);
     }
     return;

@@ -30,7 +30,7 @@ typedef struct ssc32 {
   char line[LINE_MAX];
   int len;
   int overflow;
-  const char *version;
+  char version[65];
 } ssc32;
 
 static void power_on(tn_emu *e, ssc32 *b, tn_ns t) {
@@ -50,11 +50,12 @@ static void power_on(tn_emu *e, ssc32 *b, tn_ns t) {
 static int init(tn_emu *e, const tn_hw_device_config *c) {
   ssc32 *b = tn_emu_priv(e);
   int rc;
-  b->version = tn_hw_config_option(c, "version");
-  if (!b->version)
-    b->version = "SSC32-V2.50USB";
-  if (strlen(b->version) > 64)
+  const char *ver = tn_hw_config_option(c, "version");
+  if (!ver)
+    ver = "SSC32-V2.50USB";
+  if (strlen(ver) >= sizeof b->version)
     return TN_EINVAL;
+  strcpy(b->version, ver);
   b->period_ns = 20 * TN_NS_PER_MS;
   b->next_frame = tn_emu_t0(e);
   /* Query replies come 50 us - 5 ms after the CR, typically within 100 us. */

@@ -52,8 +52,13 @@ static void profile_step(tn_sim_servo *s, double dt) {
   double dir = e > 0 ? 1 : e < 0 ? -1 : 0;
   double v_new;
   if (a > 0) {
-    /* Velocity from which braking at a stops exactly at the goal. */
-    double v_brake = sqrt(2 * a * fabs(e));
+    /* The end-of-step velocity from which braking at a still stops exactly
+     * at the goal, counting the distance this step covers (trapezoidal
+     * integration): v'^2 = 2 a (|e| - (|v| + v') dt / 2). */
+    double v0 = s->ref_vel * dir;
+    double rem = fabs(e) - 0.5 * v0 * dt;
+    double v_brake =
+        rem > 0 ? 0.5 * (-a * dt + sqrt(a * a * dt * dt + 8 * a * rem)) : 0;
     double v_des = dir * fmin(vmax, v_brake);
     double dv = clampd(v_des - s->ref_vel, -a * dt, a * dt);
     v_new = s->ref_vel + dv;
