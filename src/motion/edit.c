@@ -13,9 +13,10 @@
 #include <string.h>
 
 /* A time that lies within this fraction of a frame of a frame time counts as
- * that frame (the same tolerance as clip.c), so durations typed by a user
- * such as 0.1 s at 100 fps give whole frame counts. */
-#define FRAME_EPS 1e-6
+ * that frame, so durations typed by a user give whole frame counts although
+ * BVH files round their frame time (60 fps is written 0.01666667, which puts
+ * 3 s at frame 179.99996). */
+#define FRAME_EPS 1e-4
 
 /* A new clip over a copy of c's skeleton. */
 static int clip_like(const tn_clip *c, int n_frames, double frame_time_s,
@@ -93,8 +94,10 @@ int tn_edit_trim(const tn_clip *c, double t0_s, double t1_s, tn_clip **out) {
   if (t1 < t0 - FRAME_EPS * ft)
     return TN_ERANGE;
   double u = t0 / ft;
-  if (fabs(u - nearbyint(u)) <= FRAME_EPS)
-    return tn_clip_trim(c, t0, t1, out);
+  if (fabs(u - nearbyint(u)) <= FRAME_EPS) {
+    double hi = floor(t1 / ft + FRAME_EPS);
+    return tn_clip_slice(c, (int)nearbyint(u), (int)hi + 1, out);
+  }
   int n;
   if ((err = frames_for(fmax(t1 - t0, 0), ft, &n)) ||
       (err = clip_like(c, n, ft, out)))

@@ -31,9 +31,11 @@ int tn_edit_speed(const tn_clip *c, double k, tn_clip **out);
 int tn_edit_shift(const tn_clip *c, double s, tn_clip **out);
 
 /* The part of the clip between t0 and t1 (clamped to the clip), starting
- * exactly at t0: when t0 is a frame time (to within 1e-6 frame) the frames
- * are copied unchanged, otherwise every output frame is sampled at
- * t0 + f * frame_time. TN_ERANGE when the interval holds no time of the clip. */
+ * exactly at t0: when t0 is a frame time (to within 1e-4 frame, the rounding
+ * of a BVH Frame Time) the frames are copied unchanged, otherwise every
+ * output frame is sampled at t0 + f * frame_time. Frame counts in this file
+ * use the same tolerance. TN_ERANGE when the interval holds no time of the
+ * clip. */
 int tn_edit_trim(const tn_clip *c, double t0_s, double t1_s, tn_clip **out);
 
 /* A time-warp key: the source pose at src_s is shown at output time out_s. */
