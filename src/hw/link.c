@@ -287,7 +287,8 @@ int tn_link_write(tn_link *l, const void *buf, size_t len, tn_ns deadline) {
   if (l->fault) {
     if (len > sizeof scratch)
       return TN_ELIMIT;
-    memcpy(scratch, p, len);
+    if (len)
+      memcpy(scratch, p, len);
     int rc = l->fault(l->fault_user, TN_LINK_OP_WRITE, scratch, &len);
     if (rc < 0)
       return count_err(l, rc);

@@ -39,7 +39,8 @@ int tn_maestro_frame(const tn_maestro_framing *f, uint8_t cmd,
   } else {
     out[k++] = cmd;
   }
-  memcpy(out + k, data, n);
+  if (n)
+    memcpy(out + k, data, n);
   k += n;
   if (f->crc) {
     out[k] = tn_maestro_crc7(out, k);
