@@ -296,31 +296,131 @@ typedef struct plan {
   int index;
   double sign;               /* of the axis against the Euler axis */
   double gain, base;         /* base = rest + offset */
-  double prev[3];            /* last Euler triple (continuity) */
+  double lo, hi;             /* position limits, or +-inf without limits */
+  int leader;                /* Euler: first plan with the same rotation and
+                                order (it decomposes for the whole chain) */
+  double prev[3];            /* leader: last Euler triple (continuity) */
+  double cur[3];             /* leader: this frame's chosen triple */
   double prev_angle;
   int started;
 } plan;
 
-/* The downstream link direction of rig joint k at rest (world), for the
- * rig's own per-bone alignment: the first non-zero offset below it, else the
- * link that leads to it. */
-static tn_vec3 rig_link_dir(const tn_retarget_rig *rig, const tn_quat *Rg,
-                            int k) {
-  int cur = k;
-  for (int depth = 0; depth < rig->n_joints; depth++) {
-    int first = -1;
-    for (int c = cur + 1; c < rig->n_joints; c++) {
-      if (rig->joints[c].parent != cur)
-        continue;
-      if (first < 0)
-        first = c;
-      if (tn_v3_len(rig->joints[c].offset) > 1e-9)
-        return tn_v3_normalize(tn_q_rotate(Rg[cur], rig->joints[c].offset));
+static double outside(double v, double lo, double hi) {
+  return v < lo ? lo - v : v > hi ? v - hi : 0.0;
+}
+
+/* The rig value for component angle a: of the equivalent angles a + 2 pi k
+ * (k = -2..2), the one whose value lies inside the joint's limits or
+ * nearest to them; among equals, a itself (the continuous one). A servo
+ * with a limited range cannot use a continuous angle that has wound past a
+ * full turn, but it can use the same orientation one turn back. */
+static double fit_value(const plan *p, double a, double *viol) {
+  double best = p->base + p->gain * a;
+  double bv = outside(best, p->lo, p->hi);
+  for (int k = -2; k <= 2 && bv > 0; k++) {
+    if (k == 0)
+      continue;
+    double v = p->base + p->gain * (a + 2 * TN_PI * k);
+    double o = outside(v, p->lo, p->hi);
+    if (o < bv - 1e-12) {
+      best = v;
+      bv = o;
     }
+  }
+  if (viol)
+    *viol = bv;
+  return best;
+}
+
+static int same_rotation(const plan *a, const plan *b) {
+  if (a->n != b->n || a->order != b->order)
+    return 0;
+  for (int i = 0; i < a->n; i++)
+    if (a->bone[i] != b->bone[i] || a->rel[i] != b->rel[i] || a->w[i] != b->w[i])
+      return 0;
+  return memcmp(&a->e_ref, &b->e_ref, sizeof a->e_ref) == 0 &&
+         memcmp(&a->e_term_inv, &b->e_term_inv, sizeof a->e_term_inv) == 0;
+}
+
+/* Nearest angle to ref among a + 2 pi k. */
+static double near_angle(double a, double ref) {
+  return a + 2 * TN_PI * round((ref - a) / (2 * TN_PI));
+}
+
+/* A chain leader's Euler triple for this frame: of the two branches of the
+ * decomposition (a, b, c) and (a + pi, pi - b, c + pi), both continued from
+ * the previous frame, the one whose chain values fit the limits best, and
+ * among equally good ones the nearer to the previous frame. */
+static void choose_triple(plan *plans, int n_plans, int li, tn_quat Lr) {
+  plan *p = &plans[li];
+  double a[2][3];
+  if (p->started)
+    tn_euler_from_quat_near(Lr, p->order, p->prev, a[0]);
+  else
+    tn_euler_from_quat(Lr, p->order, a[0]);
+  a[1][0] = a[0][0] + TN_PI;
+  a[1][1] = TN_PI - a[0][1];
+  a[1][2] = a[0][2] + TN_PI;
+  for (int i = 0; i < 3; i++)
+    a[1][i] = near_angle(a[1][i], p->started ? p->prev[i] : a[0][i]);
+  double cost[2];
+  for (int c = 0; c < 2; c++) {
+    double viol = 0, dist = 0;
+    for (int i = li; i < n_plans; i++) {
+      if (plans[i].comp != TN_RT_EULER || plans[i].leader != li)
+        continue;
+      double v;
+      fit_value(&plans[i], plans[i].sign * a[c][plans[i].index], &v);
+      viol += v;
+    }
+    if (p->started)
+      for (int i = 0; i < 3; i++)
+        dist += fabs(a[c][i] - p->prev[i]);
+    cost[c] = viol + 1e-3 * dist;
+  }
+  int pick = cost[1] < cost[0] - 1e-9 ? 1 : 0;
+  memcpy(p->cur, a[pick], sizeof p->cur);
+  memcpy(p->prev, a[pick], sizeof p->prev);
+  p->started = 1;
+}
+
+static int rig_is_ancestor(const tn_retarget_rig *rig, int anc, int k) {
+  for (int a = rig->joints[k].parent; a >= 0; a = rig->joints[a].parent)
+    if (a == anc)
+      return 1;
+  return 0;
+}
+
+/* The rest direction (world) of the rig's bone b, whose first joint is k,
+ * for the rig's own per-bone alignment: towards the first rig joint below it
+ * that plays a bone further along the body (shoulder -> elbow), else towards
+ * the leaf reached through first children, else along the link that leads
+ * to k. Small offsets between the joints of one servo stack (pitch -> roll)
+ * therefore do not decide which way the arm points. */
+static tn_vec3 rig_bone_dir(const tn_retarget_rig *rig, const tn_quat *Rg,
+                            const tn_vec3 *Pg, const int *first_of_bone,
+                            int b, int k) {
+  for (int nb = BONE_NEXT[b]; nb != TN_BONE_NONE; nb = BONE_NEXT[nb]) {
+    int kk = first_of_bone[nb];
+    if (kk < 0 || !rig_is_ancestor(rig, k, kk))
+      continue;
+    tn_vec3 d = tn_v3_sub(Pg[kk], Pg[k]);
+    if (tn_v3_len(d) > 1e-9)
+      return tn_v3_normalize(d);
+  }
+  int cur = k;
+  for (;;) {
+    int first = -1;
+    for (int c = cur + 1; c < rig->n_joints && first < 0; c++)
+      if (rig->joints[c].parent == cur)
+        first = c;
     if (first < 0)
       break;
     cur = first;
   }
+  tn_vec3 d = tn_v3_sub(Pg[cur], Pg[k]);
+  if (tn_v3_len(d) > 1e-9)
+    return tn_v3_normalize(d);
   for (int a = k; a >= 0; a = rig->joints[a].parent) {
     if (tn_v3_len(rig->joints[a].offset) > 1e-9) {
       int p = rig->joints[a].parent;
@@ -554,33 +654,49 @@ int tn_retarget_run(const tn_clip *src, const tn_retarget_source_map *smap,
   /* Rig rest pose and the rig's per-bone alignment E_b: from the canonical
    * direction onto the rig's link direction, taken at the first (most
    * proximal) rig joint whose mapping ends in that bone; bones the rig does
-   * not drive inherit their parent's. */
+   * not drive inherit their parent's. Only limbs are aligned: a rig is
+   * described upright, and a neck mounted 1 cm forward of the waist is a
+   * build detail, not a lean the performer should be measured against. */
   tn_quat *Rg = tn_calloc((size_t)nr, sizeof *Rg);
-  if (!Rg)
+  tn_vec3 *Pg = tn_calloc((size_t)nr, sizeof *Pg);
+  if (!Rg || !Pg) {
+    tn_free(Rg);
+    tn_free(Pg);
     goto done;
+  }
   for (int k = 0; k < nr; k++) {
     const tn_retarget_joint *j = &rig->joints[k];
     tn_quat loc = j->type == TN_RT_REVOLUTE ? tn_q_axis_angle(j->axis, j->rest)
                                             : tn_q_identity();
-    Rg[k] = j->parent >= 0 ? tn_q_mul(Rg[j->parent], loc) : loc;
+    if (j->parent >= 0) {
+      Rg[k] = tn_q_mul(Rg[j->parent], loc);
+      Pg[k] = tn_v3_add(Pg[j->parent], tn_q_rotate(Rg[j->parent], j->offset));
+    } else {
+      Rg[k] = loc;
+      Pg[k] = j->offset;
+    }
+  }
+  int first_of_bone[TN_BONE_COUNT];
+  for (int b = 0; b < TN_BONE_COUNT; b++)
+    first_of_bone[b] = -1;
+  for (int m = 0; m < rig->n_maps; m++) {
+    const tn_retarget_map *mp = &rig->maps[m];
+    int b = mp->bones[mp->n_bones - 1];
+    if (first_of_bone[b] < 0 || mp->joint < first_of_bone[b])
+      first_of_bone[b] = mp->joint;
   }
   tn_quat E[TN_BONE_COUNT];
   int have_e[TN_BONE_COUNT] = {0};
-  for (int k = 0; k < nr && o->align_bones; k++) {
-    for (int m = 0; m < rig->n_maps; m++) {
-      const tn_retarget_map *mp = &rig->maps[m];
-      if (mp->joint != k)
-        continue;
-      int b = mp->bones[mp->n_bones - 1];
-      if (have_e[b])
-        continue;
-      tn_vec3 d = rig_link_dir(rig, Rg, k);
-      if (tn_v3_len(d) > 0.5) {
-        E[b] = tn_q_from_to(tn_bone_rest_dir(b), d);
-        have_e[b] = 1;
-      }
+  for (int b = TN_BONE_L_CLAVICLE; b < TN_BONE_COUNT && o->align_bones; b++) {
+    if (first_of_bone[b] < 0)
+      continue;
+    tn_vec3 d = rig_bone_dir(rig, Rg, Pg, first_of_bone, b, first_of_bone[b]);
+    if (tn_v3_len(d) > 0.5) {
+      E[b] = tn_q_from_to(tn_bone_rest_dir(b), d);
+      have_e[b] = 1;
     }
   }
+  tn_free(Pg);
   for (int b = 0; b < TN_BONE_COUNT; b++) {
     if (have_e[b])
       continue;
@@ -631,6 +747,16 @@ int tn_retarget_run(const tn_clip *src, const tn_retarget_source_map *smap,
     }
     p->gain = mp->gain;
     p->base = j->rest + mp->offset;
+    p->lo = o->limits ? j->min : -HUGE_VAL;
+    p->hi = o->limits ? j->max : HUGE_VAL;
+    p->leader = n_plans;
+    if (p->comp == TN_RT_EULER)
+      for (int q = 0; q < n_plans; q++)
+        if (w.plans[q].comp == TN_RT_EULER && w.plans[q].leader == q &&
+            same_rotation(&w.plans[q], p)) {
+          p->leader = q;
+          break;
+        }
     n_plans++;
   }
 
@@ -661,6 +787,11 @@ int tn_retarget_run(const tn_clip *src, const tn_retarget_source_map *smap,
     double *row = w.raw + (size_t)f * (size_t)n_rev;
     for (int i = 0; i < n_plans; i++) {
       plan *p = &w.plans[i];
+      if (p->comp == TN_RT_EULER && p->leader != i) {
+        row[p->rev] =
+            fit_value(p, p->sign * w.plans[p->leader].cur[p->index], NULL);
+        continue;
+      }
       tn_quat L = tn_q_identity();
       for (int k = 0; k < p->n; k++) {
         tn_quat Wb = W[p->bone[k]];
@@ -670,23 +801,17 @@ int tn_retarget_run(const tn_clip *src, const tn_retarget_source_map *smap,
         L = tn_q_mul(L, q_pow(l, p->w[k]));
       }
       tn_quat Lr = tn_q_mul(p->e_ref, tn_q_mul(L, p->e_term_inv));
-      double ang;
       if (p->comp == TN_RT_EULER) {
-        double a[3];
-        if (p->started)
-          tn_euler_from_quat_near(Lr, p->order, p->prev, a);
-        else
-          tn_euler_from_quat(Lr, p->order, a);
-        memcpy(p->prev, a, sizeof a);
-        ang = p->sign * a[p->index];
+        choose_triple(w.plans, n_plans, i, Lr);
+        row[p->rev] = fit_value(p, p->sign * p->cur[p->index], NULL);
       } else {
-        ang = tn_q_swing_twist(Lr, p->axis, NULL, NULL);
+        double ang = tn_q_swing_twist(Lr, p->axis, NULL, NULL);
         if (p->started)
-          ang += 2 * TN_PI * round((p->prev_angle - ang) / (2 * TN_PI));
+          ang = near_angle(ang, p->prev_angle);
         p->prev_angle = ang;
+        p->started = 1;
+        row[p->rev] = fit_value(p, ang, NULL);
       }
-      p->started = 1;
-      row[p->rev] = p->base + p->gain * ang;
     }
   }
   tn_free(Rg);

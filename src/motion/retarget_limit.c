@@ -104,7 +104,9 @@ int tn_retarget_limit(double *x, int n, int stride, double h,
     double v = x[(long)i * stride];
     r.raw_min = fmin(r.raw_min, v);
     r.raw_max = fmax(r.raw_max, v);
-    if (v < lo || v > hi)
+    /* Rounding noise at a limit (a twist of 1e-17 on a joint whose range
+     * ends at 0) is not worth a count. */
+    if (v < lo - 1e-9 || v > hi + 1e-9)
       r.frames_clamped++;
   }
 

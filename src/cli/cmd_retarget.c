@@ -1,0 +1,448 @@
+/* `tendon retarget IN --rig FILE -o OUT.csv|OUT.bvh`: a mocap clip onto a
+ * rig, as a joint trajectory (CSV, degrees) or as the puppet's own skeleton
+ * (BVH, for a viewer), with a report of what the limits did. It finds the
+ * source's naming convention among the config/skeletons maps unless told; it
+ * does no IK and talks to no device. */
+#include "cli/cli.h"
+#include "cli/cli_bvh.h"
+
+#include "core/err.h"
+#include "core/traj.h"
+#include "motion/bvh.h"
+#include "motion/retarget.h"
+#include "rig/rig.h"
+#include "rig/skelmap.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#define RAD2DEG (180.0 / TN_PI)
+
+static void usage(FILE *f) {
+  fprintf(
+      f,
+      "usage: tendon retarget IN.bvh --rig RIG.yaml -o OUT.csv|OUT.bvh\n"
+      "                       [--rest-frame N | --rest-clip REF.bvh]\n"
+      "                       [--source-map FILE|NAME] [--skeletons DIR]\n"
+      "                       [--rate HZ] [--no-limits] [--report] [--json]\n"
+      "Retarget a mocap clip onto a rig: every rig joint follows its mapped\n"
+      "bones (rest poses normalised, so T-pose, A-pose, Z-up and Y-up sources\n"
+      "all work), inside the rig's position, velocity and acceleration limits.\n"
+      "\n"
+      "  --rig FILE            the rig (config/rigs/*.yaml)\n"
+      "  -o OUT                .csv: header time,<joint>,... (seconds,\n"
+      "                        degrees) at the rig's rate; .bvh: the puppet's\n"
+      "                        own skeleton and motion (Y up, centimetres);\n"
+      "                        '-' or no -o: CSV on stdout\n"
+      "  --format csv|bvh      override the choice by OUT's extension\n"
+      "  --rest-frame N        take frame N (from 0) as the performer's rest\n"
+      "                        pose instead of the skeleton's zero pose\n"
+      "  --rest-clip REF       take frame N (default 0) of REF, a BVH with the\n"
+      "                        same skeleton, as the rest pose\n"
+      "  --source-map M        a skeleton map file, or the name of one in the\n"
+      "                        skeletons folder (default: the rig's\n"
+      "                        retarget.source_map, else detected from the\n"
+      "                        joint names)\n"
+      "  --skeletons DIR       the folder of skeleton maps (default:\n"
+      "                        $TENDON_SKELETONS, else ../skeletons next to the\n"
+      "                        rig, else ./config/skeletons)\n"
+      "  --rate HZ             output rate (default: the rig's rate_hz)\n"
+      "  --no-limits           skip the position/velocity/acceleration limits\n"
+      "  --report              print per joint what the limits did (stderr)\n"
+      "  --json                the report as JSON: on stdout when OUT is a\n"
+      "                        file, else on stderr\n" TN_CLI_BVH_OPTS_HELP
+      "  -h, --help            this text\n");
+}
+
+static int is_dir(const char *p) {
+  struct stat st;
+  return p && stat(p, &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+static int is_file(const char *p) {
+  struct stat st;
+  return p && stat(p, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+/* The skeleton-map folder: --skeletons, $TENDON_SKELETONS, the rig's
+ * ../skeletons, ./config/skeletons. Writes into buf; NULL if none exists. */
+static const char *find_skeletons(const char *opt, const char *rig_path,
+                                  char *buf, size_t n) {
+  if (opt)
+    return opt;
+  const char *env = getenv("TENDON_SKELETONS");
+  if (env && *env)
+    return env;
+  const char *slash = strrchr(rig_path, '/');
+  int len = slash ? (int)(slash - rig_path) : 1;
+  snprintf(buf, n, "%.*s/../skeletons", len, slash ? rig_path : ".");
+  if (is_dir(buf))
+    return buf;
+  snprintf(buf, n, "config/skeletons");
+  return is_dir(buf) ? buf : NULL;
+}
+
+static int load_rig(const char *path, tn_rig **r) {
+  tn_diag d;
+  tn_diag_init(&d);
+  int rc = tn_rig_load_file(path, &d, r);
+  tn_cli_print_diag(&d);
+  int nerr = d.n_errors;
+  tn_diag_free(&d);
+  if (rc) {
+    if (nerr == 0)
+      fprintf(stderr, "tendon: %s: %s\n", path, tn_strerror(rc));
+    return -1;
+  }
+  return 0;
+}
+
+static void json_num(FILE *f, double v) {
+  if (!isfinite(v))
+    fputs("null", f);
+  else
+    fprintf(f, "%.4f", fabs(v) < 5e-5 ? 0.0 : v);
+}
+
+static void print_report_text(FILE *f, const tn_retarget_rig *rig,
+                              const tn_retarget_report *rep, const char *in,
+                              double rate, int n_frames) {
+  fprintf(f, "tendon: %s: source map %s (%d of %d bones), up %s", in,
+          rep->source_map ? rep->source_map : "(given)", rep->n_bones_mapped,
+          TN_BONE_COUNT, rep->up_axis);
+  if (rep->rest_frame >= 0)
+    fprintf(f, ", rest frame %d", rep->rest_frame);
+  else
+    fprintf(f, ", rest pose %s (arms %d deg below horizontal)",
+            rep->rest_up.y > 0.9 ? "upright" : "turned upright",
+            rep->rest_arms_deg);
+  fprintf(f, "; %d frames at %g Hz\n", n_frames, rate);
+  if (rep->tpose_frame0 && rep->rest_frame < 0)
+    fprintf(f, "tendon: frame 0 is a T-pose; --rest-frame 0 takes it as the "
+               "rest pose\n");
+  fprintf(f, "%-20s %9s %9s %8s %8s %8s %9s\n", "joint", "min_deg", "max_deg",
+          "clamped", "vel_lim", "acc_lim", "max_corr");
+  for (int k = 0; k < rig->n_joints; k++) {
+    const tn_retarget_joint *j = &rig->joints[k];
+    if (j->type != TN_RT_REVOLUTE)
+      continue;
+    const tn_retarget_joint_report *jr = &rep->joints[k];
+    fprintf(f, "%-20s %9.2f %9.2f %8d %8d %8d %9.2f%s\n", j->name,
+            jr->min * RAD2DEG, jr->max * RAD2DEG, jr->frames_clamped,
+            jr->frames_vel_limited, jr->frames_acc_limited,
+            jr->max_correction * RAD2DEG,
+            jr->driven ? "" : "  (no source bone: held at rest)");
+  }
+}
+
+static void print_report_json(FILE *f, const tn_retarget_rig *rig,
+                              const tn_retarget_report *rep, const char *in,
+                              double rate, int n_frames) {
+  fputs("{\"input\": ", f);
+  tn_cli_json_str(f, in);
+  fputs(", \"source_map\": ", f);
+  if (rep->source_map)
+    tn_cli_json_str(f, rep->source_map);
+  else
+    fputs("null", f);
+  fprintf(f, ", \"bones_mapped\": %d, \"up_axis\": \"%s\", \"up\": [",
+          rep->n_bones_mapped, rep->up_axis);
+  json_num(f, rep->up.x);
+  fputs(", ", f);
+  json_num(f, rep->up.y);
+  fputs(", ", f);
+  json_num(f, rep->up.z);
+  fprintf(f, "], \"rest_frame\": %d, \"rest_arms_deg\": %d, "
+             "\"tpose_frame0\": %s, \"rate_hz\": ",
+          rep->rest_frame, rep->rest_arms_deg,
+          rep->tpose_frame0 ? "true" : "false");
+  json_num(f, rate);
+  fprintf(f, ", \"frames\": %d, \"joints\": [", n_frames);
+  int first = 1;
+  for (int k = 0; k < rig->n_joints; k++) {
+    const tn_retarget_joint *j = &rig->joints[k];
+    if (j->type != TN_RT_REVOLUTE)
+      continue;
+    const tn_retarget_joint_report *jr = &rep->joints[k];
+    fputs(first ? "\n  {\"name\": " : ",\n  {\"name\": ", f);
+    first = 0;
+    tn_cli_json_str(f, j->name);
+    fprintf(f, ", \"driven\": %s, \"raw_min_deg\": ",
+            jr->driven ? "true" : "false");
+    json_num(f, jr->raw_min * RAD2DEG);
+    fputs(", \"raw_max_deg\": ", f);
+    json_num(f, jr->raw_max * RAD2DEG);
+    fputs(", \"min_deg\": ", f);
+    json_num(f, jr->min * RAD2DEG);
+    fputs(", \"max_deg\": ", f);
+    json_num(f, jr->max * RAD2DEG);
+    fprintf(f,
+            ", \"frames_clamped\": %d, \"frames_vel_limited\": %d, "
+            "\"frames_acc_limited\": %d, \"max_correction_deg\": ",
+            jr->frames_clamped, jr->frames_vel_limited, jr->frames_acc_limited);
+    json_num(f, jr->max_correction * RAD2DEG);
+    fputc('}', f);
+  }
+  fputs("\n]}\n", f);
+}
+
+/* Fill srcmap for the clip: --source-map (a file, or a map name), the rig's
+ * source_map, or detection. Keeps whatever owns the map's name alive in
+ * *set / *single. 0, or TN_EXIT_FAIL / TN_EXIT_USAGE after printing. */
+static int pick_source_map(const char *cmd, const char *opt, const char *dir,
+                           const tn_rig *rig, const tn_clip *c,
+                           const char *in, tn_skelmap_set **set,
+                           tn_skelmap **single,
+                           tn_retarget_source_map *srcmap) {
+  if (opt && is_file(opt)) {
+    tn_diag d;
+    tn_diag_init(&d);
+    int rc = tn_skelmap_load_file(opt, &d, single);
+    tn_cli_print_diag(&d);
+    tn_diag_free(&d);
+    if (rc)
+      return TN_EXIT_FAIL;
+    int found = tn_skelmap_source_map(*single, c->skel, srcmap);
+    if (found <= 0) {
+      fprintf(stderr, "tendon: %s: the map %s finds none of its joints\n", in,
+              opt);
+      return TN_EXIT_FAIL;
+    }
+    return 0;
+  }
+  if (!dir) {
+    fprintf(stderr, "tendon: no skeleton-map folder found; give one with "
+                    "--skeletons DIR or set TENDON_SKELETONS\n");
+    return TN_EXIT_FAIL;
+  }
+  tn_diag d;
+  tn_diag_init(&d);
+  int n = tn_skelmap_set_load_dir(dir, &d, set);
+  tn_cli_print_diag(&d);
+  tn_diag_free(&d);
+  if (n < 0) {
+    fprintf(stderr, "tendon: %s: %s\n", dir, tn_strerror(n));
+    return TN_EXIT_FAIL;
+  }
+  const char *name = opt ? opt : rig->source_map;
+  if (name) {
+    int i = tn_skelmap_set_find(*set, name);
+    if (i < 0) {
+      if (opt)
+        return tn_cli_usage_error(cmd,
+                                  "--source-map: '%s' is neither a file nor "
+                                  "a map in %s",
+                                  opt, dir);
+      fprintf(stderr, "tendon: %s: source_map '%s' is not a map in %s\n",
+              rig->path, name, dir);
+      return TN_EXIT_FAIL;
+    }
+    if (tn_skelmap_source_map((*set)->maps[i], c->skel, srcmap) <= 0) {
+      fprintf(stderr, "tendon: %s: the map %s finds none of its joints\n", in,
+              name);
+      return TN_EXIT_FAIL;
+    }
+    return 0;
+  }
+  if (tn_skelmap_detect_source_map(*set, c->skel, srcmap, NULL) < 0) {
+    fprintf(stderr,
+            "tendon: %s: no skeleton map in %s matches its joint names; "
+            "name one with --source-map\n",
+            in, dir);
+    return TN_EXIT_FAIL;
+  }
+  return 0;
+}
+
+int tn_cmd_retarget(int argc, char **argv) {
+  const char *in = NULL, *rig_path = NULL, *out_path = NULL, *format = NULL;
+  const char *rest_frame_s = NULL, *rest_clip_path = NULL, *smap_opt = NULL;
+  const char *skel_dir_opt = NULL, *rate_s = NULL;
+  int want_report = 0, want_json = 0, no_limits = 0;
+  tn_bvh_read_opts bopts;
+  tn_bvh_read_opts_init(&bopts);
+  for (int i = 1; i < argc; i++) {
+    const char *a = argv[i];
+    int r;
+    if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
+      usage(stdout);
+      return TN_EXIT_OK;
+    } else if (!strcmp(a, "--report")) {
+      want_report = 1;
+    } else if (!strcmp(a, "--json")) {
+      want_json = 1;
+    } else if (!strcmp(a, "--no-limits")) {
+      no_limits = 1;
+    } else if ((r = tn_cli_opt(argc, argv, &i, "--rig", &rig_path)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "-o", &out_path)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--output", &out_path)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--format", &format)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--rest-frame",
+                               &rest_frame_s)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--rest-clip",
+                               &rest_clip_path)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--source-map", &smap_opt)) !=
+                   0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--skeletons",
+                               &skel_dir_opt)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--rate", &rate_s)) != 0 ||
+               (r = tn_cli_bvh_opt(argc, argv, &i, &bopts)) != 0) {
+      if (r < 0)
+        return TN_EXIT_USAGE;
+    } else if (a[0] == '-' && a[1] != '\0') {
+      return tn_cli_usage_error(argv[0], "unknown option '%s'", a);
+    } else if (in) {
+      return tn_cli_usage_error(argv[0], "only one IN file, got '%s' and '%s'",
+                                in, a);
+    } else {
+      in = a;
+    }
+  }
+  if (!in)
+    return tn_cli_usage_error(argv[0], "missing IN (a BVH file)");
+  if (!rig_path)
+    return tn_cli_usage_error(argv[0], "missing --rig FILE");
+  int bvh_out = 0;
+  if (format) {
+    if (!strcmp(format, "bvh"))
+      bvh_out = 1;
+    else if (strcmp(format, "csv") != 0)
+      return tn_cli_usage_error(argv[0],
+                                "--format must be csv or bvh, not '%s'",
+                                format);
+  } else if (out_path) {
+    size_t l = strlen(out_path);
+    if (l >= 4 && !strcmp(out_path + l - 4, ".bvh"))
+      bvh_out = 1;
+    else if (strcmp(out_path, "-") != 0 &&
+             !(l >= 4 && !strcmp(out_path + l - 4, ".csv")))
+      return tn_cli_usage_error(argv[0],
+                                "-o %s: the name must end in .csv or .bvh "
+                                "(or give --format)",
+                                out_path);
+  }
+  tn_retarget_opts ro;
+  tn_retarget_opts_init(&ro);
+  long rest_frame = -1;
+  if (rest_frame_s &&
+      tn_cli_parse_int(rest_frame_s, 0, TN_CLIP_MAX_FRAMES, &rest_frame) != 0)
+    return tn_cli_usage_error(argv[0],
+                              "--rest-frame wants a frame number, not '%s'",
+                              rest_frame_s);
+  if (rate_s && (tn_cli_parse_double(rate_s, &ro.rate_hz) != 0 ||
+                 !(ro.rate_hz > 0) || ro.rate_hz > 100000))
+    return tn_cli_usage_error(argv[0], "--rate wants a rate in Hz, not '%s'",
+                              rate_s);
+  ro.limits = !no_limits;
+
+  int rc = TN_EXIT_FAIL;
+  tn_rig *rig = NULL;
+  tn_clip *c = NULL, *ref = NULL, *puppet = NULL;
+  tn_skelmap_set *set = NULL;
+  tn_skelmap *single = NULL;
+  tn_traj *t = NULL;
+  tn_retarget_report rep;
+  memset(&rep, 0, sizeof rep);
+  FILE *f = NULL;
+  if (load_rig(rig_path, &rig) != 0)
+    goto done;
+  if (tn_cli_bvh_load(in, &bopts, &c, NULL) != 0)
+    goto done;
+  if (rest_clip_path) {
+    if (tn_cli_bvh_load(rest_clip_path, &bopts, &ref, NULL) != 0)
+      goto done;
+    if (ref->skel->n_joints != c->skel->n_joints) {
+      fprintf(stderr,
+              "tendon: %s: --rest-clip has %d joints, %s has %d: not the same "
+              "skeleton\n",
+              rest_clip_path, ref->skel->n_joints, in, c->skel->n_joints);
+      goto done;
+    }
+    ro.rest = TN_RT_REST_CLIP;
+    ro.rest_clip = ref;
+    ro.rest_frame = rest_frame >= 0 ? (int)rest_frame : 0;
+    if (ro.rest_frame >= ref->n_frames) {
+      fprintf(stderr, "tendon: %s: --rest-frame %d, but it has %d frames\n",
+              rest_clip_path, ro.rest_frame, ref->n_frames);
+      goto done;
+    }
+  } else if (rest_frame >= 0) {
+    ro.rest = TN_RT_REST_FRAME;
+    ro.rest_frame = (int)rest_frame;
+    if (ro.rest_frame >= c->n_frames) {
+      fprintf(stderr, "tendon: %s: --rest-frame %d, but it has %d frames\n",
+              in, ro.rest_frame, c->n_frames);
+      goto done;
+    }
+  }
+  char dirbuf[4096];
+  const char *dir = find_skeletons(skel_dir_opt, rig_path, dirbuf, sizeof dirbuf);
+  tn_retarget_source_map srcmap;
+  tn_retarget_source_map_init(&srcmap);
+  int pr = pick_source_map(argv[0], smap_opt, dir, rig, c, in, &set, &single,
+                           &srcmap);
+  if (pr) {
+    rc = pr;
+    goto done;
+  }
+  const tn_retarget_rig *rt = tn_rig_retarget(rig);
+  int err = tn_retarget_run(c, &srcmap, rt, &ro, &t, &rep);
+  if (err) {
+    fprintf(stderr, "tendon: %s onto %s: %s\n", in, rig_path,
+            tn_strerror(err));
+    goto done;
+  }
+  for (int k = 0; k < rt->n_joints; k++)
+    if (rt->joints[k].type == TN_RT_REVOLUTE && !rep.joints[k].driven &&
+        !want_report)
+      for (int m = 0; m < rt->n_maps; m++)
+        if (rt->maps[m].joint == k)
+          fprintf(stderr,
+                  "tendon: warning: %s: %s has none of the bones of rig joint "
+                  "'%s'; it holds its rest angle\n",
+                  in, srcmap.name ? srcmap.name : "the source map",
+                  rt->joints[k].name);
+  double rate = ro.rate_hz > 0 ? ro.rate_hz : rt->rate_hz;
+  f = tn_cli_open_out(out_path);
+  if (!f)
+    goto done;
+  if (bvh_out) {
+    err = tn_retarget_puppet(rt, t, &puppet);
+    if (!err) {
+      tn_bvh_write_opts wo;
+      tn_bvh_write_opts_init(&wo);
+      err = tn_bvh_write(puppet, &wo, f);
+    }
+  } else {
+    err = tn_traj_write_csv(t, f);
+  }
+  int cerr = tn_cli_close_out(f, out_path);
+  f = NULL;
+  if (err) {
+    fprintf(stderr, "tendon: %s: %s\n", out_path ? out_path : "stdout",
+            tn_strerror(err));
+    goto done;
+  }
+  if (cerr)
+    goto done;
+  int to_stdout = !out_path || !strcmp(out_path, "-");
+  if (want_json)
+    print_report_json(to_stdout ? stderr : stdout, rt, &rep, in, rate,
+                      t->n_frames);
+  else if (want_report)
+    print_report_text(stderr, rt, &rep, in, rate, t->n_frames);
+  rc = TN_EXIT_OK;
+done:
+  tn_retarget_report_free(&rep);
+  tn_traj_free(t);
+  tn_clip_free(puppet);
+  tn_clip_free(ref);
+  tn_clip_free(c);
+  tn_skelmap_free(single);
+  tn_skelmap_set_free(set);
+  tn_rig_free(rig);
+  return rc;
+}
