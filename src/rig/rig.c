@@ -412,7 +412,7 @@ static void read_joint(loader *L, struct fy_node *item, int idx) {
   j->parent = -1;
   j->vel_rad_s = DEFAULT_VEL_DEG_S * DEG;
   j->acc_rad_s2 = DEFAULT_ACC_DEG_S2 * DEG;
-  tn_rig_yaml_loc(item, &j->line, &j->col);
+  tn_rig_yaml_loc(&L->y, item, &j->line, &j->col);
   if (!tn_rig_yaml_is_map(item)) {
     tn_rig_yaml_error(y, item, NULL,
                       "each joint must be a mapping with name, parent, offset, "
@@ -655,7 +655,7 @@ static const char *const device_keys[] = {"name", "driver", "uri", "options",
 static void read_device(loader *L, struct fy_node *item, int idx) {
   tn_rig_yaml *y = &L->y;
   tn_rig_device *dv = &L->r->devices[idx];
-  tn_rig_yaml_loc(item, &dv->line, &dv->col);
+  tn_rig_yaml_loc(&L->y, item, &dv->line, &dv->col);
   if (!tn_rig_yaml_is_map(item)) {
     tn_rig_yaml_error(y, item, NULL,
                       "each device must be a mapping {name, driver, uri, "
@@ -830,7 +830,7 @@ static void read_channel(loader *L, struct fy_node *key, struct fy_node *spec) {
   memset(&c, 0, sizeof c);
   c.joint = j;
   c.device = -1;
-  tn_rig_yaml_loc(key, &c.line, &c.col);
+  tn_rig_yaml_loc(&L->y, key, &c.line, &c.col);
   int bad = j < 0;
   struct fy_node *kn;
   struct fy_node *v = tn_rig_yaml_get(y, spec, "device", &kn);
@@ -1015,7 +1015,7 @@ static void read_map(loader *L, struct fy_node *key, struct fy_node *spec) {
   m.gain = 1.0;
   for (int q = 0; q < TN_RIG_MAX_SOURCES; q++)
     m.weights[q] = 1.0;
-  tn_rig_yaml_loc(key, &m.line, &m.col);
+  tn_rig_yaml_loc(&L->y, key, &m.line, &m.col);
   struct fy_node *kn;
   struct fy_node *v = tn_rig_yaml_get(y, spec, "bone", &kn);
   if (!kn) {
@@ -1140,7 +1140,7 @@ static void read_ik(loader *L, struct fy_node *item) {
   g.scale = 1.0;
   g.weight = 1.0;
   g.target_bone = g.base_bone = -1;
-  tn_rig_yaml_loc(item, &g.line, &g.col);
+  tn_rig_yaml_loc(&L->y, item, &g.line, &g.col);
   int bad = 0;
   int chain[TN_RIG_MAX_IK_CHAIN];
   struct fy_node *kn;

@@ -47,6 +47,8 @@ int tn_rig_yaml_parse(tn_rig_yaml *y, const char *path, tn_diag *d,
   y->path = path ? path : "";
   y->d = d;
   y->budget = NODE_BUDGET;
+  y->buf = buf;
+  y->len = len;
   struct fy_diag_cfg dcfg;
   fy_diag_cfg_default(&dcfg);
   dcfg.fp = NULL;
@@ -86,7 +88,7 @@ int tn_rig_yaml_parse(tn_rig_yaml *y, const char *path, tn_diag *d,
   fy_diag_unref(fyd);
   if (failed) {
     if (!reported) {
-      tn_diag_error(d, y->path, 1, 1, "not a valid YAML document");
+      tn_diag_error(d, y->path, 1, 1, "empty file or not a YAML document");
       y->errors++;
     }
     if (y->doc) {
@@ -165,8 +167,44 @@ struct fy_node *tn_rig_yaml_deref(tn_rig_yaml *y, struct fy_node *n) {
   return r;
 }
 
+typedef struct pos {
+  size_t off;
+  int line, col; /* 1-based */
+} pos;
+
+/* From the first thing inside a collection, step back over blanks to the
+ * character that opens it ('[', '{' or a block sequence's '-'). Gives up
+ * (keeping p) on anything else, such as a comment. */
+static void step_back(const tn_rig_yaml *y, pos *p, char opener) {
+  if (!y->buf || p->off > y->len)
+    return;
+  size_t o = p->off;
+  int lines = 0;
+  while (o > 0) {
+    char c = y->buf[o - 1];
+    if (c == ' ' || c == '\t' || c == '\r') {
+      o--;
+    } else if (c == '\n') {
+      o--;
+      lines++;
+    } else {
+      break;
+    }
+  }
+  if (o == 0 || y->buf[o - 1] != opener)
+    return;
+  o--;
+  size_t ls = o;
+  while (ls > 0 && y->buf[ls - 1] != '\n')
+    ls--;
+  p->off = o;
+  p->line -= lines;
+  p->col = (int)(o - ls) + 1;
+}
+
 /* Depth-bounded search for the first scalar with a token. */
-static int find_loc(struct fy_node *n, int depth, int *line, int *col) {
+static int find_loc(const tn_rig_yaml *y, struct fy_node *n, int depth,
+                    pos *p) {
   if (!n || depth > 8)
     return 0;
   if (fy_node_is_scalar(n)) {
@@ -174,43 +212,58 @@ static int find_loc(struct fy_node *n, int depth, int *line, int *col) {
     const struct fy_mark *m = t ? fy_token_start_mark(t) : NULL;
     if (!m)
       return 0;
-    *line = m->line + 1;
-    *col = m->column + 1;
+    p->off = m->input_pos;
+    p->line = m->line + 1;
+    p->col = m->column + 1;
+    /* A quoted scalar's token starts after its quote; point at the quote. */
+    enum fy_node_style st = fy_node_get_style(n);
+    if ((st == FYNS_SINGLE_QUOTED || st == FYNS_DOUBLE_QUOTED) && p->col > 1 &&
+        p->off > 0) {
+      p->col--;
+      p->off--;
+    }
     return 1;
   }
   void *it = NULL;
-  int tries = 0;
+  int tries = 0, found = 0;
+  int flow = fy_node_get_style(n) == FYNS_FLOW;
   if (fy_node_is_mapping(n)) {
-    struct fy_node_pair *p;
-    while ((p = fy_node_mapping_iterate(n, &it)) != NULL && tries++ < 4) {
-      if (find_loc(fy_node_pair_key(p), depth + 1, line, col) ||
-          find_loc(fy_node_pair_value(p), depth + 1, line, col))
-        return 1;
-    }
+    struct fy_node_pair *pr;
+    while (!found && (pr = fy_node_mapping_iterate(n, &it)) != NULL &&
+           tries++ < 4)
+      found = find_loc(y, fy_node_pair_key(pr), depth + 1, p) ||
+              find_loc(y, fy_node_pair_value(pr), depth + 1, p);
+    if (found && flow)
+      step_back(y, p, '{');
   } else if (fy_node_is_sequence(n)) {
     struct fy_node *c;
-    while ((c = fy_node_sequence_iterate(n, &it)) != NULL && tries++ < 4)
-      if (find_loc(c, depth + 1, line, col))
-        return 1;
+    while (!found && (c = fy_node_sequence_iterate(n, &it)) != NULL &&
+           tries++ < 4)
+      found = find_loc(y, c, depth + 1, p);
+    if (found)
+      step_back(y, p, flow ? '[' : '-');
   }
-  return 0;
+  return found;
 }
 
-void tn_rig_yaml_loc(struct fy_node *n, int *line, int *col) {
-  *line = 0;
-  *col = 0;
-  if (!find_loc(n, 0, line, col)) {
+void tn_rig_yaml_loc(const tn_rig_yaml *y, struct fy_node *n, int *line,
+                     int *col) {
+  pos p = {0, 0, 0};
+  if (!find_loc(y, n, 0, &p)) {
     *line = 0;
     *col = 0;
+    return;
   }
+  *line = p.line;
+  *col = p.col;
 }
 
 static void vreport(tn_rig_yaml *y, tn_diag_level lv, struct fy_node *n,
                     struct fy_node *fallback, const char *fmt, va_list ap) {
   int line = 0, col = 0;
-  tn_rig_yaml_loc(n, &line, &col);
+  tn_rig_yaml_loc(y, n, &line, &col);
   if (!line)
-    tn_rig_yaml_loc(fallback, &line, &col);
+    tn_rig_yaml_loc(y, fallback, &line, &col);
   if (!line) {
     line = 1;
     col = 1;
@@ -523,36 +576,50 @@ char *tn_rig_yaml_strdup(tn_rig_yaml *y, const char *s) {
 
 /* --- near-miss suggestions (public in rig.h) ------------------------------ */
 
+/* Optimal-string-alignment distance, ignoring ASCII case: a swapped pair
+ * ("nekc") or a wrong case ("LX16A") is one typo, not two. */
+static char low(char c) { return c >= 'A' && c <= 'Z' ? (char)(c + 32) : c; }
+
 int tn_rig_edit_distance(const char *a, const char *b, int cap) {
   size_t la = strlen(a), lb = strlen(b);
   if (la > 64 || lb > 64)
     return strcmp(a, b) ? cap + 1 : 0;
   if ((la > lb ? la - lb : lb - la) > (size_t)cap)
     return cap + 1;
-  int row[65];
+  int prev2[65], prev[65], cur[65];
   for (size_t j = 0; j <= lb; j++)
-    row[j] = (int)j;
+    prev[j] = (int)j;
   for (size_t i = 1; i <= la; i++) {
-    int diag = row[0];
-    row[0] = (int)i;
-    int best = row[0];
+    cur[0] = (int)i;
+    int best = cur[0];
     for (size_t j = 1; j <= lb; j++) {
-      int up = row[j];
-      int cost = a[i - 1] == b[j - 1] ? 0 : 1;
-      int v = diag + cost;
-      if (up + 1 < v)
-        v = up + 1;
-      if (row[j - 1] + 1 < v)
-        v = row[j - 1] + 1;
-      row[j] = v;
-      diag = up;
+      int cost = low(a[i - 1]) == low(b[j - 1]) ? 0 : 1;
+      int v = prev[j - 1] + cost;
+      if (prev[j] + 1 < v)
+        v = prev[j] + 1;
+      if (cur[j - 1] + 1 < v)
+        v = cur[j - 1] + 1;
+      if (i > 1 && j > 1 && low(a[i - 1]) == low(b[j - 2]) &&
+          low(a[i - 2]) == low(b[j - 1]) && prev2[j - 2] + 1 < v)
+        v = prev2[j - 2] + 1;
+      cur[j] = v;
       if (v < best)
         best = v;
     }
-    if (best > cap)
-      return cap + 1;
+    memcpy(prev2, prev, sizeof prev);
+    memcpy(prev, cur, sizeof cur);
+    /* OSA can lower a later row by a transposition, so stop only when two
+     * rows in a row exceed the cap. */
+    if (best > cap && i > 1) {
+      int b2 = prev2[0];
+      for (size_t j = 1; j <= lb; j++)
+        if (prev2[j] < b2)
+          b2 = prev2[j];
+      if (b2 > cap)
+        return cap + 1;
+    }
   }
-  return row[lb] > cap ? cap + 1 : row[lb];
+  return prev[lb] > cap ? cap + 1 : prev[lb];
 }
 
 const char *tn_rig_did_you_mean(const char *s, const char *const *cands) {

@@ -19,6 +19,8 @@ typedef struct tn_rig_yaml {
   long budget;         /* node visits left; aliases could otherwise multiply */
   int budget_reported; /* "too many nodes" said once */
   struct fy_document *doc;
+  const char *buf; /* the text being parsed, for positions */
+  size_t len;
 } tn_rig_yaml;
 
 /* Parse buf. 0 with y->doc set (maybe NULL root for an empty document), or
@@ -35,9 +37,12 @@ int tn_rig_yaml_read_file(const char *path, size_t max_bytes, tn_diag *d,
 /* Resolve an alias (NULL stays NULL); reports and returns NULL when it cannot
  * be resolved. */
 struct fy_node *tn_rig_yaml_deref(tn_rig_yaml *y, struct fy_node *n);
-/* 1-based position of a node: a scalar's own token, a collection's first
- * scalar inside; 0,0 when there is none. */
-void tn_rig_yaml_loc(struct fy_node *n, int *line, int *col);
+/* 1-based position of a node: a scalar's own token (its opening quote when
+ * quoted), a flow collection's opening bracket, a block sequence's first
+ * '-', a block mapping's first key; 0,0 when there is none (an empty
+ * collection). */
+void tn_rig_yaml_loc(const tn_rig_yaml *y, struct fy_node *n, int *line,
+                     int *col);
 /* Report at n, or at fallback when n has no position. */
 #if defined(__GNUC__)
 __attribute__((format(printf, 4, 5)))
