@@ -138,6 +138,8 @@ enum tn_dxl_ax_addr {
   TN_DXL_AX_MODEL_NUMBER = 0, /* 2 */
   TN_DXL_AX_FIRMWARE_VERSION = 2,
   TN_DXL_AX_ID = 3,
+  TN_DXL_AX_BAUD_RATE = 4,
+  TN_DXL_AX_RETURN_DELAY_TIME = 5, /* unit 2 us */
   TN_DXL_AX_TORQUE_ENABLE = 24,
   TN_DXL_AX_LED = 25,
   TN_DXL_AX_GOAL_POSITION = 30, /* 2, 0..1023 over 300 deg */

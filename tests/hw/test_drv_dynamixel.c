@@ -1,0 +1,659 @@
+/* Driver "dynamixel" over a real pseudo-terminal against a few servos played
+ * by a responder thread in this file (a control table per ID, not an
+ * emulator): round trips of goal and present positions in Protocol 2.0 and
+ * 1.0, the exact bytes of Sync Write / Sync Read / torque / limits /
+ * watchdog, clamping on the wire, ping and status, and every fault: silence
+ * (TN_ETIMEOUT within the deadline), corrupt CRC, wrong ID, short replies,
+ * device error bits, unplugging (TN_EGONE), each counted by kind. Timing is
+ * asserted as bounds only. */
+#include "hwtest.c"
+
+#include "testutil.h"
+
+#include "core/err.h"
+#include "hw/device.h"
+#include "hw/dxl_proto.h"
+
+#include <math.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <string.h>
+
+#define SLACK_NS (1000 * TN_NS_PER_MS)
+
+enum fault { F_NONE, F_SILENT, F_BAD_CRC, F_WRONG_ID, F_SHORT, F_RESULT };
+
+typedef struct bus {
+  int proto;
+  int present[8];
+  uint8_t table[8][256];
+  atomic_int fault;
+  atomic_int fault_id; /* which servo misbehaves (-1: all) */
+} bus;
+
+static bus B;
+
+/* Append one status packet of servo id with data to tx. */
+static void reply(bus *b, uint8_t id, uint8_t err, const uint8_t *data,
+                  size_t n, uint8_t *tx, size_t cap, size_t *tx_len) {
+  int f = atomic_load(&b->fault);
+  int fid = atomic_load(&b->fault_id);
+  if (fid >= 0 && fid != id)
+    f = F_NONE;
+  if (f == F_SILENT)
+    return;
+  uint8_t p[260];
+  uint8_t *out = tx + *tx_len;
+  size_t room = cap - *tx_len;
+  int k;
+  uint8_t rid = f == F_WRONG_ID ? (uint8_t)(id + 1) : id;
+  if (f == F_RESULT)
+    err = TN_DXL2_RESULT_DATA_LIMIT;
+  if (b->proto == 2) {
+    p[0] = err;
+    memcpy(p + 1, data, n);
+    k = tn_dxl2_encode(out, room, rid, TN_DXL_INST_STATUS, p, n + 1);
+  } else {
+    if (f == F_RESULT)
+      err = TN_DXL1_ERR_OVERHEATING;
+    k = tn_dxl1_encode(out, room, rid, err, data, n);
+  }
+  assert_true(k > 0);
+  if (f == F_BAD_CRC)
+    out[k - 1] ^= 0x5A;
+  if (f == F_SHORT)
+    k -= 3;
+  *tx_len += (size_t)k;
+}
+
+static void table_write(bus *b, uint8_t id, unsigned addr, const uint8_t *v,
+                        size_t n) {
+  if (id >= 8 || !b->present[id] || addr + n > 256)
+    return;
+  memcpy(b->table[id] + addr, v, n);
+  /* The servo "arrives" at once: present position follows goal. */
+  unsigned goal = b->proto == 2 ? TN_DXL_X_GOAL_POSITION
+                                : TN_DXL_AX_GOAL_POSITION;
+  unsigned pres = b->proto == 2 ? TN_DXL_X_PRESENT_POSITION
+                                : TN_DXL_AX_PRESENT_POSITION;
+  if (addr == goal)
+    memcpy(b->table[id] + pres, v, n);
+}
+
+/* A silent servo also silences the ones listed after it in a Sync or Bulk
+ * Read: each waits for its predecessor's status packet. */
+static int silent(bus *b, uint8_t id) {
+  int fid = atomic_load(&b->fault_id);
+  return atomic_load(&b->fault) == F_SILENT && (fid < 0 || fid == id);
+}
+
+static size_t servo_bus(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
+                        size_t cap, size_t *tx_len) {
+  bus *b = user;
+  size_t off, fl;
+  int found = b->proto == 2 ? tn_dxl2_frame_find(rx, n, &off, &fl)
+                            : tn_dxl1_frame_find(rx, n, &off, &fl);
+  if (!found)
+    return off;
+  static tn_dxl_packet pk;
+  int rc = b->proto == 2 ? tn_dxl2_packet_decode(rx + off, fl, &pk)
+                         : tn_dxl1_packet_decode(rx + off, fl, &pk);
+  if (rc)
+    return off + 1;
+  const uint8_t *q = pk.params;
+  int bc = pk.id == TN_DXL_BROADCAST_ID;
+  int mine = pk.id < 8 && b->present[pk.id];
+  int two = b->proto == 2;
+  switch (pk.inst) {
+  case TN_DXL_INST_PING:
+    if (mine) {
+      if (two)
+        reply(b, pk.id, 0, (const uint8_t[]){0x06, 0x04, 38}, 3, tx, cap,
+              tx_len);
+      else
+        reply(b, pk.id, 0, NULL, 0, tx, cap, tx_len);
+    }
+    break;
+  case TN_DXL_INST_READ: {
+    unsigned addr = two ? tn_dxl_get_u16(q) : q[0];
+    unsigned len = two ? tn_dxl_get_u16(q + 2) : q[1];
+    if (mine && addr + len <= 256)
+      reply(b, pk.id, 0, b->table[pk.id] + addr, len, tx, cap, tx_len);
+    break;
+  }
+  case TN_DXL_INST_WRITE:
+    if (mine || bc) {
+      size_t h = two ? 2 : 1;
+      table_write(b, pk.id, two ? tn_dxl_get_u16(q) : q[0], q + h,
+                  pk.n_params - h);
+      if (!bc)
+        reply(b, pk.id, 0, NULL, 0, tx, cap, tx_len);
+    }
+    break;
+  case TN_DXL_INST_SYNC_WRITE: {
+    unsigned addr = two ? tn_dxl_get_u16(q) : q[0];
+    unsigned len = two ? tn_dxl_get_u16(q + 2) : q[1];
+    size_t h = two ? 4 : 2;
+    for (size_t i = h; i + 1 + len <= pk.n_params; i += 1 + len)
+      table_write(b, q[i], addr, q + i + 1, len);
+    break;
+  }
+  case TN_DXL_INST_SYNC_READ: {
+    unsigned addr = tn_dxl_get_u16(q), len = tn_dxl_get_u16(q + 2);
+    for (size_t i = 4; i < pk.n_params && !silent(b, q[i]); i++)
+      if (q[i] < 8 && b->present[q[i]])
+        reply(b, q[i], 0, b->table[q[i]] + addr, len, tx, cap, tx_len);
+    break;
+  }
+  case TN_DXL_INST_BULK_READ:
+    if (two) {
+      for (size_t i = 0; i + 5 <= pk.n_params; i += 5) {
+        uint8_t id = q[i];
+        unsigned addr = tn_dxl_get_u16(q + i + 1);
+        unsigned len = tn_dxl_get_u16(q + i + 3);
+        if (silent(b, id))
+          break;
+        if (id < 8 && b->present[id])
+          reply(b, id, 0, b->table[id] + addr, len, tx, cap, tx_len);
+      }
+    } else {
+      for (size_t i = 1; i + 3 <= pk.n_params; i += 3) {
+        uint8_t id = q[i + 1];
+        if (id < 8 && b->present[id])
+          reply(b, id, 0, b->table[id] + q[i + 2], q[i], tx, cap, tx_len);
+      }
+    }
+    break;
+  default:
+    break;
+  }
+  return off + fl;
+}
+
+/* ---- fixture ---- */
+
+typedef struct fx {
+  tn_hwtest_pty *p;
+  tn_hw_device_config cfg;
+  tn_hw_option opts[6];
+  tn_dev *d;
+} fx;
+
+static const double UPR2 = 4096.0 / (2.0 * M_PI);
+static const double UPR1 = 1023.0 / (300.0 * M_PI / 180.0);
+
+static void bus_init(int proto) {
+  memset(&B, 0, sizeof B);
+  B.proto = proto;
+  atomic_store(&B.fault, F_NONE);
+  atomic_store(&B.fault_id, -1);
+  for (int id = 1; id <= 3; id++) {
+    B.present[id] = 1;
+    if (proto == 2) {
+      tn_dxl_put_u16(B.table[id] + TN_DXL_X_MODEL_NUMBER, 1030);
+      B.table[id][TN_DXL_X_FIRMWARE_VERSION] = 38;
+      tn_dxl_put_u32(B.table[id] + TN_DXL_X_PRESENT_POSITION, 2048);
+    } else {
+      tn_dxl_put_u16(B.table[id] + TN_DXL_AX_MODEL_NUMBER, 12);
+      B.table[id][TN_DXL_AX_FIRMWARE_VERSION] = 24;
+      tn_dxl_put_u16(B.table[id] + TN_DXL_AX_PRESENT_POSITION, 512);
+    }
+  }
+}
+
+/* Open "dynamixel" on a fresh pty with options "k=v" pairs. */
+static void fx_open(fx *f, int proto, const char *const *kv, int n_kv,
+                    const tn_dev_channel *ch, int n_ch, int want) {
+  memset(f, 0, sizeof *f);
+  bus_init(proto);
+  f->p = tn_hwtest_pty_open(1000000);
+  assert_non_null(f->p);
+  assert_int_equal(tn_hwtest_responder_start(f->p, servo_bus, &B), 0);
+  for (int i = 0; i < n_kv; i++)
+    f->opts[i] = (tn_hw_option){kv[2 * i], kv[2 * i + 1]};
+  f->cfg = (tn_hw_device_config){.name = "arm",
+                                 .driver = "dynamixel",
+                                 .uri = f->p->uri,
+                                 .options = f->opts,
+                                 .n_options = n_kv};
+  char msg[256] = "";
+  int rc = tn_dev_open(&f->cfg, ch, n_ch, &f->d, msg, sizeof msg);
+  if (rc != want)
+    fprintf(stderr, "open: %s (%s)\n", tn_strerror(rc), msg);
+  assert_int_equal(rc, want);
+}
+
+static void fx_close(fx *f) {
+  tn_dev_close(f->d);
+  tn_hwtest_pty_close(f->p);
+}
+
+static const tn_dev_channel CH2[3] = {
+    {1, 2048, 4096.0 / (2.0 * M_PI), 0, 4095},
+    {2, 2048, 4096.0 / (2.0 * M_PI), 0, 4095},
+    {3, 2048, 4096.0 / (2.0 * M_PI), 1000, 2500},
+};
+
+static const char *const TIMEOUT_100[] = {"timeout_ms", "100"};
+
+/* Wait until the device side has received n bytes (sync writes get no
+ * reply, so this is how a test knows they arrived). */
+static size_t wait_rx(fx *f, uint8_t *buf, size_t cap, size_t n) {
+  tn_ns end = tn_clock_now() + 2 * TN_NS_PER_S;
+  size_t got;
+  while ((got = tn_hwtest_received(f->p, buf, cap)) < n &&
+         tn_clock_now() < end) {
+    /* A ping is answered only after everything before it was processed. */
+    tn_dev_info info;
+    tn_dev_ping(f->d, 1, &info);
+  }
+  return got;
+}
+
+static void expect_wire(fx *f, const char *hexs) {
+  uint8_t want[256], got[1024];
+  int n = tn_hwtest_hex(hexs, want, sizeof want);
+  assert_true(n > 0);
+  size_t k = wait_rx(f, got, sizeof got, (size_t)n);
+  assert_true(k >= (size_t)n);
+  assert_memory_equal(got, want, (size_t)n);
+}
+
+/* ---- Protocol 2.0 ---- */
+
+static void test_p2_round_trip_and_clamp(void **state) {
+  (void)state;
+  fx f;
+  fx_open(&f, 2, NULL, 0, CH2, 3, 0);
+  tn_hwtest_received_clear(f.p);
+  /* Channel 3 is limited to 1000..2500: 1.0 rad (2700) goes out as 2500. */
+  const double a[3] = {0.5, -0.25, 1.0};
+  assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 3, 0), 0);
+  expect_wire(&f, "FF FF FD 00 FE 16 00 83 74 00 04 00 01 46 09 00 00 02 5D "
+                  "07 00 00 03 C4 09 00 00 4C 00");
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);
+  uint64_t replies0 = st.replies;
+  assert_int_equal(tn_dxl_get_u32(B.table[1] + TN_DXL_X_GOAL_POSITION), 2374);
+  assert_int_equal(tn_dxl_get_u32(B.table[3] + TN_DXL_X_GOAL_POSITION), 2500);
+  /* Read back with one Sync Read (D28's bytes). */
+  tn_hwtest_received_clear(f.p);
+  double r[3];
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 3), 0);
+  uint8_t got[64];
+  assert_int_equal(tn_hwtest_received(f.p, got, sizeof got), 17);
+  uint8_t d28[17];
+  tn_hwtest_hex("FF FF FD 00 FE 0A 00 82 84 00 04 00 01 02 03 2A 6C", d28, 17);
+  assert_memory_equal(got, d28, 17);
+  assert_true(fabs(r[0] - 0.5) <= 0.5 / UPR2);
+  assert_true(fabs(r[1] + 0.25) <= 0.5 / UPR2);
+  assert_true(fabs(r[2] - (2500 - 2048) / UPR2) < 1e-9);
+  /* A subset by channel index, in the caller's order. */
+  const int idx[2] = {2, 0};
+  assert_int_equal(tn_dev_read_positions(f.d, idx, r, 2), 0);
+  assert_true(fabs(r[0] - (2500 - 2048) / UPR2) < 1e-9);
+  assert_true(fabs(r[1] - 0.5) <= 0.5 / UPR2);
+  tn_dev_stats_get(f.d, &st);
+  assert_int_equal(st.replies - replies0, 5);
+  fx_close(&f);
+}
+
+static void test_p2_commands_on_the_wire(void **state) {
+  (void)state;
+  fx f;
+  fx_open(&f, 2, NULL, 0, CH2, 3, 0);
+  tn_hwtest_received_clear(f.p);
+  assert_int_equal(tn_dev_set_torque(f.d, -1, 1), 0);
+  expect_wire(&f, "FF FF FD 00 FE 0D 00 83 40 00 01 00 01 01 02 01 03 01 97 D1");
+  for (int id = 1; id <= 3; id++)
+    assert_int_equal(B.table[id][TN_DXL_X_TORQUE_ENABLE], 1);
+  /* Torque off on one channel: a Sync Write for id 2 only. */
+  assert_int_equal(tn_dev_set_torque(f.d, 1, 0), 0);
+  tn_dev_info info;
+  assert_int_equal(tn_dev_ping(f.d, 1, &info), 0);
+  assert_int_equal(B.table[2][TN_DXL_X_TORQUE_ENABLE], 0);
+  assert_int_equal(B.table[1][TN_DXL_X_TORQUE_ENABLE], 1);
+  /* 100 ms watchdog = 5 units of 20 ms. */
+  tn_hwtest_received_clear(f.p);
+  assert_int_equal(tn_dev_arm_watchdog(f.d, 100 * TN_NS_PER_MS), 0);
+  expect_wire(&f, "FF FF FD 00 FE 0D 00 83 62 00 01 00 01 05 02 05 03 05 BC 92");
+  /* 30 ms rounds up to 2 units (never trips early). */
+  assert_int_equal(tn_dev_arm_watchdog(f.d, 30 * TN_NS_PER_MS), 0);
+  assert_int_equal(tn_dev_ping(f.d, 1, &info), 0);
+  assert_int_equal(B.table[3][TN_DXL_X_BUS_WATCHDOG], 2);
+  /* 1 rad/s = 651.9 pulse/s = 41.7 units of 0.229 rev/min -> 42;
+   * 10 rad/s^2 = 6519 pulse/s^2 = 26.7 units of 214.577 rev/min^2 -> 27. */
+  assert_int_equal(tn_dev_set_speed(f.d, 0, 1.0), 0);
+  assert_int_equal(tn_dev_set_accel(f.d, -1, 10.0), 0);
+  assert_int_equal(tn_dev_ping(f.d, 1, &info), 0);
+  assert_int_equal(tn_dxl_get_u32(B.table[1] + TN_DXL_X_PROFILE_VELOCITY),
+                   42);
+  assert_int_equal(tn_dxl_get_u32(B.table[2] + TN_DXL_X_PROFILE_VELOCITY), 0);
+  for (int id = 1; id <= 3; id++)
+    assert_int_equal(
+        tn_dxl_get_u32(B.table[id] + TN_DXL_X_PROFILE_ACCELERATION), 27);
+  /* Tiny non-zero limits stay limits; huge ones cap at 32767; 0 = none. */
+  assert_int_equal(tn_dev_set_speed(f.d, 0, 1e-6), 0);
+  assert_int_equal(tn_dev_set_speed(f.d, 1, 1e9), 0);
+  assert_int_equal(tn_dev_ping(f.d, 1, &info), 0);
+  assert_int_equal(tn_dxl_get_u32(B.table[1] + TN_DXL_X_PROFILE_VELOCITY), 1);
+  assert_int_equal(tn_dxl_get_u32(B.table[2] + TN_DXL_X_PROFILE_VELOCITY),
+                   32767);
+  fx_close(&f);
+}
+
+static void test_p2_ping_status(void **state) {
+  (void)state;
+  fx f;
+  fx_open(&f, 2, NULL, 0, CH2, 3, 0);
+  tn_hwtest_received_clear(f.p);
+  tn_dev_info info;
+  assert_int_equal(tn_dev_ping(f.d, 1, &info), 0);
+  uint8_t got[32], d1[10];
+  assert_int_equal(tn_hwtest_received(f.p, got, sizeof got), 10);
+  tn_hwtest_hex("FF FF FD 00 01 03 00 01 19 4E", d1, 10);
+  assert_memory_equal(got, d1, 10);
+  assert_int_equal(info.id, 1);
+  assert_int_equal(info.model_number, 1030);
+  assert_string_equal(info.model, "XM430-W210");
+  assert_string_equal(info.firmware, "38");
+  /* No servo 5: a ping times out, which is how a scan tells. */
+  assert_int_equal(tn_dev_ping(f.d, 5, &info), TN_ETIMEOUT);
+  /* Hardware error status 0x24 and Moving on servo 2. */
+  B.table[2][TN_DXL_X_HARDWARE_ERROR_STATUS] = 0x24;
+  B.table[2][TN_DXL_X_MOVING] = 1;
+  tn_dev_status s;
+  assert_int_equal(tn_dev_read_status(f.d, 1, &s), 0);
+  assert_int_equal(s.error_bits, 0x24);
+  assert_int_equal(s.moving, 1);
+  char text[128];
+  tn_dev_error_bits_describe(f.d, s.error_bits, text, sizeof text);
+  assert_string_equal(text, "overheating, overload");
+  assert_int_equal(tn_dev_read_status(f.d, 0, &s), 0);
+  assert_int_equal(s.error_bits, 0);
+  assert_int_equal(s.moving, 0);
+  /* The device as a whole: every servo's bits ORed. */
+  B.table[3][TN_DXL_X_HARDWARE_ERROR_STATUS] = TN_DXL_HWERR_INPUT_VOLTAGE;
+  assert_int_equal(tn_dev_read_status(f.d, -1, &s), 0);
+  assert_int_equal(s.error_bits, 0x25);
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  assert_int_equal(st.last_error_bits, 0x25);
+  unsigned caps = tn_dev_caps(f.d);
+  assert_true(caps & TN_DEV_CAP_WATCHDOG);
+  assert_true(caps & TN_DEV_CAP_ACCEL);
+  assert_true(caps & TN_DEV_CAP_BATCH);
+  fx_close(&f);
+}
+
+static void test_p2_bulk_read(void **state) {
+  (void)state;
+  static const char *const kv[] = {"read", "bulk"};
+  fx f;
+  fx_open(&f, 2, kv, 1, CH2, 3, 0);
+  tn_dxl_put_u32(B.table[2] + TN_DXL_X_PRESENT_POSITION, 3000);
+  tn_hwtest_received_clear(f.p);
+  double r[3];
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 3), 0);
+  uint8_t got[64];
+  size_t n = tn_hwtest_received(f.p, got, sizeof got);
+  assert_int_equal(n, 25); /* 10 + 5 per servo */
+  assert_int_equal(got[7], TN_DXL_INST_BULK_READ);
+  assert_true(fabs(r[0]) < 1e-12);
+  assert_true(fabs(r[1] - (3000 - 2048) / UPR2) < 1e-9);
+  tn_dev_wire w;
+  assert_int_equal(tn_dev_wire_get(f.d, 3, TN_DEV_WIRE_READBACK, &w), 0);
+  assert_int_equal(w.tx_bytes, (14 + 15) + 25);
+  assert_int_equal(w.rx_bytes, 45);
+  fx_close(&f);
+}
+
+static void test_p2_wire_budget(void **state) {
+  (void)state;
+  fx f;
+  fx_open(&f, 2, NULL, 0, CH2, 3, 0);
+  tn_dev_wire w;
+  /* dynamixel.md section 4: Sync Write 14 + 5N, Sync Read 14 + N plus N
+   * 15-byte replies. */
+  assert_int_equal(tn_dev_wire_get(f.d, 3, 0, &w), 0);
+  assert_int_equal(w.tx_bytes, 29);
+  assert_int_equal(w.rx_bytes, 0);
+  assert_int_equal(w.frames, 1);
+  assert_int_equal(w.replies, 0);
+  assert_int_equal(tn_dev_wire_get(f.d, 3, TN_DEV_WIRE_READBACK, &w), 0);
+  assert_int_equal(w.tx_bytes, 29 + 17);
+  assert_int_equal(w.rx_bytes, 45);
+  assert_int_equal(w.frames, 2);
+  assert_int_equal(w.replies, 3);
+  /* 12 servos at 1 Mbps (this pty's line): 74 bytes = 0.74 ms. */
+  assert_int_equal(tn_dev_wire_get(f.d, 12, 0, &w), 0);
+  assert_int_equal(w.tx_bytes, 74);
+  assert_int_equal(tn_dev_wire_time_ns(f.d, &w), 740000);
+  fx_close(&f);
+}
+
+static void expect_fault(int fault, int fault_id, int want, int kind) {
+  fx f;
+  fx_open(&f, 2, TIMEOUT_100, 1, CH2, 3, 0);
+  double r[3];
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 3), 0);
+  atomic_store(&B.fault_id, fault_id);
+  atomic_store(&B.fault, fault);
+  tn_ns t0 = tn_clock_now();
+  int rc = tn_dev_read_positions(f.d, NULL, r, 3);
+  tn_ns el = tn_clock_now() - t0;
+  assert_int_equal(rc, want);
+  assert_true(strlen(tn_dev_errmsg(f.d)) > 0);
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  assert_int_equal(st.err[kind], 1);
+  for (int k = 0; k < TN_DEV_ERR_COUNT; k++)
+    if (k != kind)
+      assert_int_equal(st.err[k], 0);
+  if (want == TN_ETIMEOUT) {
+    assert_true(el >= 100 * TN_NS_PER_MS);
+    assert_true(el < 100 * TN_NS_PER_MS + SLACK_NS);
+  } else {
+    assert_true(el < 100 * TN_NS_PER_MS + SLACK_NS);
+  }
+  /* The bus recovers once the servo behaves again. */
+  atomic_store(&B.fault, F_NONE);
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 3), 0);
+  fx_close(&f);
+}
+
+static void test_p2_silent(void **state) {
+  (void)state;
+  expect_fault(F_SILENT, -1, TN_ETIMEOUT, TN_DEV_ERR_TIMEOUT);
+  /* Only the middle servo silent: also a timeout, for that servo. */
+  expect_fault(F_SILENT, 2, TN_ETIMEOUT, TN_DEV_ERR_TIMEOUT);
+}
+
+static void test_p2_bad_crc(void **state) {
+  (void)state;
+  expect_fault(F_BAD_CRC, -1, TN_ECRC, TN_DEV_ERR_CRC);
+  expect_fault(F_BAD_CRC, 3, TN_ECRC, TN_DEV_ERR_CRC);
+}
+
+static void test_p2_wrong_id(void **state) {
+  (void)state;
+  expect_fault(F_WRONG_ID, 1, TN_EBADID, TN_DEV_ERR_BADID);
+}
+
+static void test_p2_short(void **state) {
+  (void)state;
+  expect_fault(F_SHORT, 3, TN_ESHORT, TN_DEV_ERR_SHORT);
+}
+
+static void test_p2_device_error(void **state) {
+  (void)state;
+  expect_fault(F_RESULT, 2, TN_EDEVICE, TN_DEV_ERR_DEVICE);
+}
+
+static void test_p2_unplug(void **state) {
+  (void)state;
+  fx f;
+  fx_open(&f, 2, TIMEOUT_100, 1, CH2, 3, 0);
+  double r[3];
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 3), 0);
+  tn_hwtest_pty_hangup(f.p);
+  tn_ns t0 = tn_clock_now();
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 3), TN_EGONE);
+  assert_true(tn_clock_now() - t0 < 100 * TN_NS_PER_MS + SLACK_NS);
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  assert_int_equal(st.err[TN_DEV_ERR_GONE], 1);
+  const double a[3] = {0, 0, 0};
+  assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 3, 0), TN_EGONE);
+  fx_close(&f);
+}
+
+static void test_open_checks(void **state) {
+  (void)state;
+  fx f;
+  static const char *const bad_proto[] = {"protocol", "3"};
+  fx_open(&f, 2, bad_proto, 1, CH2, 3, TN_EINVAL);
+  fx_close(&f);
+  static const char *const bad_read[] = {"read", "fast"};
+  fx_open(&f, 2, bad_read, 1, CH2, 3, TN_EINVAL);
+  fx_close(&f);
+  static const char *const p1_sync[] = {"protocol", "1", "read", "sync"};
+  fx_open(&f, 1, p1_sync, 2, CH2, 3, TN_EINVAL);
+  fx_close(&f);
+  static const char *const ax_bulk[] = {"protocol", "1", "read", "bulk"};
+  fx_open(&f, 1, ax_bulk, 2, CH2, 3, TN_EINVAL);
+  fx_close(&f);
+  /* Two channels on one ID would fight. */
+  const tn_dev_channel dup[2] = {CH2[0], CH2[0]};
+  fx_open(&f, 2, NULL, 0, dup, 2, TN_EINVAL);
+  fx_close(&f);
+  /* AX positions stop at 1023. */
+  static const char *const p1[] = {"protocol", "1"};
+  fx_open(&f, 1, p1, 1, CH2, 3, TN_EINVAL);
+  fx_close(&f);
+}
+
+static void test_return_delay_option(void **state) {
+  (void)state;
+  static const char *const kv[] = {"return_delay_us", "100"};
+  fx f;
+  fx_open(&f, 2, kv, 1, CH2, 3, 0);
+  tn_dev_info info;
+  assert_int_equal(tn_dev_ping(f.d, 1, &info), 0);
+  for (int id = 1; id <= 3; id++) {
+    assert_int_equal(B.table[id][TN_DXL_X_RETURN_DELAY_TIME], 50);
+    assert_int_equal(B.table[id][TN_DXL_X_TORQUE_ENABLE], 0);
+  }
+  fx_close(&f);
+}
+
+/* ---- Protocol 1.0 (AX) ---- */
+
+static const tn_dev_channel CH1[2] = {
+    {1, 512, 1023.0 / (300.0 * M_PI / 180.0), 0, 1023},
+    {2, 512, 1023.0 / (300.0 * M_PI / 180.0), 0, 1023},
+};
+
+static void test_p1_round_trip(void **state) {
+  (void)state;
+  static const char *const kv[] = {"protocol", "1"};
+  fx f;
+  fx_open(&f, 1, kv, 1, CH1, 2, 0);
+  tn_hwtest_received_clear(f.p);
+  /* 0.5 rad = 609.7 -> 610; 3 rad = 1098 -> clamped to 1023. */
+  const double a[2] = {0.5, 3.0};
+  assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 2, 0), 0);
+  expect_wire(&f, "FF FF FE 0A 83 1E 02 01 62 02 02 FF 03 EB");
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);
+  double r[2];
+  tn_hwtest_received_clear(f.p);
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), 0);
+  uint8_t got[32];
+  /* Two single reads of Present Position (36, 2 bytes). */
+  assert_int_equal(tn_hwtest_received(f.p, got, sizeof got), 16);
+  uint8_t want[8];
+  tn_hwtest_hex("FF FF 01 04 02 24 02 D2", want, 8);
+  assert_memory_equal(got, want, 8);
+  assert_true(fabs(r[0] - 0.5) <= 0.5 / UPR1);
+  assert_true(fabs(r[1] - (1023 - 512) / UPR1) < 1e-9);
+  tn_dev_info info;
+  assert_int_equal(tn_dev_ping(f.d, 2, &info), 0);
+  assert_int_equal(info.model_number, 12);
+  assert_string_equal(info.model, "AX-12A");
+  assert_string_equal(info.firmware, "24");
+  /* Protocol 1.0 has neither acceleration nor watchdog. */
+  assert_false(tn_dev_caps(f.d) & TN_DEV_CAP_ACCEL);
+  assert_false(tn_dev_caps(f.d) & TN_DEV_CAP_WATCHDOG);
+  assert_int_equal(tn_dev_set_accel(f.d, -1, 1.0), TN_ENOTSUP);
+  assert_int_equal(tn_dev_arm_watchdog(f.d, TN_NS_PER_S), TN_ENOTSUP);
+  /* Moving Speed: 1 rad/s = 195.4 pulse/s / 2.273 = 86. */
+  assert_int_equal(tn_dev_set_speed(f.d, 0, 1.0), 0);
+  assert_int_equal(tn_dev_ping(f.d, 1, &info), 0);
+  assert_int_equal(tn_dxl_get_u16(B.table[1] + TN_DXL_AX_MOVING_SPEED), 86);
+  tn_dev_wire w;
+  assert_int_equal(tn_dev_wire_get(f.d, 2, TN_DEV_WIRE_READBACK, &w), 0);
+  assert_int_equal(w.tx_bytes, 14 + 16);
+  assert_int_equal(w.rx_bytes, 16);
+  assert_int_equal(w.frames, 3);
+  fx_close(&f);
+}
+
+static void test_p1_status_and_faults(void **state) {
+  (void)state;
+  static const char *const kv[] = {"protocol", "1", "timeout_ms", "100"};
+  fx f;
+  fx_open(&f, 1, kv, 2, CH1, 2, 0);
+  /* The servo's error byte (overheating) is its status, not a failure. */
+  atomic_store(&B.fault_id, 2);
+  atomic_store(&B.fault, F_RESULT);
+  tn_dev_status s;
+  assert_int_equal(tn_dev_read_status(f.d, 1, &s), 0);
+  assert_int_equal(s.error_bits, TN_DXL1_ERR_OVERHEATING << 8);
+  char text[64];
+  tn_dev_error_bits_describe(f.d, s.error_bits, text, sizeof text);
+  assert_string_equal(text, "overheating");
+  /* ... but a position read from an erring servo reports the error. */
+  double r[2];
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), TN_EDEVICE);
+  atomic_store(&B.fault, F_BAD_CRC);
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), TN_ECRC);
+  atomic_store(&B.fault, F_SILENT);
+  tn_ns t0 = tn_clock_now();
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), TN_ETIMEOUT);
+  tn_ns el = tn_clock_now() - t0;
+  assert_true(el >= 100 * TN_NS_PER_MS && el < 100 * TN_NS_PER_MS + SLACK_NS);
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  /* One from the status with error bits set (the wrapper counts those),
+   * one from the failed position read. */
+  assert_int_equal(st.err[TN_DEV_ERR_DEVICE], 2);
+  assert_int_equal(st.err[TN_DEV_ERR_CRC], 1);
+  assert_int_equal(st.err[TN_DEV_ERR_TIMEOUT], 1);
+  atomic_store(&B.fault, F_NONE);
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), 0);
+  fx_close(&f);
+}
+
+int main(void) {
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_p2_round_trip_and_clamp),
+      cmocka_unit_test(test_p2_commands_on_the_wire),
+      cmocka_unit_test(test_p2_ping_status),
+      cmocka_unit_test(test_p2_bulk_read),
+      cmocka_unit_test(test_p2_wire_budget),
+      cmocka_unit_test(test_p2_silent),
+      cmocka_unit_test(test_p2_bad_crc),
+      cmocka_unit_test(test_p2_wrong_id),
+      cmocka_unit_test(test_p2_short),
+      cmocka_unit_test(test_p2_device_error),
+      cmocka_unit_test(test_p2_unplug),
+      cmocka_unit_test(test_open_checks),
+      cmocka_unit_test(test_return_delay_option),
+      cmocka_unit_test(test_p1_round_trip),
+      cmocka_unit_test(test_p1_status_and_faults),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}
