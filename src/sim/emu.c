@@ -10,6 +10,7 @@
 #include "core/log.h"
 
 #include <errno.h>
+#include <math.h>
 #include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
@@ -457,8 +458,8 @@ int tn_emu_opt_double(const tn_hw_device_config *c, const char *key,
   char *end;
   errno = 0;
   double x = strtod(v, &end);
-  if (end == v || *end != '\0' || errno == ERANGE || !(x >= 0 && x < 1e12)) {
-    TN_LOGE("%s: option %s: expected a number >= 0, got '%s'",
+  if (end == v || *end != '\0' || errno == ERANGE || !(fabs(x) < 1e12)) {
+    TN_LOGE("%s: option %s: expected a number, got '%s'",
             c->name ? c->name : c->driver, key, v);
     return TN_EINVAL;
   }
@@ -527,7 +528,8 @@ int tn_emu_opt_servo(const tn_hw_device_config *c, tn_sim_servo_params *p) {
 
 tn_ns tn_emu_opt_delay(const tn_hw_device_config *c, tn_ns def_ns) {
   double us;
-  if (tn_emu_opt_double(c, "return_delay_us", (double)def_ns / 1e3, &us) != 0)
+  if (tn_emu_opt_double(c, "return_delay_us", (double)def_ns / 1e3, &us) != 0 ||
+      us < 0)
     return def_ns;
   return (tn_ns)(us * 1e3);
 }

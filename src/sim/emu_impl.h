@@ -55,8 +55,8 @@ void tn_emu_reset_servos(tn_emu *e, tn_ns t);
 /* 1 while channel i is stalled by a fault. */
 int tn_emu_stalled(const tn_emu *e, int i);
 
-/* Option helpers: a long in [lo, hi] (default def when absent), a double
- * >= 0, an id list "1-6,9" into ids[cap]. 0 or TN_EINVAL (logged). */
+/* Option helpers: a long in [lo, hi] (default def when absent), a finite
+ * double (the servo model refuses negative limits itself), an id list "1-6,9" into ids[cap]. 0 or TN_EINVAL (logged). */
 int tn_emu_opt_long(const tn_hw_device_config *c, const char *key, long def,
                     long lo, long hi, long *out);
 int tn_emu_opt_double(const tn_hw_device_config *c, const char *key,

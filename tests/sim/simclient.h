@@ -23,6 +23,7 @@
 
 #define SC_MS(x) ((tn_ns)(x) * TN_NS_PER_MS)
 #define SC_US(x) ((tn_ns)(x) * TN_NS_PER_US)
+#define SC_S(x) ((tn_ns)(x) * TN_NS_PER_S)
 
 /* "FF FF 01 02" -> bytes; returns the count. */
 static inline size_t sc_hex(const char *s, uint8_t *out) {
