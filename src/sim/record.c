@@ -6,6 +6,7 @@
 #include "core/alloc.h"
 #include "core/err.h"
 
+#include <math.h>
 #include <string.h>
 
 struct tn_sim_record {
@@ -97,10 +98,16 @@ int tn_sim_record_write_csv(const tn_sim_record *r, FILE *f) {
     fprintf(f, "%.6f", row[0]);
     for (int i = 0; i < r->n_cols; i++) {
       const tn_sim_calib *c = &r->calib[i];
-      if (c->units_per_deg != 0)
-        fprintf(f, ",%.3f", (row[1 + i] - c->zero) / c->units_per_deg);
-      else
-        fprintf(f, ",%.2f", row[1 + i]);
+      double v = row[1 + i];
+      double q = 0.005;
+      if (c->units_per_deg != 0) {
+        v = (v - c->zero) / c->units_per_deg;
+        q = 0.0005;
+      }
+      /* No "-0.000": what rounds to zero prints as zero. */
+      if (fabs(v) < q)
+        v = 0;
+      fprintf(f, c->units_per_deg != 0 ? ",%.3f" : ",%.2f", v);
     }
     fputc('\n', f);
   }
