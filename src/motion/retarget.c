@@ -227,13 +227,25 @@ static tn_vec3 src_bone_dir(const tn_skeleton *s, const int *map, int b,
     if (tn_v3_len(d) > 1e-9)
       return tn_v3_normalize(d);
   }
+  /* The mean direction to the children; a child at the same place (CMU's
+   * LeftWrist -> lhand) is looked through to its own children. */
+  int stack[64], n = 0;
+  stack[n++] = j;
   tn_vec3 sum = tn_v3(0, 0, 0);
-  for (int k = j + 1; k < s->n_joints; k++) {
-    if (s->joints[k].parent != j)
-      continue;
-    tn_vec3 d = tn_v3_sub(P[k], P[j]);
-    if (tn_v3_len(d) > 1e-9)
-      sum = tn_v3_add(sum, tn_v3_normalize(d));
+  for (int depth = 0; depth < 4 && n > 0 && tn_v3_len(sum) < 1e-9; depth++) {
+    int next[64], m = 0;
+    for (int i = 0; i < n; i++)
+      for (int k = stack[i] + 1; k < s->n_joints; k++) {
+        if (s->joints[k].parent != stack[i])
+          continue;
+        tn_vec3 d = tn_v3_sub(P[k], P[j]);
+        if (tn_v3_len(d) > 1e-9)
+          sum = tn_v3_add(sum, tn_v3_normalize(d));
+        else if (m < 64)
+          next[m++] = k;
+      }
+    memcpy(stack, next, (size_t)m * sizeof next[0]);
+    n = m;
   }
   return tn_v3_normalize(sum);
 }
@@ -309,27 +321,37 @@ static double outside(double v, double lo, double hi) {
   return v < lo ? lo - v : v > hi ? v - hi : 0.0;
 }
 
-/* The rig value for component angle a: of the equivalent angles a + 2 pi k
- * (k = -2..2), the one whose value lies inside the joint's limits or
- * nearest to them; among equals, a itself (the continuous one). A servo
+/* The rig value for component angle a: of the equivalent angles a + 2 pi k,
+ * the one whose value lies inside the joint's limits or nearest to them;
+ * among those inside, the one nearest a itself (the continuous one). A servo
  * with a limited range cannot use a continuous angle that has wound past a
  * full turn, but it can use the same orientation one turn back. */
 static double fit_value(const plan *p, double a, double *viol) {
-  double best = p->base + p->gain * a;
-  double bv = outside(best, p->lo, p->hi);
-  for (int k = -2; k <= 2 && bv > 0; k++) {
-    if (k == 0)
-      continue;
-    double v = p->base + p->gain * (a + 2 * TN_PI * k);
-    double o = outside(v, p->lo, p->hi);
-    if (o < bv - 1e-12) {
-      best = v;
-      bv = o;
+  double v = p->base + p->gain * a;
+  double P = 2 * TN_PI * fabs(p->gain);
+  double o = outside(v, p->lo, p->hi);
+  if (o > 0 && P > 0 && isfinite(p->lo) && isfinite(p->hi)) {
+    double kl = ceil((p->lo - v) / P), kh = floor((p->hi - v) / P);
+    if (kl <= kh) {
+      /* Some turns land inside: the one nearest the continuous value. */
+      double k = fabs(kl) < fabs(kh) ? kl : kh;
+      if (kl <= 0 && kh >= 0)
+        k = 0;
+      v += k * P;
+      o = 0;
+    } else {
+      /* None does (range under a turn): the lesser miss. */
+      double below = v + kh * P, above = v + kl * P;
+      double ob = p->lo - below, oa = above - p->hi;
+      if (ob < o || oa < o) {
+        v = ob <= oa ? below : above;
+        o = ob <= oa ? ob : oa;
+      }
     }
   }
   if (viol)
-    *viol = bv;
-  return best;
+    *viol = o;
+  return v;
 }
 
 static int same_rotation(const plan *a, const plan *b) {
@@ -408,6 +430,14 @@ static tn_vec3 rig_bone_dir(const tn_retarget_rig *rig, const tn_quat *Rg,
     if (tn_v3_len(d) > 1e-9)
       return tn_v3_normalize(d);
   }
+  /* Without a joint further along, the geometry below k says which way the
+   * bone points only if the bone continues its parent's line (forearm after
+   * upper arm, shin after thigh); a foot's servo stack ends in a sole plate
+   * or nothing, so a foot inherits its shin's alignment instead. */
+  int p = BONE_PARENT[b];
+  if (p == TN_BONE_NONE ||
+      tn_v3_dot(tn_bone_rest_dir(b), tn_bone_rest_dir(p)) < 0.99)
+    return tn_v3(0, 0, 0);
   int cur = k;
   for (;;) {
     int first = -1;
@@ -421,11 +451,12 @@ static tn_vec3 rig_bone_dir(const tn_retarget_rig *rig, const tn_quat *Rg,
   tn_vec3 d = tn_v3_sub(Pg[cur], Pg[k]);
   if (tn_v3_len(d) > 1e-9)
     return tn_v3_normalize(d);
+  /* A leaf: the link that leads to it. */
   for (int a = k; a >= 0; a = rig->joints[a].parent) {
     if (tn_v3_len(rig->joints[a].offset) > 1e-9) {
-      int p = rig->joints[a].parent;
-      tn_quat rp = p >= 0 ? Rg[p] : tn_q_identity();
-      return tn_v3_normalize(tn_q_rotate(rp, rig->joints[a].offset));
+      int q = rig->joints[a].parent;
+      tn_quat rq = q >= 0 ? Rg[q] : tn_q_identity();
+      return tn_v3_normalize(tn_q_rotate(rq, rig->joints[a].offset));
     }
   }
   return tn_v3(0, 0, 0);
@@ -489,17 +520,22 @@ static void source_setup(const tn_clip *src, const int *map,
     }
     rep->rest_arms_deg = cnt ? (int)lround(sum / cnt / TN_DEG) : 0;
   }
+  /* C_b, the per-bone alignment, in enum order so parents come first: a
+   * bone whose direction cannot be measured (no child anywhere below it)
+   * keeps the alignment of its nearest measured ancestor. */
+  tn_quat C[TN_BONE_COUNT];
   for (int b = 0; b < TN_BONE_COUNT; b++) {
-    if (map[b] < 0)
+    int p = BONE_PARENT[b];
+    C[b] = p != TN_BONE_NONE ? C[p] : tn_q_identity();
+    if (map[b] < 0 || !o->align_bones)
       continue;
-    tn_quat a = gz;
-    if (o->align_bones) {
-      tn_vec3 d = src_bone_dir(s, map, b, w->wp);
-      if (tn_v3_len(d) > 0.5)
-        a = tn_q_mul(tn_q_from_to(tn_q_rotate(gz, d), tn_bone_rest_dir(b)), gz);
-    }
-    M[b] = tn_q_conj(tn_q_normalize(tn_q_mul(a, w->wr[map[b]])));
+    tn_vec3 d = src_bone_dir(s, map, b, w->wp);
+    if (tn_v3_len(d) > 0.5)
+      C[b] = tn_q_from_to(tn_q_rotate(gz, d), tn_bone_rest_dir(b));
   }
+  for (int b = 0; b < TN_BONE_COUNT; b++)
+    if (map[b] >= 0)
+      M[b] = tn_q_conj(tn_q_normalize(tn_q_mul(tn_q_mul(C[b], gz), w->wr[map[b]])));
 
   /* The motion's up is the mean hips-to-head direction over (a sample of)
    * the frames, so a skeleton whose zero pose lies down but whose root stands
