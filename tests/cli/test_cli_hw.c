@@ -1,0 +1,212 @@
+/* `tendon hw` end to end: the real binary talks to a Maestro responder on
+ * the other end of a pseudo-terminal (ping, move with a rig written by the
+ * test), plus usage errors and `hw list`. */
+#include "hwtest.c"
+
+#include "testutil.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct fake {
+  uint16_t target[24];
+  uint16_t errors;
+} fake;
+
+/* The Maestro's side, Compact protocol only: targets, speed (ignored),
+ * Get Position, Get Errors. */
+static size_t maestro_side(void *user, const uint8_t *rx, size_t n,
+                           uint8_t *tx, size_t cap, size_t *tx_len) {
+  fake *f = user;
+  size_t len = rx[0] == 0x84 || rx[0] == 0x87 || rx[0] == 0x89 ? 4
+               : rx[0] == 0x90                                 ? 2
+                                                               : 1;
+  if (n < len)
+    return 0;
+  if (rx[0] == 0x84)
+    f->target[rx[1] % 24] = (uint16_t)(rx[2] | rx[3] << 7);
+  if (rx[0] == 0x90 && cap >= 2) {
+    tx[0] = (uint8_t)(f->target[rx[1] % 24] & 0xFF);
+    tx[1] = (uint8_t)(f->target[rx[1] % 24] >> 8);
+    *tx_len = 2;
+  }
+  if (rx[0] == 0xA1 && cap >= 2) {
+    tx[0] = (uint8_t)(f->errors & 0xFF);
+    tx[1] = (uint8_t)(f->errors >> 8);
+    *tx_len = 2;
+    f->errors = 0;
+  }
+  return len;
+}
+
+static void test_usage(void **state) {
+  (void)state;
+  char *out = NULL, *err = NULL;
+  assert_int_equal(tn_test_tendon(&out, &err, "hw", "--help", NULL), 0);
+  assert_non_null(strstr(out, "tendon hw ping URI --driver NAME"));
+  assert_non_null(strstr(out, "maestro"));
+  assert_non_null(strstr(out, "ssc32"));
+  free(out);
+  free(err);
+  assert_int_equal(tn_test_tendon(&out, &err, "hw", NULL), 2);
+  free(out);
+  free(err);
+  assert_int_equal(tn_test_tendon(&out, &err, "hw", "ping", NULL), 2);
+  assert_non_null(strstr(err, "needs a URI and --driver"));
+  free(out);
+  free(err);
+  assert_int_equal(tn_test_tendon(&out, &err, "hw", "ping", "serial:/dev/x",
+                                  "--driver", "nosuch", NULL),
+                   2);
+  assert_non_null(strstr(err, "unknown driver 'nosuch'"));
+  free(out);
+  free(err);
+  assert_int_equal(tn_test_tendon(&out, &err, "hw", "ping",
+                                  "serial:/dev/tendon-no-such-port",
+                                  "--driver", "maestro", NULL),
+                   1);
+  assert_non_null(strstr(
+      err, "open /dev/tendon-no-such-port: No such file or directory"));
+  free(out);
+  free(err);
+  assert_int_equal(tn_test_tendon(&out, &err, "hw", "frobnicate", NULL), 2);
+  free(out);
+  free(err);
+}
+
+static void test_list(void **state) {
+  (void)state;
+  char *out = NULL, *err = NULL;
+  assert_int_equal(tn_test_tendon(&out, &err, "hw", "list", NULL), 0);
+  assert_non_null(strstr(out, "serial ports:"));
+  assert_non_null(strstr(out, "usb devices"));
+  free(out);
+  free(err);
+  assert_int_equal(tn_test_tendon(&out, &err, "hw", "list", "--json", NULL),
+                   0);
+  assert_non_null(strstr(out, "\"serial\": ["));
+  assert_non_null(strstr(out, "\"usb\": ["));
+  free(out);
+  free(err);
+}
+
+static void test_ping_maestro(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  assert_non_null(p);
+  fake f = {.errors = 0x0010};
+  f.target[0] = 6000;
+  assert_int_equal(tn_hwtest_responder_start(p, maestro_side, &f), 0);
+  char *out = NULL, *err = NULL;
+  int rc = tn_test_tendon(&out, &err, "hw", "ping", p->uri, "--driver",
+                          "maestro", NULL);
+  if (rc)
+    fprintf(stderr, "%s", err);
+  assert_int_equal(rc, 0);
+  assert_string_equal(out, "Pololu Maestro, position 6000, errors: serial "
+                           "protocol error\n");
+  free(out);
+  free(err);
+  /* Pololu protocol: --ids are device numbers on a daisy chain. This
+   * responder speaks only Compact, so nobody answers: exit 1 after asking
+   * device 10 and device 11 with Get Errors (AA 0A 21, AA 0B 21). */
+  tn_hwtest_received_clear(p);
+  rc = tn_test_tendon(&out, &err, "hw", "ping", p->uri, "--driver", "maestro",
+                      "--option", "protocol=pololu", "--option",
+                      "model=mini12", "--option", "timeout_ms=20", "--ids",
+                      "10-11", NULL);
+  assert_int_equal(rc, 1);
+  assert_non_null(strstr(err, "0 device(s) answered on IDs 10-11"));
+  free(out);
+  free(err);
+  uint8_t got[64];
+  size_t n = tn_hwtest_received(p, got, sizeof got);
+  assert_int_equal(n, 6);
+  assert_memory_equal(got, "\xAA\x0A\x21\xAA\x0B\x21", 6);
+  tn_hwtest_pty_close(p);
+}
+
+static void test_move_joint(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  fake f = {0};
+  assert_int_equal(tn_hwtest_responder_start(p, maestro_side, &f), 0);
+  char *dir = tn_test_tmpdir();
+  char path[512], yaml[2048];
+  snprintf(path, sizeof path, "%s/cal.yaml", dir);
+  snprintf(yaml, sizeof yaml,
+           "name: cal\n"
+           "rate_hz: 50\n"
+           "joints:\n"
+           "  - name: base\n"
+           "    type: fixed\n"
+           "  - name: elbow\n"
+           "    parent: base\n"
+           "    offset: [0, 0.1, 0]\n"
+           "    axis: x\n"
+           "    limits: { min: -45, max: 45, vel: 90, acc: 500 }\n"
+           "retarget:\n"
+           "  joints:\n"
+           "    elbow: { bone: l_forearm, relative_to: l_upper_arm, "
+           "component: \"euler:YXZ:1\" }\n"
+           "devices:\n"
+           "  - name: arm\n"
+           "    driver: maestro\n"
+           "    uri: %s\n"
+           "channels:\n"
+           "  elbow: { device: arm, channel: 0, zero: 6000, units_per_deg: "
+           "20, min: 4000, max: 8000 }\n",
+           p->uri);
+  assert_int_equal(tn_test_write_file(path, yaml, strlen(yaml)), 0);
+  char *out = NULL, *err = NULL;
+  int rc = tn_test_tendon(&out, &err, "hw", "move", "--rig", path, "--joint",
+                          "elbow", "--deg", "30", NULL);
+  if (rc)
+    fprintf(stderr, "%s", err);
+  assert_int_equal(rc, 0);
+  assert_non_null(strstr(out, "elbow -> 30 deg"));
+  free(out);
+  free(err);
+  /* speed: 90 deg/s x 20 qus/deg = 1800 qus/s = 18 per 10 ms; then target
+   * 6000 + 30 x 20 = 6600 = 51 x 128 + 72 */
+  uint8_t want[] = {0x87, 0x00, 0x12, 0x00, 0x84, 0x00, 0x48, 0x33};
+  uint8_t got[64];
+  assert_int_equal(tn_hwtest_wait_received(p, sizeof want, 2000),
+                   sizeof want);
+  tn_hwtest_received(p, got, sizeof got);
+  assert_memory_equal(got, want, sizeof want);
+  tn_hwtest_received_clear(p);
+  /* outside the joint's limits: clamped to 45 deg = 6900, at 30 deg/s */
+  rc = tn_test_tendon(&out, &err, "hw", "move", "--rig", path, "--joint",
+                      "elbow", "--deg", "60", "--speed", "30", NULL);
+  assert_int_equal(rc, 0);
+  assert_non_null(strstr(err, "outside the joint's limits"));
+  free(out);
+  free(err);
+  uint8_t want2[] = {0x87, 0x00, 0x06, 0x00, 0x84, 0x00, 0x74, 0x35};
+  assert_int_equal(tn_hwtest_wait_received(p, sizeof want2, 2000),
+                   sizeof want2);
+  tn_hwtest_received(p, got, sizeof got);
+  assert_memory_equal(got, want2, sizeof want2);
+  assert_int_equal(f.target[0], 6900);
+  rc = tn_test_tendon(&out, &err, "hw", "move", "--rig", path, "--joint",
+                      "wrist", "--deg", "0", NULL);
+  assert_int_equal(rc, 1);
+  assert_non_null(strstr(err, "no joint 'wrist'"));
+  free(out);
+  free(err);
+  tn_test_rmdir(dir);
+  free(dir);
+  tn_hwtest_pty_close(p);
+}
+
+int main(void) {
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_usage),
+      cmocka_unit_test(test_list),
+      cmocka_unit_test(test_ping_maestro),
+      cmocka_unit_test(test_move_joint),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}
