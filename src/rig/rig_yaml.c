@@ -85,7 +85,10 @@ int tn_rig_yaml_parse(tn_rig_yaml *y, const char *path, tn_diag *d,
     reported++;
   }
   int failed = !y->doc || fy_diag_got_error(fyd);
-  fy_diag_unref(fyd);
+  /* fy_diag_destroy, not _unref: only destroy frees the collected error
+   * list (libfyaml 0.7 fy-diag.c); a document still holding a reference
+   * keeps the struct itself alive. */
+  fy_diag_destroy(fyd);
   if (failed) {
     if (!reported) {
       tn_diag_error(d, y->path, 1, 1, "empty file or not a YAML document");

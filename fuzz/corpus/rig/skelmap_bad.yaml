@@ -1,0 +1,4 @@
+name: x
+bones:
+  hips: [Hips, Hips, Hips, Hips, Hips, Hips, Hips, Hips, Hips, Hips]
+  hed: Head

@@ -1,0 +1,3 @@
+name: t
+joints:
+  - {name: a, axis: y, limits: {min: -10, max: 10}}
