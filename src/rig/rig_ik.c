@@ -50,3 +50,26 @@ int tn_rig_ik_chain(const tn_rig *r, int g, tn_ik_joint *joints,
   chain->joints = joints;
   return k->n_chain;
 }
+
+int tn_rig_ik_groups(const tn_rig *r, tn_retarget_ik_group *out, int cap) {
+  if (r->n_ik > cap || r->n_ik > TN_RT_IK_MAX_GROUPS)
+    return TN_ELIMIT;
+  for (int g = 0; g < r->n_ik; g++) {
+    const tn_rig_ik *k = &r->ik[g];
+    tn_retarget_ik_group *o = &out[g];
+    memset(o, 0, sizeof *o);
+    if (k->n_chain < 1 || k->n_chain > TN_RT_IK_MAX_CHAIN)
+      return TN_ELIMIT;
+    o->n_chain = k->n_chain;
+    memcpy(o->chain, k->chain, sizeof *k->chain * (size_t)k->n_chain);
+    o->effector = k->effector;
+    o->target_bone = k->target_bone;
+    o->base_bone = k->base_bone;
+    o->scale_auto = k->scale_auto;
+    o->scale = k->scale;
+    o->weight = k->weight;
+    o->contacts = k->target_bone == TN_BONE_L_FOOT || k->target_bone == TN_BONE_R_FOOT ||
+                  k->target_bone == TN_BONE_L_TOE || k->target_bone == TN_BONE_R_TOE;
+  }
+  return r->n_ik;
+}

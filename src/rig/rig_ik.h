@@ -6,6 +6,7 @@
 #define TN_RIG_RIG_IK_H
 
 #include "motion/ik.h"
+#include "motion/retarget_ik.h"
 #include "rig/rig.h"
 
 /* The IK group whose name matches: its target bone ("l_hand") or the name of
@@ -19,5 +20,10 @@ const char *tn_rig_ik_name(const tn_rig *r, int g);
  * TN_EINVAL. */
 int tn_rig_ik_chain(const tn_rig *r, int g, tn_ik_joint *joints,
                     tn_ik_chain *chain);
+
+/* The rig's IK groups as tn_retarget_run_ik takes them (at most cap, and at
+ * most TN_RT_IK_MAX_GROUPS). Contacts are on for groups whose target is a
+ * foot or a toe. Returns the count or TN_ELIMIT. */
+int tn_rig_ik_groups(const tn_rig *r, tn_retarget_ik_group *out, int cap);
 
 #endif
