@@ -1,0 +1,221 @@
+/* Driver "lx16a": Hiwonder / LewanSoul LX-16A (and LX-224, HTD-45H) bus
+ * servos at 115200 bit/s. The protocol has no multi-servo write, so every
+ * joint costs one 10-byte frame: MOVE_TIME_WRITE (starts at once), or with
+ * `move: synced` MOVE_TIME_WAIT_WRITE per joint and one broadcast
+ * MOVE_START so all joints set off together. Moves are timed: move_ns is
+ * the move's duration (the servo has no speed or acceleration setting).
+ * Positions are read one servo at a time (POS_READ); torque is LOAD/UNLOAD.
+ *
+ * Deliberately not here: ID, offset and limit writes (they are saved in the
+ * servo), motor (wheel) mode, and a status read: the servo has no error
+ * register, only alarm settings. */
+#include "hw/bus_rx.h"
+#include "hw/device.h"
+#include "hw/lx16a_proto.h"
+
+#include "core/err.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+typedef struct lx {
+  int synced;
+  tn_bus_rx rx;
+  uint8_t tx[TN_LX_MAX_FRAME];
+  uint8_t frame[TN_LX_MAX_FRAME];
+  tn_lx_packet pk;
+} lx;
+
+static const char *const options[] = {"move", NULL};
+
+static int valid(const uint8_t *f, size_t n) {
+  return tn_lx_checksum(f, n - 1) == f[n - 1] ? 0 : TN_ECRC;
+}
+
+static int send(tn_dev *d, int n) {
+  lx *s = tn_dev_priv(d);
+  if (n < 0)
+    return tn_dev_fail(d, n, "lx16a: cannot encode frame: %s",
+                       tn_strerror(n));
+  return tn_dev_xfer(d, s->tx, (size_t)n, NULL, 0);
+}
+
+/* Ask servo id a *_READ command and judge its reply of n_params bytes. */
+static int query(tn_dev *d, uint8_t id, uint8_t cmd, int n_params) {
+  lx *s = tn_dev_priv(d);
+  tn_link *l = tn_dev_link(d);
+  tn_link_flush(l);
+  tn_bus_rx_reset(&s->rx);
+  int rc = send(d, tn_lx_read_encode(s->tx, sizeof s->tx, id, cmd));
+  if (rc < 0)
+    return rc;
+  tn_ns deadline = tn_clock_now() + tn_dev_timeout_ns(d) +
+                   tn_link_byte_time_ns(l) * (tn_ns)(6 + 6 + n_params);
+  int r = tn_bus_rx_frame(&s->rx, l, deadline, tn_dev_interbyte_ns(d),
+                          s->frame, sizeof s->frame);
+  if (r < 0) {
+    if (r != TN_ETIMEOUT && r != TN_EGONE && r != TN_ECLOSED) {
+      tn_link_flush(l);
+      tn_bus_rx_reset(&s->rx);
+    }
+    if (r == TN_ETIMEOUT)
+      return tn_dev_fail(d, r, "lx16a: id %u: no reply within %lld ms", id,
+                         (long long)(tn_dev_timeout_ns(d) / TN_NS_PER_MS));
+    return tn_dev_fail(d, r, "lx16a: id %u: %s", id, tn_strerror(r));
+  }
+  rc = tn_lx_reply_decode(s->frame, (size_t)r, id, cmd, n_params, &s->pk);
+  if (rc == 0) {
+    tn_dev_count_reply(d);
+    return 0;
+  }
+  tn_link_flush(l);
+  tn_bus_rx_reset(&s->rx);
+  if (rc == TN_EBADID)
+    return tn_dev_fail(d, rc, "lx16a: reply from id %u, expected %u",
+                       s->pk.id, id);
+  if (rc == TN_EPROTO && s->pk.cmd != cmd)
+    return tn_dev_fail(d, rc, "lx16a: id %u: reply to command %u, expected "
+                       "%u", id, s->pk.cmd, cmd);
+  return tn_dev_fail(d, rc, "lx16a: id %u: %s", id, tn_strerror(rc));
+}
+
+static int lx_open(tn_dev *d) {
+  lx *s = tn_dev_priv(d);
+  const char *mv = tn_hw_config_option(tn_dev_config(d), "move");
+  if (!mv || strcmp(mv, "immediate") == 0)
+    s->synced = 0;
+  else if (strcmp(mv, "synced") == 0)
+    s->synced = 1;
+  else
+    return tn_dev_fail(d, TN_EINVAL, "lx16a: option move: '%s' is not "
+                       "immediate or synced", mv);
+  int n = tn_dev_n_channels(d);
+  for (int i = 0; i < n; i++) {
+    const tn_dev_channel *c = tn_dev_channel_get(d, i);
+    for (int j = 0; j < i; j++)
+      if (tn_dev_channel_get(d, j)->id == c->id)
+        return tn_dev_fail(d, TN_EINVAL, "lx16a: channels %d and %d both "
+                           "drive id %d", j, i, c->id);
+    if (ceil(c->min) < 0 || floor(c->max) > TN_LX_POS_MAX)
+      return tn_dev_fail(d, TN_EINVAL, "lx16a: channel %d (id %d): limits "
+                         "%g..%g outside the servo's 0..%d", i, c->id,
+                         c->min, c->max, TN_LX_POS_MAX);
+  }
+  tn_bus_rx_init(&s->rx, tn_lx_frame_find, valid);
+  return 0;
+}
+
+static int lx_set_torque(tn_dev *d, int ch, int on) {
+  lx *s = tn_dev_priv(d);
+  int first = ch < 0 ? 0 : ch, last = ch < 0 ? tn_dev_n_channels(d) : ch + 1;
+  for (int i = first; i < last; i++) {
+    uint8_t id = (uint8_t)tn_dev_channel_get(d, i)->id;
+    int rc = send(d, tn_lx_load_write_encode(s->tx, sizeof s->tx, id, on));
+    if (rc < 0)
+      return rc;
+  }
+  return 0;
+}
+
+static int lx_write_targets(tn_dev *d, const int *ch, const double *angle_rad,
+                            int n, tn_ns move_ns) {
+  lx *s = tn_dev_priv(d);
+  /* Rounded to the nearest ms; longer than the servo allows means "as
+   * slowly as it can", not an error. */
+  tn_ns ms = (move_ns + TN_NS_PER_MS / 2) / TN_NS_PER_MS;
+  uint16_t time_ms = (uint16_t)(ms > TN_LX_TIME_MAX_MS ? TN_LX_TIME_MAX_MS
+                                                       : ms);
+  for (int i = 0; i < n; i++) {
+    const tn_dev_channel *c = tn_dev_channel_get(d, ch ? ch[i] : i);
+    long v;
+    int rc = tn_dev_channel_encode(c, angle_rad[i], &v);
+    if (rc < 0)
+      return rc;
+    if (rc == 1)
+      tn_dev_count_clamped(d);
+    int k = s->synced ? tn_lx_move_time_wait_write_encode(
+                            s->tx, sizeof s->tx, (uint8_t)c->id, (uint16_t)v,
+                            time_ms)
+                      : tn_lx_move_time_write_encode(s->tx, sizeof s->tx,
+                                                     (uint8_t)c->id,
+                                                     (uint16_t)v, time_ms);
+    if ((rc = send(d, k)) < 0)
+      return rc;
+  }
+  if (s->synced)
+    return send(d, tn_lx_move_start_encode(s->tx, sizeof s->tx,
+                                           TN_LX_BROADCAST_ID));
+  return 0;
+}
+
+static int lx_read_positions(tn_dev *d, const int *ch, double *angle_rad,
+                             int n) {
+  lx *s = tn_dev_priv(d);
+  for (int i = 0; i < n; i++) {
+    const tn_dev_channel *c = tn_dev_channel_get(d, ch ? ch[i] : i);
+    int rc = query(d, (uint8_t)c->id, TN_LX_POS_READ, 2);
+    if (rc < 0)
+      return rc;
+    /* Signed: a servo pushed past its end reads below 0. */
+    angle_rad[i] = tn_dev_channel_decode(c, tn_lx_get_s16(s->pk.params));
+  }
+  return 0;
+}
+
+static int lx_ping(tn_dev *d, int id, tn_dev_info *out) {
+  lx *s = tn_dev_priv(d);
+  if (id < 0)
+    return tn_dev_fail(d, TN_EINVAL, "lx16a: ping needs a servo id");
+  int rc = query(d, (uint8_t)id, TN_LX_ID_READ, 1);
+  if (rc < 0)
+    return rc;
+  if (s->pk.params[0] != id)
+    return tn_dev_fail(d, TN_EBADID, "lx16a: id %d says it is %u", id,
+                       s->pk.params[0]);
+  /* The protocol names no model and no firmware; the supply voltage is
+   * what tells a live servo from a dead one on the bench. */
+  if ((rc = query(d, (uint8_t)id, TN_LX_VIN_READ, 2)) < 0)
+    return rc;
+  out->id = id;
+  out->model_number = 0;
+  snprintf(out->model, sizeof out->model, "LX-16A-compatible (%.2f V)",
+           tn_lx_get_u16(s->pk.params) / 1000.0);
+  out->firmware[0] = '\0';
+  return 0;
+}
+
+static int lx_wire(const tn_dev *d, int n, unsigned flags, tn_dev_wire *w) {
+  const lx *s = tn_dev_priv_const(d);
+  w->tx_bytes = 10 * (size_t)n + (s->synced ? 6 : 0);
+  w->frames = n + (s->synced ? 1 : 0);
+  if (flags & TN_DEV_WIRE_READBACK) {
+    w->tx_bytes += 6 * (size_t)n;
+    w->rx_bytes += 8 * (size_t)n;
+    w->frames += n;
+    w->replies += n;
+  }
+  return 0;
+}
+
+const tn_dev_ops tn_drv_lx16a = {
+    .name = "lx16a",
+    .description = "Hiwonder/LewanSoul LX-16A bus servos (timed moves, one "
+                   "frame per joint)",
+    .caps = TN_DEV_CAP_READ_POS | TN_DEV_CAP_TORQUE | TN_DEV_CAP_PING |
+            TN_DEV_CAP_MOVE_TIME,
+    .priv_size = sizeof(lx),
+    .max_id = TN_LX_MAX_ID,
+    .max_batch = 1,
+    .max_frame = TN_LX_MAX_FRAME,
+    .line_default = {.baud = 115200, .data_bits = 8, .stop_bits = 1,
+                     .parity = TN_PARITY_NONE},
+    .timeout_ms = 50,
+    .options = options,
+    .open = lx_open,
+    .set_torque = lx_set_torque,
+    .write_targets = lx_write_targets,
+    .read_positions = lx_read_positions,
+    .ping = lx_ping,
+    .wire = lx_wire,
+};
