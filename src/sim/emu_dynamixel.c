@@ -798,7 +798,16 @@ static int init(tn_emu *e, const tn_hw_device_config *c) {
   p.quantum = 1;
   if ((rc = tn_emu_opt_servo(c, &p)) != 0)
     return rc;
-  d->extra_delay = tn_emu_opt_delay(c, 0);
+  /* return_delay_us is the servos' Return Delay Time setting (address 9,
+   * 2 us units), the way a rig file states how its servos are set up. */
+  double rd_us;
+  if ((rc = tn_emu_opt_double(c, "return_delay_us", -1, &rd_us)) != 0)
+    return rc;
+  if (rd_us >= 0) {
+    if (rd_us > 508)
+      return TN_EINVAL;
+    rdt = lround(rd_us / 2);
+  }
   for (int i = 0; i < n; i++) {
     servo *s = &d->sv[i];
     int ch = tn_emu_add_channel(e, ids[i], &p);

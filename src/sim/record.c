@@ -85,12 +85,24 @@ int tn_sim_record_set_calib(tn_sim_record *r, int col, tn_sim_calib c) {
   return 0;
 }
 
+int tn_sim_record_set_name(tn_sim_record *r, int col, const char *name) {
+  if (col < 0 || col >= r->n_cols || !name)
+    return TN_EINVAL;
+  char *n = tn_strdup(name);
+  if (!n)
+    return TN_ENOMEM;
+  tn_free(r->names[col]);
+  r->names[col] = n;
+  return 0;
+}
+
 int tn_sim_record_n_rows(const tn_sim_record *r) { return (int)r->n_rows; }
 
 int tn_sim_record_write_csv(const tn_sim_record *r, FILE *f) {
   fputs("time", f);
   for (int i = 0; i < r->n_cols; i++)
-    fprintf(f, ",%s", r->names[i]);
+    if (r->names[i][0])
+      fprintf(f, ",%s", r->names[i]);
   fputc('\n', f);
   size_t w = (size_t)r->n_cols + 1;
   for (size_t k = 0; k < r->n_rows; k++) {
@@ -98,6 +110,8 @@ int tn_sim_record_write_csv(const tn_sim_record *r, FILE *f) {
     fprintf(f, "%.6f", row[0]);
     for (int i = 0; i < r->n_cols; i++) {
       const tn_sim_calib *c = &r->calib[i];
+      if (!r->names[i][0])
+        continue;
       double v = row[1 + i];
       double q = 0.005;
       if (c->units_per_deg != 0) {

@@ -29,6 +29,9 @@ int tn_sim_record_new(tn_sim_record **out, int n_cols,
 void tn_sim_record_free(tn_sim_record *r);
 /* Set column col's calibration. 0 or TN_EINVAL. */
 int tn_sim_record_set_calib(tn_sim_record *r, int col, tn_sim_calib c);
+/* Rename column col (copied); an empty name leaves the column out of the
+ * CSV. 0, TN_EINVAL or TN_ENOMEM. */
+int tn_sim_record_set_name(tn_sim_record *r, int col, const char *name);
 
 /* Append one row: time t_s and raw[n_cols]. 0, TN_ENOMEM or TN_ELIMIT (more
  * than TN_SIM_RECORD_MAX_ROWS rows). */

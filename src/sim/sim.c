@@ -30,6 +30,7 @@ struct tn_sim {
   tn_ns t0;
   tn_sim_record *rec;
   int n_cols;
+  int labelled;
   int started, stopping;
   pthread_t rec_thread;
   int rec_running;
@@ -115,17 +116,37 @@ int tn_sim_new(tn_sim **out, const tn_hw_device_config *devs, int n,
   return 0;
 }
 
+static int find_col(const tn_sim *s, const char *name) {
+  int col = 0;
+  for (int i = 0; i < s->n; i++)
+    for (int j = 0; j < tn_emu_n_channels(s->dev[i].emu); j++, col++)
+      if (strcmp(tn_emu_channel_name(s->dev[i].emu, j), name) == 0)
+        return col;
+  return -1;
+}
+
 int tn_sim_set_calib(tn_sim *s, const char *name, tn_sim_calib c) {
   if (!s->rec)
     return TN_ENOENT;
   if (s->started)
     return TN_ESTATE;
-  int col = 0;
-  for (int i = 0; i < s->n; i++)
-    for (int j = 0; j < tn_emu_n_channels(s->dev[i].emu); j++, col++)
-      if (strcmp(tn_emu_channel_name(s->dev[i].emu, j), name) == 0)
-        return tn_sim_record_set_calib(s->rec, col, c);
-  return TN_ENOENT;
+  int col = find_col(s, name);
+  return col < 0 ? TN_ENOENT : tn_sim_record_set_calib(s->rec, col, c);
+}
+
+int tn_sim_set_column(tn_sim *s, const char *name, const char *label,
+                      tn_sim_calib c) {
+  int rc = tn_sim_set_calib(s, name, c);
+  if (rc != 0)
+    return rc;
+  if (!s->labelled) {
+    /* First label: every column not labelled from now on is left out. */
+    for (int col = 0; col < s->n_cols; col++)
+      if ((rc = tn_sim_record_set_name(s->rec, col, "")) != 0)
+        return rc;
+    s->labelled = 1;
+  }
+  return tn_sim_record_set_name(s->rec, find_col(s, name), label);
 }
 
 static void *record_main(void *arg) {

@@ -42,8 +42,13 @@ int tn_sim_new(tn_sim **out, const tn_hw_device_config *devs, int n,
 void tn_sim_free(tn_sim *s);
 
 /* Calibrate recording of channel `name` ("<device>.<id>") before start:
- * written in degrees. TN_ENOENT for an unknown channel. */
+ * written in degrees. TN_ENOENT for an unknown channel (or no recording),
+ * TN_ESTATE once started. */
 int tn_sim_set_calib(tn_sim *s, const char *name, tn_sim_calib c);
+/* The same, and write the column as `label` (a joint name); once any
+ * column has a label, tn_sim_write_csv leaves unlabelled ones out. */
+int tn_sim_set_column(tn_sim *s, const char *name, const char *label,
+                      tn_sim_calib c);
 
 /* Open the ptys, trace files and threads. TN_EIO (errno in *os_errno when
  * not NULL), TN_ENOMEM, TN_ESTATE when already started. */

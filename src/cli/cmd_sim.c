@@ -1,0 +1,372 @@
+/* `tendon sim`: serve emulated devices on pseudo-terminals until SIGINT or
+ * SIGTERM, for dry runs and for tests. A bare bus from the command line
+ * (--driver, --ids, --baud), or one emulator per device of a rig file
+ * (--rig), with faults, a recording of every channel and byte traces.
+ * It prints "NAME URI" per device, then "ready", and waits. It does not
+ * stream anything itself: point `tendon play` (or any program) at the URIs. */
+#include "cli/cli.h"
+
+#include "core/err.h"
+#include "core/log.h"
+#include "rig/rig.h"
+#include "sim/sim.h"
+
+#include <errno.h>
+#include <math.h>
+#include <signal.h>
+#include <stdlib.h>
+#include <string.h>
+
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
+
+#define MAX_FAULTS 64
+#define MAX_OPTS 32
+
+static void usage(FILE *f) {
+  fprintf(f,
+      "usage: tendon sim --driver DRIVER [--ids LIST] [--baud N] [--name NAME]\n"
+      "                  [--opt KEY=VALUE]... [common options]\n"
+      "       tendon sim --rig FILE [common options]\n"
+      "common options: [--fault SPEC]... [--record OUT.csv] [--record-hz N]\n"
+      "                [--trace DIR] [--seed N] [--json]\n"
+      "\n"
+      "Serve emulated devices on pseudo-terminals until SIGINT/SIGTERM.\n"
+      "Prints one line per device, NAME URI (serial:/dev/pts/N?baud=B), then\n"
+      "'ready'. On exit writes the recording (--record) and exits 0.\n"
+      "\n"
+      "  --driver D      maestro, dynamixel, ssc32, feetech or lx16a\n"
+      "  --ids LIST      bus servo IDs, e.g. 1-6 or 1,2,5 (default 1)\n"
+      "  --baud N        line rate of the wire-time model\n"
+      "  --name NAME     device name (default: bus)\n"
+      "  --opt K=V       any emulator option (docs/simulator.md)\n"
+      "  --rig FILE      one emulator per device of the rig; the recording\n"
+      "                  has one column per rig joint, in degrees\n"
+      "  --fault SPEC    [DEVICE:]drop:P | corrupt:P | latency:DUR |\n"
+      "                  silent:T+U | overload:ID@T | overheat:ID@T |\n"
+      "                  stall:ID@T | brownout@T  (repeatable)\n"
+      "  --record FILE   CSV of every channel's simulated position\n"
+      "  --record-hz N   samples per second (default 100)\n"
+      "  --trace DIR     DIR/<device>.trace: timestamped bytes per link\n"
+      "  --seed N        seed for the faults (default 0)\n"
+      "  --json          print the device lines as JSON objects\n");
+}
+
+typedef struct dev_build {
+  tn_hw_device_config cfg;
+  tn_hw_option opts[MAX_OPTS + 4];
+  char buf[4][64];
+} dev_build;
+
+/* Add key=value to a device's options unless the key is already there. */
+static void add_default(dev_build *b, int k, const char *key,
+                        const char *value) {
+  if (tn_hw_config_option(&b->cfg, key) || b->cfg.n_options >= MAX_OPTS + 4)
+    return;
+  snprintf(b->buf[k], sizeof b->buf[k], "%s", value);
+  b->opts[b->cfg.n_options].key = key;
+  b->opts[b->cfg.n_options].value = b->buf[k];
+  b->cfg.n_options++;
+}
+
+/* A rig device as the emulator wants it: the bus IDs and PWM ranges come
+ * from the rig's channels unless the device's options say otherwise. */
+static int build_rig_device(const tn_rig *r, int i, dev_build *b) {
+  int rc = tn_rig_device_config(r, i, &b->cfg);
+  if (rc != 0)
+    return rc;
+  int n = b->cfg.n_options < MAX_OPTS ? b->cfg.n_options : MAX_OPTS;
+  memcpy(b->opts, b->cfg.options, (size_t)n * sizeof *b->opts);
+  b->cfg.options = b->opts;
+  b->cfg.n_options = n;
+  char ids[4096] = "";
+  size_t len = 0;
+  double lo = INFINITY, hi = -INFINITY;
+  long max_ch = -1;
+  for (int c = 0; c < r->n_channels; c++) {
+    const tn_rig_channel *ch = &r->channels[c];
+    if (ch->device != i)
+      continue;
+    if (len + 16 < sizeof ids)
+      len += (size_t)snprintf(ids + len, sizeof ids - len, "%s%ld",
+                              len ? "," : "", ch->channel);
+    lo = fmin(lo, ch->min);
+    hi = fmax(hi, ch->max);
+    if (ch->channel > max_ch)
+      max_ch = ch->channel;
+  }
+  const char *drv = b->cfg.driver;
+  if (len && (!strcmp(drv, "dynamixel") || !strcmp(drv, "feetech") ||
+              !strcmp(drv, "lx16a"))) {
+    /* The id list can be long; it lives in a static per-device buffer. */
+    static char idbuf[TN_RIG_MAX_DEVICES][4096];
+    snprintf(idbuf[i % TN_RIG_MAX_DEVICES], sizeof idbuf[0], "%s", ids);
+    if (!tn_hw_config_option(&b->cfg, "ids") &&
+        b->cfg.n_options < MAX_OPTS + 4) {
+      b->opts[b->cfg.n_options].key = "ids";
+      b->opts[b->cfg.n_options].value = idbuf[i % TN_RIG_MAX_DEVICES];
+      b->cfg.n_options++;
+    }
+  }
+  if (!strcmp(drv, "maestro") && max_ch >= 0) {
+    /* A board with enough channels, whose own min/max settings let
+     * through the ranges the rig uses (a factory Maestro would clamp
+     * below 992 us). */
+    char v[32];
+    long boards[] = {6, 12, 18, 24};
+    long need = 24;
+    for (int k = 0; k < 4; k++)
+      if (max_ch < boards[k]) {
+        need = boards[k];
+        break;
+      }
+    snprintf(v, sizeof v, "%ld", need);
+    add_default(b, 0, "channels", v);
+    if (isfinite(lo)) {
+      snprintf(v, sizeof v, "%ld", (long)floor(fmax(0, fmin(lo, 3968))));
+      add_default(b, 1, "min_qus", v);
+      snprintf(v, sizeof v, "%ld", (long)ceil(fmin(16383, fmax(hi, 8000))));
+      add_default(b, 2, "max_qus", v);
+    }
+  }
+  return 0;
+}
+
+static int wait_for_signal(void) {
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGINT);
+  sigaddset(&set, SIGTERM);
+  int sig = 0;
+  while (sigwait(&set, &sig) != 0) {
+  }
+  return sig;
+}
+
+int tn_cmd_sim(int argc, char **argv) {
+  const char *driver = NULL, *ids = NULL, *baud = NULL, *name = "bus";
+  const char *rig_path = NULL, *record = NULL, *trace = NULL, *seed_s = NULL;
+  const char *hz_s = NULL;
+  const char *faults[MAX_FAULTS];
+  int n_faults = 0;
+  char *opt_kv[MAX_OPTS];
+  int n_opt = 0;
+  int json = 0;
+  for (int i = 1; i < argc; i++) {
+    const char *v = NULL;
+    int m;
+    if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
+      usage(stdout);
+      return TN_EXIT_OK;
+    }
+    if (!strcmp(argv[i], "--json")) {
+      json = 1;
+      continue;
+    }
+#define OPT(flag, var)                                                         \
+  if ((m = tn_cli_opt(argc, argv, &i, flag, &v)) != 0) {                       \
+    if (m < 0)                                                                 \
+      return TN_EXIT_USAGE;                                                    \
+    var = v;                                                                   \
+    continue;                                                                  \
+  }
+    OPT("--driver", driver)
+    OPT("--ids", ids)
+    OPT("--baud", baud)
+    OPT("--name", name)
+    OPT("--rig", rig_path)
+    OPT("--record", record)
+    OPT("--record-hz", hz_s)
+    OPT("--trace", trace)
+    OPT("--seed", seed_s)
+#undef OPT
+    if ((m = tn_cli_opt(argc, argv, &i, "--fault", &v)) != 0) {
+      if (m < 0)
+        return TN_EXIT_USAGE;
+      if (n_faults == MAX_FAULTS)
+        return tn_cli_usage_error("sim", "at most %d --fault", MAX_FAULTS);
+      faults[n_faults++] = v;
+      continue;
+    }
+    if ((m = tn_cli_opt(argc, argv, &i, "--opt", &v)) != 0) {
+      if (m < 0)
+        return TN_EXIT_USAGE;
+      if (n_opt == MAX_OPTS || !strchr(v, '=') || v[0] == '=')
+        return tn_cli_usage_error("sim", "--opt wants KEY=VALUE, got '%s'",
+                                  v);
+      opt_kv[n_opt++] = (char *)v;
+      continue;
+    }
+    return tn_cli_usage_error("sim", "unknown argument '%s'", argv[i]);
+  }
+  if (!driver == !rig_path)
+    return tn_cli_usage_error("sim", "give either --driver or --rig");
+  if (rig_path && (ids || baud || n_opt))
+    return tn_cli_usage_error("sim", "--ids, --baud and --opt are for "
+                                     "--driver; a rig names its own devices");
+  unsigned long long seed = 0;
+  if (seed_s) {
+    char *end;
+    errno = 0;
+    seed = strtoull(seed_s, &end, 0);
+    if (end == seed_s || *end || errno || seed_s[0] == '-')
+      return tn_cli_usage_error("sim", "--seed wants a non-negative integer");
+  }
+  double hz = 100;
+  if (hz_s && (tn_cli_parse_double(hz_s, &hz) != 0 || hz <= 0 || hz > 10000))
+    return tn_cli_usage_error("sim", "--record-hz wants a rate in (0, 10000]");
+  for (int f = 0; f < n_faults; f++) {
+    tn_sim_fault ft;
+    if (tn_sim_fault_parse(faults[f], &ft) != 0)
+      return tn_cli_usage_error("sim", "bad fault spec '%s' (see --help)",
+                                faults[f]);
+  }
+  if (driver && !tn_emu_supported(driver))
+    return tn_cli_usage_error("sim",
+                              "no emulator for driver '%s' (maestro, "
+                              "dynamixel, ssc32, feetech, lx16a)",
+                              driver);
+
+  tn_log_set_sink(tn_log_sink_stderr, NULL);
+  tn_log_set_level(TN_LOG_WARN);
+
+  tn_rig *rig = NULL;
+  dev_build *devs = NULL;
+  int n_dev = 0;
+  int status = TN_EXIT_FAIL;
+  tn_hw_option kv[MAX_OPTS + 2];
+  tn_hw_device_config *cfgs = NULL;
+  if (rig_path) {
+    tn_diag d;
+    tn_diag_init(&d);
+    int rc = tn_rig_load_file(rig_path, &d, &rig);
+    tn_cli_print_diag(&d);
+    tn_diag_free(&d);
+    if (rc != 0)
+      return tn_cli_fail("%s: %s", rig_path, tn_strerror(rc));
+    n_dev = rig->n_devices;
+    if (n_dev == 0) {
+      tn_rig_free(rig);
+      return tn_cli_fail("%s: the rig has no devices", rig_path);
+    }
+  } else {
+    n_dev = 1;
+  }
+  devs = calloc((size_t)n_dev, sizeof *devs);
+  cfgs = calloc((size_t)n_dev, sizeof *cfgs);
+  if (!devs || !cfgs) {
+    status = tn_cli_fail("out of memory");
+    goto out;
+  }
+  if (rig) {
+    for (int i = 0; i < n_dev; i++) {
+      if (build_rig_device(rig, i, &devs[i]) != 0 ||
+          !tn_emu_supported(devs[i].cfg.driver)) {
+        status = tn_cli_fail("%s: device '%s': no emulator for driver '%s'",
+                             rig_path, rig->devices[i].name,
+                             rig->devices[i].driver);
+        goto out;
+      }
+      cfgs[i] = devs[i].cfg;
+    }
+  } else {
+    int n = 0;
+    for (int k = 0; k < n_opt; k++) {
+      char *eq = strchr(opt_kv[k], '=');
+      *eq = '\0';
+      kv[n].key = opt_kv[k];
+      kv[n].value = eq + 1;
+      n++;
+    }
+    if (ids) {
+      kv[n].key = "ids";
+      kv[n++].value = ids;
+    }
+    if (baud) {
+      kv[n].key = "baud";
+      kv[n++].value = baud;
+    }
+    cfgs[0] = (tn_hw_device_config){.name = name, .driver = driver,
+                                    .uri = "sim", .options = kv,
+                                    .n_options = n};
+  }
+
+  tn_sim_options so = {.seed = seed, .faults = faults, .n_faults = n_faults,
+                       .record_hz = record ? hz : 0, .trace_dir = trace};
+  tn_sim *sim = NULL;
+  int rc = tn_sim_new(&sim, cfgs, n_dev, &so, NULL);
+  if (rc != 0) {
+    if (rc == TN_EINVAL)
+      status = tn_cli_fail("cannot start the simulator: a bad device option "
+                           "(above) or a fault naming no device");
+    else
+      status = tn_cli_fail("cannot start the simulator: %s", tn_strerror(rc));
+    goto out;
+  }
+  if (rig && record) {
+    for (int c = 0; c < rig->n_channels; c++) {
+      const tn_rig_channel *ch = &rig->channels[c];
+      char col[160];
+      snprintf(col, sizeof col, "%s.%ld", rig->devices[ch->device].name,
+               ch->channel);
+      tn_sim_calib cal = {ch->zero, ch->units_per_rad * M_PI / 180.0};
+      if (tn_sim_set_column(sim, col, rig->joints[ch->joint].name, cal) != 0)
+        fprintf(stderr, "tendon: warning: joint %s: no channel %s in the "
+                        "simulator\n",
+                rig->joints[ch->joint].name, col);
+    }
+  }
+
+  /* SIGINT/SIGTERM are taken by sigwait below; block them before any
+   * thread starts so none of them receives the signal instead. */
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGINT);
+  sigaddset(&set, SIGTERM);
+  sigprocmask(SIG_BLOCK, &set, NULL);
+  signal(SIGPIPE, SIG_IGN);
+  int os_err = 0;
+  rc = tn_sim_start(sim, &os_err);
+  if (rc != 0) {
+    status = tn_cli_fail("cannot open the endpoints: %s%s%s", tn_strerror(rc),
+                         os_err ? ": " : "", os_err ? strerror(os_err) : "");
+    tn_sim_free(sim);
+    goto out;
+  }
+  for (int i = 0; i < n_dev; i++) {
+    if (json) {
+      fputs("{\"name\":", stdout);
+      tn_cli_json_str(stdout, tn_sim_device_name(sim, i));
+      fputs(",\"driver\":", stdout);
+      tn_cli_json_str(stdout, cfgs[i].driver);
+      fputs(",\"uri\":", stdout);
+      tn_cli_json_str(stdout, tn_sim_uri(sim, i));
+      fputs("}\n", stdout);
+    } else {
+      printf("%s %s\n", tn_sim_device_name(sim, i), tn_sim_uri(sim, i));
+    }
+  }
+  puts(json ? "{\"ready\":true}" : "ready");
+  fflush(stdout);
+  wait_for_signal();
+  tn_sim_stop(sim);
+  status = TN_EXIT_OK;
+  if (record) {
+    FILE *f = tn_cli_open_out(record);
+    if (!f) {
+      status = TN_EXIT_FAIL;
+    } else {
+      if (tn_sim_write_csv(sim, f) != 0)
+        status = TN_EXIT_FAIL;
+      if (tn_cli_close_out(f, record) != 0)
+        status = TN_EXIT_FAIL;
+    }
+  }
+  tn_sim_free(sim);
+out:
+  free(devs);
+  free(cfgs);
+  tn_rig_free(rig);
+  return status;
+}
