@@ -182,15 +182,28 @@ int tn_dev_open(const tn_hw_device_config *cfg, const tn_dev_channel *channels,
 int tn_dev_open_on(const tn_hw_device_config *cfg, tn_link *link,
                    const tn_dev_channel *channels, int n_channels,
                    tn_dev **out, char *errmsg, size_t errlen) {
+  const tn_dev_ops *ops = cfg && cfg->driver ? tn_dev_driver_find(cfg->driver)
+                                             : NULL;
+  return tn_dev_open_with(ops, cfg, link, channels, n_channels, out, errmsg,
+                          errlen);
+}
+
+int tn_dev_open_with(const tn_dev_ops *ops, const tn_hw_device_config *cfg,
+                     tn_link *link, const tn_dev_channel *channels,
+                     int n_channels, tn_dev **out, char *errmsg,
+                     size_t errlen) {
   char m[192] = "";
   int rc = 0;
-  if (!out) {
+  if (!out || !cfg) {
     tn_link_close(link);
     return TN_EINVAL;
   }
   *out = NULL;
-  const tn_dev_ops *ops = cfg && cfg->driver ? tn_dev_driver_find(cfg->driver)
-                                             : NULL;
+  if (ops && (!ops->open || !ops->write_targets || !ops->wire)) {
+    snprintf(m, sizeof m, "driver %s lacks a required slot", ops->name);
+    rc = TN_EINVAL;
+    goto fail;
+  }
   if (!link || !ops) {
     snprintf(m, sizeof m, "%s", !link ? "no link" : "unknown driver");
     rc = !link ? TN_EINVAL : TN_ENOENT;

@@ -235,6 +235,13 @@ int tn_dev_open(const tn_hw_device_config *cfg, const tn_dev_channel *channels,
 int tn_dev_open_on(const tn_hw_device_config *cfg, tn_link *link,
                    const tn_dev_channel *channels, int n_channels,
                    tn_dev **out, char *errmsg, size_t errlen);
+/* The same with a driver table that is not in the registry (a driver
+ * under development started from drv_template.c, a test's fake). ops must
+ * outlive the device; it needs open, write_targets and wire (TN_EINVAL). */
+int tn_dev_open_with(const tn_dev_ops *ops, const tn_hw_device_config *cfg,
+                     tn_link *link, const tn_dev_channel *channels,
+                     int n_channels, tn_dev **out, char *errmsg,
+                     size_t errlen);
 /* Close the driver and the link, free. Accepts NULL. */
 void tn_dev_close(tn_dev *d);
 

@@ -193,8 +193,43 @@ const tn_link_err *tn_link_last_err(const tn_link *l) { return &l->last; }
 
 /* ---- open / close --------------------------------------------------------- */
 
-int tn_link_open(const char *uri, const tn_line_settings *line_default,
-                 int timeout_ms, tn_link **out, tn_link_err *err) {
+static int open_ops(const tn_link_ops *ops, const tn_link_uri *u,
+                    const char *uri, const tn_line_settings *line_default,
+                    int timeout_ms, tn_link **out, tn_link_err *err) {
+  tn_line_settings line = line_default ? *line_default : TN_LINE_DEFAULT;
+  if (!(ops->caps & TN_LINK_CAP_LINE) && !tn_link_uri_param(u, "baud"))
+    line.baud = 0;
+  if (tn_line_from_uri(u, &line))
+    return err_set(err, TN_EINVAL, 0,
+                   "bad line setting in '%s' (baud 50..12000000, data 5..8, "
+                   "parity none|odd|even, stop 1|2)",
+                   uri);
+  if (ops->priv_size > SIZE_MAX - sizeof(tn_link))
+    return err_set(err, TN_EOVERFLOW, 0, "backend state too large");
+  tn_link *l = tn_calloc(1, sizeof *l + ops->priv_size);
+  if (!l)
+    return err_set(err, TN_ENOMEM, 0, "out of memory opening '%s'", uri);
+  l->ops = ops;
+  l->line = line;
+  snprintf(l->uri, sizeof l->uri, "%s", uri);
+  tn_ns deadline =
+      tn_clock_now() + (timeout_ms > 0 ? timeout_ms : 2000) * TN_NS_PER_MS;
+  int rc = ops->open(l, u, &line, deadline);
+  if (rc < 0) {
+    if (err) {
+      *err = l->last;
+      if (err->code != rc) /* a backend that forgot to say why */
+        err_set(err, rc, 0, "open %s: %s", u->target, tn_strerror(rc));
+    }
+    tn_free(l);
+    return rc;
+  }
+  *out = l;
+  return 0;
+}
+
+static int parse_for_open(const char *uri, tn_link **out, tn_link_uri *u,
+                          tn_link_err *err) {
   if (err)
     memset(err, 0, sizeof *err);
   if (!out)
@@ -202,12 +237,32 @@ int tn_link_open(const char *uri, const tn_line_settings *line_default,
   *out = NULL;
   if (!uri)
     return err_set(err, TN_EINVAL, 0, "no link URI");
-  tn_link_uri u;
-  if (tn_link_uri_parse(uri, &u))
+  if (tn_link_uri_parse(uri, u))
     return err_set(err, TN_EINVAL, 0,
                    "bad link URI '%s' (expected scheme:target[?key=value&...],"
                    " e.g. serial:/dev/ttyACM0?baud=115200)",
                    uri);
+  return 0;
+}
+
+int tn_link_open_with(const tn_link_ops *ops, const char *uri,
+                      const tn_line_settings *line_default, int timeout_ms,
+                      tn_link **out, tn_link_err *err) {
+  tn_link_uri u;
+  int rc = parse_for_open(uri, out, &u, err);
+  if (rc < 0)
+    return rc;
+  if (!ops || !ops->open || !ops->close)
+    return err_set(err, TN_EINVAL, 0, "link backend without open/close");
+  return open_ops(ops, &u, uri, line_default, timeout_ms, out, err);
+}
+
+int tn_link_open(const char *uri, const tn_line_settings *line_default,
+                 int timeout_ms, tn_link **out, tn_link_err *err) {
+  tn_link_uri u;
+  int rc = parse_for_open(uri, out, &u, err);
+  if (rc < 0)
+    return rc;
   const tn_link_ops *ops = NULL;
   for (int i = 0; backends[i]; i++)
     if (strcmp(backends[i]->scheme, u.scheme) == 0)
@@ -226,36 +281,7 @@ int tn_link_open(const char *uri, const tn_line_settings *line_default,
                    "unknown link scheme '%s' in '%s' (known: %s)", u.scheme,
                    uri, known);
   }
-  tn_line_settings line = line_default ? *line_default : TN_LINE_DEFAULT;
-  if (!(ops->caps & TN_LINK_CAP_LINE) && !tn_link_uri_param(&u, "baud"))
-    line.baud = 0;
-  if (tn_line_from_uri(&u, &line))
-    return err_set(err, TN_EINVAL, 0,
-                   "bad line setting in '%s' (baud 50..12000000, data 5..8, "
-                   "parity none|odd|even, stop 1|2)",
-                   uri);
-  if (ops->priv_size > SIZE_MAX - sizeof(tn_link))
-    return err_set(err, TN_EOVERFLOW, 0, "backend state too large");
-  tn_link *l = tn_calloc(1, sizeof *l + ops->priv_size);
-  if (!l)
-    return err_set(err, TN_ENOMEM, 0, "out of memory opening '%s'", uri);
-  l->ops = ops;
-  l->line = line;
-  snprintf(l->uri, sizeof l->uri, "%s", uri);
-  tn_ns deadline =
-      tn_clock_now() + (timeout_ms > 0 ? timeout_ms : 2000) * TN_NS_PER_MS;
-  int rc = ops->open(l, &u, &line, deadline);
-  if (rc < 0) {
-    if (err) {
-      *err = l->last;
-      if (err->code != rc) /* a backend that forgot to say why */
-        err_set(err, rc, 0, "open %s: %s", u.target, tn_strerror(rc));
-    }
-    tn_free(l);
-    return rc;
-  }
-  *out = l;
-  return 0;
+  return open_ops(ops, &u, uri, line_default, timeout_ms, out, err);
 }
 
 void tn_link_close(tn_link *l) {

@@ -32,6 +32,8 @@ typedef struct tn_link_ops tn_link_ops;
  *   tcp:127.0.0.1:5000[?baud=115200]   (baud only informs the wire-time
  *                                        budget of a serial bridge behind it)
  *   usb:1ffb:0089[:SERIAL]
+ *   null:[?baud=115200]                 (writes vanish, reads time out at
+ *                                        once: dry runs and wire budgets)
  * The parser splits the text; each backend validates its own target and
  * parameters (TN_EINVAL with a message naming the bad part). */
 #define TN_LINK_URI_MAX 256
@@ -213,6 +215,12 @@ struct tn_link_ops {
  * 2000. */
 int tn_link_open(const char *uri, const tn_line_settings *line_default,
                  int timeout_ms, tn_link **out, tn_link_err *err);
+/* The same with a backend that is not in the scheme table (a test's fake
+ * transport, an in-process simulator endpoint); the URI's scheme is not
+ * checked against ops->scheme. ops must outlive the link. */
+int tn_link_open_with(const tn_link_ops *ops, const char *uri,
+                      const tn_line_settings *line_default, int timeout_ms,
+                      tn_link **out, tn_link_err *err);
 /* Close and free. Accepts NULL. */
 void tn_link_close(tn_link *l);
 
