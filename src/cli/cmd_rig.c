@@ -1,10 +1,16 @@
-/* `tendon rig check FILE` and `tendon rig show FILE [--json]`: validate a rig
- * file, reporting every error with path:line:col, and print what was loaded
- * (degrees, as the file writes them). It does not open any device. */
+/* `tendon rig check FILE`, `tendon rig show FILE [--json]` and `tendon rig
+ * detect BVH`: validate a rig file, reporting every error with
+ * path:line:col; print what was loaded (degrees, as the file writes them);
+ * say which skeleton naming map fits a mocap file. It opens no device and
+ * retargets nothing (that is `tendon retarget`). */
 #include "cli/cli.h"
 
 #include "core/err.h"
+#include "motion/bvh.h"
 #include "rig/rig.h"
+#include "rig/skelmap.h"
+
+#include <stdlib.h>
 
 #include <math.h>
 #include <stdio.h>
@@ -22,11 +28,17 @@ static void usage(FILE *f) {
   fprintf(f,
           "usage: tendon rig check FILE\n"
           "       tendon rig show FILE [--json] [-o OUT]\n"
+          "       tendon rig detect MOCAP.bvh [--skeletons DIR] [--source-map FILE]\n"
+          "                         [--json]\n"
           "\n"
           "check  validate a rig file; prints a one-line summary, or every\n"
           "       error as path:line:col: error: ... (exit 1)\n"
           "show   print the rig as loaded (angles in degrees); --json for\n"
-          "       scripts\n");
+          "       scripts\n"
+          "detect which skeleton naming map (config/skeletons/*.yaml) fits a\n"
+          "       BVH's joint names, and what each canonical bone maps to.\n"
+          "       Maps come from --skeletons DIR, else $TN_SKELETONS, else\n"
+          "       ./config/skeletons; --source-map FILE uses that map only\n");
 }
 
 static void component_str(const tn_rig_map *m, char *buf, size_t n) {
@@ -260,6 +272,128 @@ static void show_text(FILE *f, const tn_rig *r) {
   }
 }
 
+static const char *skeleton_dir(const char *opt) {
+  if (opt)
+    return opt;
+  const char *env = getenv("TN_SKELETONS");
+  if (env && *env)
+    return env;
+  return "config/skeletons";
+}
+
+static int cmd_detect(int argc, char **argv) {
+  const char *file = NULL, *dir = NULL, *mapfile = NULL;
+  int json = 0;
+  for (int i = 2; i < argc; i++) {
+    const char *v;
+    int m;
+    if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
+      usage(stdout);
+      return TN_EXIT_OK;
+    } else if (!strcmp(argv[i], "--json")) {
+      json = 1;
+    } else if ((m = tn_cli_opt(argc, argv, &i, "--skeletons", &v)) != 0) {
+      if (m < 0)
+        return TN_EXIT_USAGE;
+      dir = v;
+    } else if ((m = tn_cli_opt(argc, argv, &i, "--source-map", &v)) != 0) {
+      if (m < 0)
+        return TN_EXIT_USAGE;
+      mapfile = v;
+    } else if (argv[i][0] == '-' && argv[i][1]) {
+      return tn_cli_usage_error("rig", "unknown option '%s'", argv[i]);
+    } else if (file) {
+      return tn_cli_usage_error("rig", "one mocap file at a time");
+    } else {
+      file = argv[i];
+    }
+  }
+  if (!file)
+    return tn_cli_usage_error("rig", "rig detect needs a BVH file");
+  tn_diag d;
+  tn_diag_init(&d);
+  tn_clip *clip = NULL;
+  int rc = tn_bvh_read_file(file, NULL, &clip, NULL, &d);
+  tn_skelmap_set *set = NULL;
+  if (!rc) {
+    if (mapfile) {
+      tn_skelmap *m;
+      rc = tn_skelmap_load_file(mapfile, &d, &m);
+      if (!rc && !(rc = tn_skelmap_set_new(&set)))
+        rc = tn_skelmap_set_add(set, m);
+      else if (!rc)
+        tn_skelmap_free(m);
+    } else {
+      const char *sd = skeleton_dir(dir);
+      rc = tn_skelmap_set_load_dir(sd, &d, &set);
+      if (rc == 0) {
+        tn_diag_error(&d, sd, 0, 0, "no skeleton maps (*.yaml) here");
+        rc = TN_ENOENT;
+      }
+      rc = rc > 0 ? 0 : rc;
+    }
+  }
+  tn_cli_print_diag(&d);
+  tn_diag_free(&d);
+  if (rc) {
+    tn_skelmap_set_free(set);
+    tn_clip_free(clip);
+    return TN_EXIT_FAIL;
+  }
+  tn_skelmap_score sc;
+  int best = tn_skelmap_detect_skeleton(set, clip->skel, &sc);
+  int result = TN_EXIT_OK;
+  if (best < 0) {
+    result = tn_cli_fail("%s: no skeleton map fits its joint names (not even "
+                         "the hips)", file);
+  } else {
+    const tn_skelmap *m = set->maps[best];
+    int jb[TN_BONE_COUNT];
+    tn_skelmap_resolve_skeleton(m, clip->skel, jb);
+    if (json) {
+      printf("{\"file\": ");
+      tn_cli_json_str(stdout, file);
+      printf(", \"map\": ");
+      tn_cli_json_str(stdout, m->name);
+      printf(", \"found\": %d, \"bones\": {", sc.found);
+      for (int b = 0; b < TN_BONE_COUNT; b++) {
+        printf("%s\"%s\": ", b ? ", " : "", tn_bone_name(b));
+        if (jb[b] < 0)
+          printf("null");
+        else
+          tn_cli_json_str(stdout, clip->skel->joints[jb[b]].name);
+      }
+      printf("}, \"scores\": [");
+      int first = 1;
+      for (int i = 0; i < set->n; i++) {
+        int jj[TN_BONE_COUNT];
+        int f = tn_skelmap_resolve_skeleton(set->maps[i], clip->skel, jj);
+        printf("%s{\"map\": ", first ? "" : ", ");
+        tn_cli_json_str(stdout, set->maps[i]->name);
+        printf(", \"found\": %d}", f);
+        first = 0;
+      }
+      printf("]}\n");
+    } else {
+      printf("%s: skeleton map '%s' (%s): %d of %d canonical bones\n", file,
+             m->name, m->description, sc.found, TN_BONE_COUNT);
+      for (int b = 0; b < TN_BONE_COUNT; b++)
+        printf("  %-12s %s\n", tn_bone_name(b),
+               jb[b] < 0 ? "-" : clip->skel->joints[jb[b]].name);
+      for (int i = 0; i < set->n; i++) {
+        if (i == best)
+          continue;
+        int jj[TN_BONE_COUNT];
+        int f = tn_skelmap_resolve_skeleton(set->maps[i], clip->skel, jj);
+        printf("  (also tried '%s': %d bones)\n", set->maps[i]->name, f);
+      }
+    }
+  }
+  tn_skelmap_set_free(set);
+  tn_clip_free(clip);
+  return result;
+}
+
 int tn_cmd_rig(int argc, char **argv) {
   if (argc < 2) {
     usage(stderr);
@@ -270,9 +404,11 @@ int tn_cmd_rig(int argc, char **argv) {
     return TN_EXIT_OK;
   }
   const char *sub = argv[1];
+  if (!strcmp(sub, "detect"))
+    return cmd_detect(argc, argv);
   int is_check = !strcmp(sub, "check"), is_show = !strcmp(sub, "show");
   if (!is_check && !is_show)
-    return tn_cli_usage_error("rig", "unknown rig command '%s' (check, show)",
+    return tn_cli_usage_error("rig", "unknown rig command '%s' (check, show, detect)",
                               sub);
   const char *file = NULL, *outp = NULL;
   int json = 0;

@@ -1,0 +1,230 @@
+/* `tendon rig check|show|detect` run as a program: exit codes, the error
+ * format on stderr, and JSON values checked by hand against the YAML of
+ * config/rigs/bust.yaml. */
+#include "testutil.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static char *src_path(const char *rel) {
+  const char *s = tn_test_source_dir();
+  size_t n = strlen(s) + strlen(rel) + 2;
+  char *p = malloc(n);
+  snprintf(p, n, "%s/%s", s, rel);
+  return p;
+}
+
+static void test_check_ok(void **state) {
+  (void)state;
+  static const char *const rigs[] = {"bust", "humanoid", "two_arm", "head"};
+  for (int i = 0; i < 4; i++) {
+    char rel[64];
+    snprintf(rel, sizeof rel, "config/rigs/%s.yaml", rigs[i]);
+    char *p = src_path(rel);
+    char *out = NULL, *err = NULL;
+    int rc = tn_test_tendon(&out, &err, "rig", "check", p, NULL);
+    if (rc)
+      fprintf(stderr, "%s", err);
+    assert_int_equal(rc, 0);
+    assert_non_null(strstr(out, ": OK: rig '"));
+    assert_non_null(strstr(out, rigs[i]));
+    /* one line */
+    assert_non_null(strchr(out, '\n'));
+    assert_null(strchr(strchr(out, '\n') + 1, '\n'));
+    assert_string_equal(err, "");
+    free(out);
+    free(err);
+    free(p);
+  }
+  char *p = src_path("config/rigs/bust.yaml");
+  char *out = NULL, *err = NULL;
+  assert_int_equal(tn_test_tendon(&out, &err, "rig", "check", p, NULL), 0);
+  assert_non_null(strstr(out, "12 joints (11 revolute), 11 retargeted, 0 IK "
+                              "groups, 1 devices, 11 channels, 50 Hz"));
+  free(out);
+  free(err);
+  free(p);
+}
+
+static void test_check_errors(void **state) {
+  (void)state;
+  char *dir = tn_test_tmpdir();
+  char path[512];
+  snprintf(path, sizeof path, "%s/bad.yaml", dir);
+  const char *text = "name: bad\n"
+                     "rate_hz: fast\n"
+                     "joints:\n"
+                     "  - name: neck\n"
+                     "    axis: y\n"
+                     "    limts: {min: -10, max: 10}\n"
+                     "devices:\n"
+                     "  - {name: d, driver: maestor, uri: sim}\n";
+  assert_int_equal(tn_test_write_file(path, text, strlen(text)), 0);
+  char *out = NULL, *err = NULL;
+  assert_int_equal(tn_test_tendon(&out, &err, "rig", "check", path, NULL), 1);
+  assert_string_equal(out, "");
+  char want[4096];
+  snprintf(want, sizeof want,
+           "tendon: %s:2:10: error: 'rate_hz' must be a number, not 'fast'\n"
+           "tendon: %s:4:5: error: revolute joint 'neck' needs 'limits' {min, "
+           "max} in degrees\n"
+           "tendon: %s:6:5: error: unknown key 'limts' in joint 'neck'; did "
+           "you mean 'limits'?\n"
+           "tendon: %s:8:23: error: unknown driver 'maestor'; did you mean "
+           "'maestro'?\n"
+           "tendon: %s: 4 errors\n",
+           path, path, path, path, path);
+  assert_string_equal(err, want);
+  free(out);
+  free(err);
+
+  /* A file that does not exist, and usage errors. */
+  assert_int_equal(tn_test_tendon(&out, &err, "rig", "check",
+                                  "/nonexistent/x.yaml", NULL),
+                   1);
+  assert_non_null(strstr(err, "tendon: /nonexistent/x.yaml: "));
+  free(out);
+  free(err);
+  assert_int_equal(tn_test_tendon(&out, &err, "rig", NULL), 2);
+  free(out);
+  free(err);
+  assert_int_equal(tn_test_tendon(&out, &err, "rig", "frobnicate", path, NULL),
+                   2);
+  assert_non_null(strstr(err, "unknown rig command 'frobnicate'"));
+  free(out);
+  free(err);
+  assert_int_equal(tn_test_tendon(&out, &err, "rig", "check", NULL), 2);
+  free(out);
+  free(err);
+  assert_int_equal(tn_test_tendon(&out, &err, "rig", "check", "--bogus", path,
+                                  NULL),
+                   2);
+  free(out);
+  free(err);
+  assert_int_equal(tn_test_tendon(&out, &err, "rig", "--help", NULL), 0);
+  assert_non_null(strstr(out, "tendon rig check FILE"));
+  free(out);
+  free(err);
+  tn_test_rmdir(dir);
+  free(dir);
+}
+
+/* Whitespace-insensitive search, so the test does not depend on layout. */
+static char *squeeze(const char *s) {
+  char *r = malloc(strlen(s) + 1);
+  size_t k = 0;
+  for (; *s; s++)
+    if (*s != ' ' && *s != '\n')
+      r[k++] = *s;
+  r[k] = '\0';
+  return r;
+}
+
+static int has(const char *json, const char *frag) {
+  char *a = squeeze(json), *b = squeeze(frag);
+  int r = strstr(a, b) != NULL;
+  if (!r)
+    fprintf(stderr, "not found: %s\n", frag);
+  free(a);
+  free(b);
+  return r;
+}
+
+static void test_show_json(void **state) {
+  (void)state;
+  char *p = src_path("config/rigs/bust.yaml");
+  char *out = NULL, *err = NULL;
+  assert_int_equal(tn_test_tendon(&out, &err, "rig", "show", p, "--json", NULL),
+                   0);
+  /* Values as bust.yaml writes them. */
+  assert_true(has(out, "\"name\": \"bust\""));
+  assert_true(has(out, "\"rate_hz\": 50"));
+  /* waist: parent base, axis y, limits -60..60, vel 120, acc 600 */
+  assert_true(has(out, "{\"name\": \"waist\", \"parent\": \"base\", \"type\": "
+                       "\"revolute\", \"offset_m\": [0, 0.08, 0], \"axis\": "
+                       "[0, 1, 0], \"limits\": {\"min_deg\": -60, "
+                       "\"max_deg\": 60, \"vel_deg_s\": 120, \"acc_deg_s2\": "
+                       "600}, \"rest_deg\": 0}"));
+  /* neck_roll: axis z, -25..25 */
+  assert_true(has(out, "\"name\": \"neck_roll\", \"parent\": \"neck_tilt\""));
+  assert_true(has(out, "\"axis\": [0, 0, 1], \"limits\": {\"min_deg\": -25, "
+                       "\"max_deg\": 25, \"vel_deg_s\": 200, \"acc_deg_s2\": "
+                       "1500}"));
+  assert_true(has(out, "{\"name\": \"base\", \"parent\": null, \"type\": "
+                       "\"fixed\""));
+  assert_true(has(out, "{\"joint\": \"neck_pan\", \"bones\": [\"head\"], "
+                       "\"relative_to\": \"chest\", \"component\": "
+                       "\"euler:YXZ:0\", \"gain\": 1, \"offset_deg\": 0}"));
+  assert_true(has(out, "{\"joint\": \"torso_lean\", \"bones\": [\"chest\"], "
+                       "\"relative_to\": \"hips\", \"component\": "
+                       "\"euler:YXZ:1\", \"gain\": 0.8"));
+  assert_true(has(out, "{\"name\": \"maestro\", \"driver\": \"maestro\", "
+                       "\"uri\": \"serial:/dev/ttyACM0\", \"options\": "
+                       "{\"device_number\": \"12\"}}"));
+  assert_true(has(out, "{\"joint\": \"waist\", \"device\": \"maestro\", "
+                       "\"channel\": 0, \"zero\": 6000, \"units_per_deg\": 30, "
+                       "\"min\": 3968, \"max\": 8000}"));
+  assert_true(has(out, "{\"joint\": \"r_elbow\", \"device\": \"maestro\", "
+                       "\"channel\": 10, \"zero\": 4200, \"units_per_deg\": "
+                       "-38, \"min\": 3968, \"max\": 8000}"));
+  assert_true(has(out, "\"safety\": {\"soft_start_s\": 3, \"stop\": "
+                       "\"ramp_to_rest\", \"watchdog_ms\": 200, \"on_fault\": "
+                       "\"stop\", \"max_errors\": 3}"));
+  /* Balanced braces and brackets: a cheap well-formedness check. */
+  int br = 0, sq = 0;
+  for (const char *c = out; *c; c++) {
+    br += (*c == '{') - (*c == '}');
+    sq += (*c == '[') - (*c == ']');
+    assert_true(br >= 0 && sq >= 0);
+  }
+  assert_int_equal(br, 0);
+  assert_int_equal(sq, 0);
+  free(out);
+  free(err);
+  /* The text form too. */
+  assert_int_equal(tn_test_tendon(&out, &err, "rig", "show", p, NULL), 0);
+  assert_non_null(strstr(out, "rig bust: 11-servo upper-body bust"));
+  assert_non_null(strstr(out, "maestro ch 0 zero 6000, 30 units/deg, range "
+                              "3968..8000"));
+  free(out);
+  free(err);
+  free(p);
+}
+
+static void test_detect(void **state) {
+  (void)state;
+  char *dir = src_path("config/skeletons");
+  char *out = NULL, *err = NULL;
+  int rc = tn_test_tendon(&out, &err, "rig", "detect", TN_DEMO_CLIP,
+                          "--skeletons", dir, "--json", NULL);
+  if (rc)
+    fprintf(stderr, "%s", err);
+  assert_int_equal(rc, 0);
+  assert_true(has(out, "\"map\": \"cmu_mb\", \"found\": 17"));
+  assert_true(has(out, "\"l_forearm\": \"LeftForeArm\""));
+  assert_true(has(out, "\"l_clavicle\": null"));
+  assert_true(has(out, "{\"map\": \"mixamo\", \"found\": 16}"));
+  free(out);
+  free(err);
+  /* --source-map forces one map. */
+  char *daz = src_path("config/skeletons/daz.yaml");
+  rc = tn_test_tendon(&out, &err, "rig", "detect", TN_DEMO_CLIP, "--source-map",
+                      daz, NULL);
+  assert_int_equal(rc, 1);
+  assert_non_null(strstr(err, "no skeleton map fits"));
+  free(out);
+  free(err);
+  free(daz);
+  free(dir);
+}
+
+int main(void) {
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_check_ok),
+      cmocka_unit_test(test_check_errors),
+      cmocka_unit_test(test_show_json),
+      cmocka_unit_test(test_detect),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}
