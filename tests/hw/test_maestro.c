@@ -696,6 +696,136 @@ static void test_calibration(void **state) {
   assert_true(fabs(tn_dev_channel_decode(&c, 4999.6) - 1.0) < 1e-12);
 }
 
+
+/* ---- the native USB path, over a fake control-transfer link ------------ */
+
+typedef struct fake_usb {
+  uint8_t setups[32][8];
+  int n;
+  int gone;
+  uint16_t pos[24];
+  uint16_t errors;
+} fake_usb;
+static fake_usb usb_state;
+
+static int fusb_open(tn_link *l, const tn_link_uri *uri,
+                     const tn_line_settings *line, tn_ns deadline) {
+  return 0;
+}
+static void fusb_close(tn_link *l) {}
+static int fusb_control(tn_link *l, const tn_link_setup *c, uint8_t *data,
+                        tn_ns deadline) {
+  fake_usb *f = &usb_state;
+  if (f->gone)
+    return tn_link_fail(l, TN_EGONE, 0, "usb: unplugged");
+  if (f->n < 32)
+    tn_maestro_usb_setup_bytes(c, f->setups[f->n++]);
+  if (c->request == TN_MAESTRO_REQ_GET_VARIABLES) {
+    memset(data, 0, c->length);
+    data[2] = (uint8_t)(f->errors & 0xFF);
+    data[3] = (uint8_t)(f->errors >> 8);
+    for (int i = 0; c->length >= 140 && i < 6; i++) {
+      data[98 + 7 * i] = (uint8_t)(f->pos[i] & 0xFF);
+      data[99 + 7 * i] = (uint8_t)(f->pos[i] >> 8);
+    }
+    return c->length;
+  }
+  if (c->request == TN_MAESTRO_REQ_GET_SERVO_SETTINGS) {
+    memset(data, 0, c->length);
+    for (int i = 0; i < c->length / 7; i++) {
+      data[7 * i] = (uint8_t)(f->pos[i] & 0xFF);
+      data[7 * i + 1] = (uint8_t)(f->pos[i] >> 8);
+    }
+    return c->length;
+  }
+  return 0;
+}
+static const tn_link_ops fake_usb_ops = {
+    .scheme = "usb",
+    .description = "fake Maestro USB interface",
+    .caps = TN_LINK_CAP_CONTROL,
+    .open = fusb_open,
+    .close = fusb_close,
+    .control = fusb_control,
+};
+
+static tn_dev *usb_open(const char *uri, int n_ch) {
+  memset(&usb_state, 0, sizeof usb_state);
+  static tn_hw_device_config cfg;
+  cfg = (tn_hw_device_config){.name = "usb", .driver = "maestro", .uri = uri};
+  tn_link *l = NULL;
+  assert_int_equal(tn_link_open_with(&fake_usb_ops, uri, NULL, 100, &l, NULL),
+                   0);
+  tn_dev *d = NULL;
+  char msg[200];
+  int rc = tn_dev_open_on(&cfg, l, chans, n_ch, &d, msg, sizeof msg);
+  if (rc)
+    fprintf(stderr, "%s\n", msg);
+  assert_int_equal(rc, 0);
+  return d;
+}
+
+static void expect_setup(int i, const char *hex) {
+  assert_true(usb_state.n > i);
+  expect_bytes(usb_state.setups[i], 8, hex);
+}
+
+static void test_driver_usb_micro(void **state) {
+  (void)state;
+  tn_dev *d = usb_open("usb:1ffb:0089", 3);
+  assert_true(tn_dev_caps(d) & TN_DEV_CAP_WATCHDOG);
+  assert_false(tn_dev_caps(d) & TN_DEV_CAP_BATCH);
+  const double a[1] = {0.5};
+  assert_int_equal(tn_dev_write_targets(d, NULL, a, 1, 0), 0);
+  expect_setup(0, "40 85 64 19 00 00 00 00"); /* 6500 on channel 0 */
+  assert_int_equal(tn_dev_set_speed(d, 0, 1.4), 0);
+  expect_setup(1, "40 84 0E 00 00 00 00 00");
+  assert_int_equal(tn_dev_set_accel(d, 0, 5.0), 0);
+  expect_setup(2, "40 84 04 00 80 00 00 00");
+  usb_state.pos[0] = 6500;
+  usb_state.pos[1] = 5000;
+  double pos[3];
+  assert_int_equal(tn_dev_read_positions(d, NULL, pos, 3), 0);
+  expect_setup(3, "C0 83 00 00 00 00 8C 00");
+  assert_true(fabs(pos[0] - 0.5) < 1e-12);
+  assert_true(fabs(pos[1] - 1.0) < 1e-12); /* reversed channel */
+  assert_true(isnan(pos[2]));              /* channel 2 off: position 0 */
+  usb_state.errors = 0x0020;
+  tn_dev_status st;
+  assert_int_equal(tn_dev_read_status(d, -1, &st), 0);
+  assert_int_equal(st.error_bits, 0x0020);
+  /* watchdog: serial timeout 1 s = 100 x 10 ms, then REINITIALIZE */
+  assert_int_equal(tn_dev_arm_watchdog(d, TN_NS_PER_S), 0);
+  expect_setup(5, "40 82 64 00 06 02 00 00");
+  expect_setup(6, "40 90 00 00 00 00 00 00");
+  assert_int_equal(tn_dev_go_home(d), TN_ENOTSUP);
+  tn_dev_info info;
+  assert_int_equal(tn_dev_ping(d, -1, &info), 0);
+  assert_string_equal(info.model, "Micro Maestro 6");
+  usb_state.gone = 1;
+  assert_int_equal(tn_dev_write_targets(d, NULL, a, 1, 0), TN_EGONE);
+  tn_dev_stats s;
+  tn_dev_stats_get(d, &s);
+  assert_int_equal(s.err[TN_DEV_ERR_GONE], 1);
+  tn_dev_close(d);
+}
+
+static void test_driver_usb_mini(void **state) {
+  (void)state;
+  tn_dev *d = usb_open("usb:1ffb:008a", 2);
+  usb_state.pos[1] = 7000;
+  double pos[1];
+  const int idx[1] = {1};
+  assert_int_equal(tn_dev_read_positions(d, idx, pos, 1), 0);
+  expect_setup(0, "C0 87 00 00 00 00 54 00"); /* 12 x 7 bytes */
+  assert_true(fabs(pos[0] + 1.0) < 1e-12);
+  /* 2 channels, one SET_TARGET setup packet each */
+  tn_dev_wire w;
+  assert_int_equal(tn_dev_wire_get(d, 2, 0, &w), 0);
+  assert_int_equal(w.frames, 2);
+  tn_dev_close(d);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_vectors_serial),
@@ -713,6 +843,8 @@ int main(void) {
       cmocka_unit_test(test_driver_minissc),
       cmocka_unit_test(test_driver_faults),
       cmocka_unit_test(test_open_errors),
+      cmocka_unit_test(test_driver_usb_micro),
+      cmocka_unit_test(test_driver_usb_mini),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
