@@ -218,7 +218,7 @@ int tn_retarget_run(const tn_clip *src, const tn_retarget_source_map *map,
 
 /* The puppet itself as a clip, for viewing (tn_bvh_write): one BVH joint per
  * rig joint (fixed ones too) with ZXY rotation channels, an End Site on every
- * leaf, the root at the origin, Y up, facing +Z, unit_m 0.01 (centimetres in
+ * leaf, the root at its rig offset, Y up, facing +Z, unit_m 0.01 (cm in
  * the file). traj must hold the rig's revolute joints by name (as
  * tn_retarget_run makes it); joints it lacks hold rest.
  * 0, TN_EINVAL, TN_ENOMEM (*out NULL). */

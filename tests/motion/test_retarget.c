@@ -4,6 +4,7 @@
  * limiter's guarantees as a property test over random motions. */
 #include "testutil.h"
 
+#include "core/alloc.h"
 #include "core/err.h"
 #include "core/traj.h"
 #include "motion/clip.h"
@@ -885,6 +886,41 @@ static void test_retarget_property(void **state) {
   }
 }
 
+/* Every allocation failure is reported as TN_ENOMEM with nothing leaked
+ * (ASan checks the leaks) and no output; then it succeeds. */
+static void test_alloc_failures(void **state) {
+  (void)state;
+  src_desc d = {0, V_Y_UP};
+  tn_clip *c = make_source(&d, 40, 0.01, m_busy, NULL);
+  rig_fix r;
+  make_rig(&r, 1);
+  tn_retarget_source_map m;
+  source_map(&m);
+  int ok = 0;
+  for (long k = 0; k < 200 && !ok; k++) {
+    tn_traj *t = NULL;
+    tn_clip *p = NULL;
+    tn_retarget_report rep;
+    tn_alloc_fail_after(k);
+    int err = tn_retarget_run(c, &m, &r.rig, NULL, &t, &rep);
+    if (err == 0)
+      err = tn_retarget_puppet(&r.rig, t, &p);
+    tn_alloc_fail_after(-1);
+    if (err == 0) {
+      ok = 1;
+      assert_non_null(p);
+    } else {
+      assert_int_equal(err, TN_ENOMEM);
+      assert_null(p);
+    }
+    tn_retarget_report_free(&rep);
+    tn_clip_free(p);
+    tn_traj_free(t);
+  }
+  assert_true(ok);
+  tn_clip_free(c);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_bones),
@@ -904,6 +940,7 @@ int main(void) {
       cmocka_unit_test(test_limit_feasible_unchanged),
       cmocka_unit_test(test_limit_property),
       cmocka_unit_test(test_retarget_property),
+      cmocka_unit_test(test_alloc_failures),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
