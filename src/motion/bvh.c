@@ -555,7 +555,7 @@ static double guess_unit(double extent) {
   static const double units[] = {1.0, 0.01, 0.001, 0.0254, 0.0254 / 0.45};
   if (!(extent > 0) || !isfinite(extent))
     return 0.01;
-  double best = 0.01, best_d = INFINITY;
+  double best = 0.01, best_d = HUGE_VAL;
   for (size_t i = 0; i < sizeof units / sizeof units[0]; i++) {
     double d = fabs(log(extent * units[i] / 1.45));
     if (d < best_d) {

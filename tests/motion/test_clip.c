@@ -178,7 +178,7 @@ static void test_clip_new_and_copy(void **state) {
                    TN_EINVAL);
   assert_int_equal(tn_skeleton_new(&s), 0);
   assert_int_equal(tn_skeleton_add(s, "r", -1, tn_v3(0, 0, 0)), 0);
-  assert_int_equal(tn_clip_new(&c, s, 1, NAN), TN_EINVAL);
+  assert_int_equal(tn_clip_new(&c, s, 1, (double)NAN), TN_EINVAL);
 }
 
 static void test_clip_sample(void **state) {
@@ -205,7 +205,7 @@ static void test_clip_sample(void **state) {
   tn_clip_sample(c, 99, r, p);
   assert_quat_near(r[0], rz(180), 1e-15);
   assert_vec_near(p[0], tn_v3(3, 2, 1), 0);
-  tn_clip_sample(c, NAN, r, p);
+  tn_clip_sample(c, (double)NAN, r, p);
   assert_vec_near(p[0], tn_v3(0, 0, 0), 0);
   tn_clip_free(c);
 }

@@ -1,0 +1,94 @@
+/* Fuzz target for the BVH reader and writer. Any input must either fail with
+ * an error message or give a clip whose rotations are unit quaternions and
+ * whose translations are finite; such a clip is written (to /dev/null, and to
+ * memory) and the written text must read back with the same joints, channels
+ * and frames. The options (root convention, rotation order on writing) are
+ * taken from the input's length so that the corpus exercises them all. Not a
+ * check of FK accuracy (test_bvh does that on real files). */
+#include "core/diag.h"
+#include "core/err.h"
+#include "motion/bvh.h"
+
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
+
+static FILE *devnull;
+
+static void check_clip(const tn_clip *c) {
+  size_t n = (size_t)c->n_frames * (size_t)c->skel->n_joints;
+  for (size_t i = 0; i < n; i++) {
+    tn_quat q = c->rot[i];
+    tn_vec3 p = c->pos[i];
+    if (!(fabs(tn_q_dot(q, q) - 1) < 1e-9))
+      abort();
+    if (!isfinite(p.x) || !isfinite(p.y) || !isfinite(p.z))
+      abort();
+  }
+}
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
+  tn_bvh_read_opts ro;
+  tn_bvh_read_opts_init(&ro);
+  ro.root_mode = (tn_bvh_root_mode)(size % 3);
+  tn_diag d;
+  tn_diag_init(&d);
+  tn_clip *c = NULL;
+  tn_bvh_info info;
+  int rc = tn_bvh_read_mem((const char *)data, size, "fuzz", &ro, &c, &info,
+                           &d);
+  if (rc != 0) {
+    /* A failure always says why, and leaves no clip. */
+    if (c || d.n_errors != 1)
+      abort();
+    tn_diag_free(&d);
+    return 0;
+  }
+  if (!c || d.n_errors != 0)
+    abort();
+  tn_diag_free(&d);
+  check_clip(c);
+
+  tn_bvh_write_opts wo;
+  tn_bvh_write_opts_init(&wo);
+  wo.order = (int)((size / 3) % 7) - 1;
+  if (!devnull)
+    devnull = fopen("/dev/null", "w");
+  if (devnull && tn_bvh_write(c, &wo, devnull) != 0)
+    abort();
+
+  char *buf = NULL;
+  size_t len = 0;
+  FILE *m = open_memstream(&buf, &len);
+  if (m) {
+    int wr = tn_bvh_write(c, &wo, m);
+    fclose(m);
+    if (wr != 0)
+      abort();
+    tn_bvh_read_opts ro2;
+    tn_bvh_read_opts_init(&ro2);
+    ro2.unit_m = c->skel->unit_m;
+    tn_clip *r = NULL;
+    tn_diag_init(&d);
+    if (tn_bvh_read_mem(buf, len, "rewritten", &ro2, &r, NULL, &d) != 0) {
+      tn_diag_print(&d, stderr, "fuzz_bvh: re-read: ");
+      abort();
+    }
+    tn_diag_free(&d);
+    if (r->n_frames != c->n_frames || r->skel->n_joints != c->skel->n_joints ||
+        r->skel->n_channels != c->skel->n_channels)
+      abort();
+    for (int j = 0; j < c->skel->n_joints; j++)
+      if (strcmp(r->skel->joints[j].name, c->skel->joints[j].name) != 0)
+        abort();
+    check_clip(r);
+    tn_clip_free(r);
+    free(buf);
+  }
+  tn_clip_free(c);
+  return 0;
+}
