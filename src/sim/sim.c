@@ -157,13 +157,20 @@ static void *record_main(void *arg) {
   tn_ns period = (tn_ns)(1e9 / s->opt.record_hz);
   tn_ns next = s->clock->now(s->clock->user);
   pthread_mutex_lock(&s->mu);
-  while (!s->stopping) {
+  for (;;) {
+    int last = s->stopping;
     pthread_mutex_unlock(&s->mu);
+    /* The last row is the state at the moment of the stop. */
+    tn_ns at = last ? s->clock->now(s->clock->user) : next;
     int c = 0;
     for (int i = 0; i < s->n; i++)
       for (int k = 0; k < tn_emu_n_channels(s->dev[i].emu); k++)
-        row[c++] = tn_emu_channel_pos(s->dev[i].emu, k, next);
-    tn_sim_record_add(s->rec, tn_ns_to_s(next - s->t0), row);
+        row[c++] = tn_emu_channel_pos(s->dev[i].emu, k, at);
+    tn_sim_record_add(s->rec, tn_ns_to_s(at - s->t0), row);
+    pthread_mutex_lock(&s->mu);
+    if (last)
+      break;
+    pthread_mutex_unlock(&s->mu);
     next += period;
     struct timespec ts = {.tv_sec = (time_t)(next / TN_NS_PER_S),
                           .tv_nsec = (long)(next % TN_NS_PER_S)};
