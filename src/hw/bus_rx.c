@@ -49,44 +49,50 @@ static int scan(tn_bus_rx *rx, size_t *flen, int *bad) {
   }
 }
 
+/* Hand the frame at the front of the buffer to the caller. */
+static int take(tn_bus_rx *rx, size_t fl, uint8_t *frame, size_t cap) {
+  if (fl > cap) {
+    consume(rx, fl);
+    return TN_ELONG;
+  }
+  memcpy(frame, rx->buf, fl);
+  consume(rx, fl);
+  return (int)fl;
+}
+
 int tn_bus_rx_frame(tn_bus_rx *rx, tn_link *link, tn_ns deadline,
                     tn_ns interbyte_ns, uint8_t *frame, size_t cap) {
   int bad = 0;
+  size_t fl;
+  if (scan(rx, &fl, &bad))
+    return take(rx, fl, frame, cap);
   for (;;) {
-    size_t fl;
-    if (scan(rx, &fl, &bad)) {
-      if (fl > cap) {
-        consume(rx, fl);
-        return TN_ELONG;
-      }
-      memcpy(frame, rx->buf, fl);
-      consume(rx, fl);
-      return (int)fl;
-    }
     if (rx->n == sizeof rx->buf)
       rx->n = 0; /* cannot hold a frame the finder would accept: noise */
     int r = tn_link_read(link, rx->buf + rx->n, sizeof rx->buf - rx->n,
                          deadline, interbyte_ns);
-    if (r == TN_ETIMEOUT)
-      return rx->n ? TN_ESHORT : bad ? bad : TN_ETIMEOUT;
-    if (r < 0)
+    if (r < 0 && r != TN_ETIMEOUT)
       return r;
-    rx->n += (size_t)r;
-    if (scan(rx, &fl, &bad)) {
-      if (fl > cap) {
-        consume(rx, fl);
-        return TN_ELONG;
-      }
-      memcpy(frame, rx->buf, fl);
-      consume(rx, fl);
-      return (int)fl;
+    if (r > 0) {
+      rx->n += (size_t)r;
+      if (scan(rx, &fl, &bad))
+        return take(rx, fl, frame, cap);
     }
-    /* The line went quiet (or the deadline came) without a whole frame. */
-    if (rx->n)
+    /* The line went quiet (or the deadline came) without a whole frame.
+     * What is left starts with a header whose LEN wants more bytes; it may
+     * be noise that looks like a header, with a real frame inside what it
+     * would swallow, so look for one past it before calling it short. */
+    int partial = rx->n > 0;
+    while (rx->n) {
+      consume(rx, 1);
+      if (scan(rx, &fl, &bad))
+        return take(rx, fl, frame, cap);
+    }
+    if (partial)
       return TN_ESHORT;
     if (bad)
       return bad;
-    if (tn_clock_now() >= deadline)
+    if (r == TN_ETIMEOUT || tn_clock_now() >= deadline)
       return TN_ETIMEOUT;
   }
 }

@@ -39,6 +39,8 @@
 #define P1_SPEED_MAX 1023
 #define WATCHDOG_UNIT_NS (20 * TN_NS_PER_MS)
 #define WATCHDOG_MAX 127
+/* How long a rebooting servo may stay silent (X series: well under 1 s). */
+#define REBOOT_WAIT_NS (2 * TN_NS_PER_S)
 
 enum read_mode { READ_SYNC, READ_BULK, READ_SINGLE };
 
@@ -55,7 +57,8 @@ typedef struct dxl {
 } dxl;
 
 static const char *const options[] = {"protocol", "series", "read",
-                                      "return_delay_us", NULL};
+                                      "return_delay_us", "reboot_on_error",
+                                      NULL};
 
 /* ---- frames on the wire ---------------------------------------------------- */
 
@@ -201,9 +204,47 @@ static long lit(tn_dev *d, const tn_dev_channel *c, double v) {
   return (long)v;
 }
 
+/* X-series hardware errors (overload, overheating, ...) latch and keep
+ * torque off until a Reboot. With reboot_on_error, open reboots each servo
+ * that reports one and waits for it to answer again, so a rig that tripped
+ * last session starts clean; an error that persists fails the open. */
+static int read_one(tn_dev *d, uint8_t id, uint16_t addr, uint16_t len);
+
+static int reboot_if_latched(tn_dev *d, uint8_t id) {
+  dxl *s = tn_dev_priv(d);
+  int rc = read_one(d, id, TN_DXL_X_HARDWARE_ERROR_STATUS, 1);
+  if (rc < 0 || s->pk.params[0] == 0)
+    return rc;
+  uint8_t bits = s->pk.params[0];
+  /* Reboot is answered before the servo goes quiet, but only at Status
+   * Return Level 2; at 0 or 1 the wait below simply times out. */
+  if ((rc = request(d, s->tx, tn_dxl2_reboot_encode(s->tx, sizeof s->tx,
+                                                    id))) < 0)
+    return rc;
+  rc = status(d, id, 0);
+  if (rc < 0 && rc != TN_ETIMEOUT)
+    return rc;
+  tn_ns end = tn_clock_now() + REBOOT_WAIT_NS;
+  do {
+    rc = request(d, s->tx, tn_dxl2_ping_encode(s->tx, sizeof s->tx, id));
+    if (rc == 0)
+      rc = status(d, id, 3);
+  } while (rc == TN_ETIMEOUT && tn_clock_now() < end);
+  if (rc < 0)
+    return tn_dev_fail(d, rc, "dynamixel: id %u did not come back after "
+                       "reboot: %s", id, tn_strerror(rc));
+  if ((rc = read_one(d, id, TN_DXL_X_HARDWARE_ERROR_STATUS, 1)) < 0)
+    return rc;
+  if (s->pk.params[0])
+    return tn_dev_fail(d, TN_EDEVICE, "dynamixel: id %u: hardware error "
+                       "0x%02X persists after reboot (was 0x%02X)", id,
+                       s->pk.params[0], bits);
+  return 0;
+}
+
 static int dxl_open(tn_dev *d) {
   dxl *s = tn_dev_priv(d);
-  long proto, delay_us;
+  long proto, delay_us, reboot;
   int rc;
   if ((rc = tn_dev_option_int(d, "protocol", 1, 2, 2, &proto)) < 0)
     return rc;
@@ -225,6 +266,11 @@ static int dxl_open(tn_dev *d) {
   if ((rc = tn_dev_option_int(d, "return_delay_us", 0, 508, -1, &delay_us)) <
       0)
     return rc;
+  if ((rc = tn_dev_option_int(d, "reboot_on_error", 0, 1, 0, &reboot)) < 0)
+    return rc;
+  if (reboot && s->proto != 2)
+    return tn_dev_fail(d, TN_EINVAL, "dynamixel: reboot_on_error needs "
+                       "Protocol 2.0 (1.0 servos have no Reboot)");
   int n = tn_dev_n_channels(d);
   for (int i = 0; i < n; i++) {
     const tn_dev_channel *c = tn_dev_channel_get(d, i);
@@ -246,6 +292,9 @@ static int dxl_open(tn_dev *d) {
   if (s->proto == 1)
     caps &= ~(unsigned)(TN_DEV_CAP_ACCEL | TN_DEV_CAP_WATCHDOG);
   tn_dev_caps_set(d, caps);
+  for (int i = 0; reboot && i < n; i++)
+    if ((rc = reboot_if_latched(d, (uint8_t)tn_dev_channel_get(d, i)->id)) < 0)
+      return rc;
   if (delay_us >= 0) {
     /* Return Delay Time is EEPROM: the servo refuses it while torque is
      * on, so torque goes off first (the caller enables it afterwards). */

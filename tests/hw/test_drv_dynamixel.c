@@ -21,7 +21,15 @@
 
 #define SLACK_NS (1000 * TN_NS_PER_MS)
 
-enum fault { F_NONE, F_SILENT, F_BAD_CRC, F_WRONG_ID, F_SHORT, F_RESULT };
+enum fault {
+  F_NONE,
+  F_SILENT,
+  F_BAD_CRC,
+  F_WRONG_ID,
+  F_SHORT,
+  F_RESULT,
+  F_GARBAGE
+};
 
 typedef struct bus {
   int proto;
@@ -29,6 +37,7 @@ typedef struct bus {
   uint8_t table[8][256];
   atomic_int fault;
   atomic_int fault_id; /* which servo misbehaves (-1: all) */
+  atomic_int reboots[8];
 } bus;
 
 static bus B;
@@ -46,12 +55,23 @@ static void reply(bus *b, uint8_t id, uint8_t err, const uint8_t *data,
   uint8_t *out = tx + *tx_len;
   size_t room = cap - *tx_len;
   int k;
+  if (f == F_GARBAGE) {
+    /* Line noise, including a false header whose LEN (18) would swallow
+     * the real status packet that follows. */
+    static const uint8_t noise[10] = {0x00, 0x13, 0xFF, 0xFF, 0xFD,
+                                      0x00, 0x01, 0x12, 0x00, 0xFF};
+    memcpy(out, noise, sizeof noise);
+    out += sizeof noise;
+    room -= sizeof noise;
+    *tx_len += sizeof noise;
+  }
   uint8_t rid = f == F_WRONG_ID ? (uint8_t)(id + 1) : id;
   if (f == F_RESULT)
     err = TN_DXL2_RESULT_DATA_LIMIT;
   if (b->proto == 2) {
     p[0] = err;
-    memcpy(p + 1, data, n);
+    if (n)
+      memcpy(p + 1, data, n);
     k = tn_dxl2_encode(out, room, rid, TN_DXL_INST_STATUS, p, n + 1);
   } else {
     if (f == F_RESULT)
@@ -164,6 +184,14 @@ static size_t servo_bus(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
       }
     }
     break;
+  case TN_DXL_INST_REBOOT:
+    if (mine) {
+      atomic_fetch_add(&b->reboots[pk.id], 1);
+      b->table[pk.id][TN_DXL_X_HARDWARE_ERROR_STATUS] = 0;
+      b->table[pk.id][TN_DXL_X_TORQUE_ENABLE] = 0;
+      reply(b, pk.id, 0, NULL, 0, tx, cap, tx_len);
+    }
+    break;
   default:
     break;
   }
@@ -202,10 +230,16 @@ static void bus_init(int proto) {
 }
 
 /* Open "dynamixel" on a fresh pty with options "k=v" pairs. */
+/* Set up before the device opens (open may talk to the servos). */
+static void (*pre_open)(void);
+
 static void fx_open(fx *f, int proto, const char *const *kv, int n_kv,
                     const tn_dev_channel *ch, int n_ch, int want) {
   memset(f, 0, sizeof *f);
   bus_init(proto);
+  if (pre_open)
+    pre_open();
+  pre_open = NULL;
   f->p = tn_hwtest_pty_open(1000000);
   assert_non_null(f->p);
   assert_int_equal(tn_hwtest_responder_start(f->p, servo_bus, &B), 0);
@@ -491,6 +525,67 @@ static void test_p2_device_error(void **state) {
   expect_fault(F_RESULT, 2, TN_EDEVICE, TN_DEV_ERR_DEVICE);
 }
 
+static void test_p2_noise_resync(void **state) {
+  (void)state;
+  fx f;
+  fx_open(&f, 2, TIMEOUT_100, 1, CH2, 3, 0);
+  tn_dxl_put_u32(B.table[2] + TN_DXL_X_PRESENT_POSITION, 3000);
+  atomic_store(&B.fault, F_GARBAGE);
+  double r[3];
+  /* All three replies at once (false headers resolved by the CRC) ... */
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 3), 0);
+  assert_true(fabs(r[1] - (3000 - 2048) / UPR2) < 1e-9);
+  /* ... and one reply alone (the false header outlasts the data). */
+  const int one[1] = {1};
+  assert_int_equal(tn_dev_read_positions(f.d, one, r, 1), 0);
+  assert_true(fabs(r[0] - (3000 - 2048) / UPR2) < 1e-9);
+  tn_dev_info info;
+  assert_int_equal(tn_dev_ping(f.d, 3, &info), 0);
+  assert_int_equal(info.model_number, 1030);
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  for (int k = 0; k < TN_DEV_ERR_COUNT; k++)
+    assert_int_equal(st.err[k], 0);
+  fx_close(&f);
+}
+
+static void latch_error_on_2(void) {
+  B.table[2][TN_DXL_X_HARDWARE_ERROR_STATUS] = TN_DXL_HWERR_OVERLOAD;
+}
+
+static void test_p2_reboot_on_error(void **state) {
+  (void)state;
+  static const char *const kv[] = {"reboot_on_error", "1"};
+  fx f;
+  pre_open = latch_error_on_2;
+  fx_open(&f, 2, kv, 1, CH2, 3, 0);
+  /* Only the servo with a latched error was rebooted (vector D12's form
+   * for id 2), and it is clean now. */
+  assert_int_equal(atomic_load(&B.reboots[1]), 0);
+  assert_int_equal(atomic_load(&B.reboots[2]), 1);
+  assert_int_equal(atomic_load(&B.reboots[3]), 0);
+  uint8_t got[512], want[10];
+  size_t n = tn_hwtest_received(f.p, got, sizeof got);
+  tn_dxl2_reboot_encode(want, sizeof want, 2);
+  int seen = 0;
+  for (size_t i = 0; i + 10 <= n; i++)
+    seen |= memcmp(got + i, want, 10) == 0;
+  assert_true(seen);
+  tn_dev_status s;
+  assert_int_equal(tn_dev_read_status(f.d, -1, &s), 0);
+  assert_int_equal(s.error_bits, 0);
+  fx_close(&f);
+  /* Without the option nothing is rebooted. */
+  pre_open = latch_error_on_2;
+  fx_open(&f, 2, NULL, 0, CH2, 3, 0);
+  assert_int_equal(atomic_load(&B.reboots[2]), 0);
+  fx_close(&f);
+  static const char *const p1[] = {"protocol", "1", "reboot_on_error", "1"};
+  const tn_dev_channel ax[1] = {{1, 512, 195.0, 0, 1023}};
+  fx_open(&f, 1, p1, 2, ax, 1, TN_EINVAL);
+  fx_close(&f);
+}
+
 static void test_p2_unplug(void **state) {
   (void)state;
   fx f;
@@ -649,6 +744,8 @@ int main(void) {
       cmocka_unit_test(test_p2_wrong_id),
       cmocka_unit_test(test_p2_short),
       cmocka_unit_test(test_p2_device_error),
+      cmocka_unit_test(test_p2_noise_resync),
+      cmocka_unit_test(test_p2_reboot_on_error),
       cmocka_unit_test(test_p2_unplug),
       cmocka_unit_test(test_open_checks),
       cmocka_unit_test(test_return_delay_option),
