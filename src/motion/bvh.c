@@ -286,6 +286,7 @@ typedef struct frame_state {
   int joint;
   int has_offset;
   int has_channels;
+  int end_sites; /* End Site name suffixes used under this joint */
 } frame_state;
 
 /* The joint name is the rest of the line (exporters write names with spaces),
@@ -408,20 +409,24 @@ static int read_channels(parser *ps, tn_skeleton *s, int ji, const tok *kw) {
   return 0;
 }
 
-/* Name for an End Site: "<parent>_end", made unique if a file has several
- * End Sites under one joint. */
-static void end_site_name(const tn_skeleton *s, int parent,
+/* Name for an End Site: "<parent>_end", then "<parent>_end2", ... when a
+ * joint has several. *next counts the suffixes this parent has used, so a
+ * file that names joints "X_end2", "X_end3", ... to collide costs each
+ * candidate once per parent, not once per End Site (no quadratic search). */
+static void end_site_name(const tn_skeleton *s, int parent, int *next,
                           char name[TN_SKEL_MAX_NAME + 1]) {
   const char *pn = s->joints[parent].name;
   size_t pl = strlen(pn);
-  if (pl > TN_SKEL_MAX_NAME - 8)
-    pl = TN_SKEL_MAX_NAME - 8;
-  for (int k = 1;; k++) {
+  if (pl > TN_SKEL_MAX_NAME - 12)
+    pl = TN_SKEL_MAX_NAME - 12;
+  for (;;) {
+    int k = ++*next;
     if (k == 1)
       snprintf(name, TN_SKEL_MAX_NAME + 1, "%.*s_end", (int)pl, pn);
     else
       snprintf(name, TN_SKEL_MAX_NAME + 1, "%.*s_end%d", (int)pl, pn, k);
-    if (tn_skeleton_find(s, name) < 0 || k > 9999)
+    /* At most n_joints candidates can be taken, so this ends. */
+    if (tn_skeleton_find(s, name) < 0)
       return;
   }
 }
@@ -459,7 +464,7 @@ static int parse_hierarchy(parser *ps, tn_skeleton *s, int max_joints) {
     return ji;
   if ((err = expect_brace(ps)))
     return err;
-  stack[depth++] = (frame_state){ji, 0, 0};
+  stack[depth++] = (frame_state){ji, 0, 0, 0};
   while (depth > 0) {
     frame_state *top = &stack[depth - 1];
     tn_joint *j = &s->joints[top->joint];
@@ -526,7 +531,7 @@ static int parse_hierarchy(parser *ps, tn_skeleton *s, int max_joints) {
       tok st = next_word(ps);
       if (!tok_is(&st, "Site"))
         return fail_tok(ps, &st, TN_EPARSE, "'Site' after 'End'");
-      end_site_name(s, parent, name);
+      end_site_name(s, parent, &top->end_sites, name);
       ji = add_joint(ps, s, name, parent, max_joints, &t);
     }
     if (ji < 0)
@@ -534,7 +539,7 @@ static int parse_hierarchy(parser *ps, tn_skeleton *s, int max_joints) {
     s->joints[ji].end_site = is_end;
     if ((err = expect_brace(ps)))
       return err;
-    stack[depth++] = (frame_state){ji, 0, 0};
+    stack[depth++] = (frame_state){ji, 0, 0, 0};
   }
   return 0;
 }

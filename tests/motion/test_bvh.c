@@ -464,6 +464,30 @@ static void test_layout_quirks(void **state) {
   tn_diag_free(&d);
 }
 
+/* Several End Sites under one joint get distinct names, also when a joint
+ * already holds the first choice. */
+static void test_end_site_names(void **state) {
+  (void)state;
+  static const char text[] =
+      "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\n"
+      "CHANNELS 3 Xrotation Yrotation Zrotation\n"
+      "JOINT Hips_end2\n{\nOFFSET 0 1 0\n}\n"
+      "End Site\n{\nOFFSET 0 2 0\n}\n"
+      "End Site\n{\nOFFSET 0 3 0\n}\n"
+      "}\nMOTION\nFrames: 1\nFrame Time: 1\n0 0 0\n";
+  tn_clip *c = read_text(text, NULL, NULL, NULL);
+  assert_int_equal(c->skel->n_joints, 4);
+  assert_string_equal(c->skel->joints[1].name, "Hips_end2");
+  assert_string_equal(c->skel->joints[2].name, "Hips_end");
+  assert_string_equal(c->skel->joints[3].name, "Hips_end3");
+  assert_true(c->skel->joints[3].end_site);
+  tn_clip *r = round_trip(c, NULL, NULL);
+  assert_string_equal(r->skel->joints[3].name, "Hips_end3");
+  assert_true(fk_diff(c, r) == 0);
+  tn_clip_free(r);
+  tn_clip_free(c);
+}
+
 /* ---- the position-channel conventions --------------------------------------- */
 
 static void test_root_modes(void **state) {
@@ -1284,6 +1308,7 @@ int main(void) {
       cmocka_unit_test(test_values_01_01),
       cmocka_unit_test(test_small_by_hand),
       cmocka_unit_test(test_layout_quirks),
+      cmocka_unit_test(test_end_site_names),
       cmocka_unit_test(test_root_modes),
       cmocka_unit_test(test_root_modes_shared),
       cmocka_unit_test(test_bone_lengths_constant),
