@@ -41,6 +41,67 @@ static void clean_msg(const char *msg, char *out, size_t size) {
   out[n] = '\0';
 }
 
+/* Length of the valid UTF-8 sequence at p (1..4), or 0. Overlong forms,
+ * surrogates and code points above U+10FFFF are invalid. */
+static size_t utf8_len(const unsigned char *p, size_t n) {
+  unsigned c = p[0];
+  if (c < 0x80)
+    return 1;
+  size_t k;
+  unsigned min, cp;
+  if ((c & 0xE0) == 0xC0) {
+    k = 2;
+    min = 0x80;
+    cp = c & 0x1F;
+  } else if ((c & 0xF0) == 0xE0) {
+    k = 3;
+    min = 0x800;
+    cp = c & 0x0F;
+  } else if ((c & 0xF8) == 0xF0) {
+    k = 4;
+    min = 0x10000;
+    cp = c & 0x07;
+  } else {
+    return 0;
+  }
+  if (n < k)
+    return 0;
+  for (size_t i = 1; i < k; i++) {
+    if ((p[i] & 0xC0) != 0x80)
+      return 0;
+    cp = (cp << 6) | (p[i] & 0x3F);
+  }
+  if (cp < min || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF))
+    return 0;
+  return k;
+}
+
+/* YAML is Unicode text; refuse anything else before libfyaml sees it. This
+ * is also a guard: libfyaml 0.7.12 loops forever on some invalid UTF-8
+ * inside a directive ("%A\xb6"), found by fuzz/fuzz_rig.c. */
+static int check_text(tn_rig_yaml *y, const char *buf, size_t len) {
+  const unsigned char *p = (const unsigned char *)buf;
+  size_t i = 0;
+  while (i < len) {
+    unsigned c = p[i];
+    size_t k = utf8_len(p + i, len - i);
+    const char *what = NULL;
+    if (!k)
+      what = "is not UTF-8 text";
+    else if ((c < 0x20 && c != '\t' && c != '\n' && c != '\r') || c == 0x7F)
+      what = "is a control character";
+    if (what) {
+      int line, col;
+      tn_diag_locate(buf, len, i, &line, &col);
+      tn_diag_error(y->d, y->path, line, col, "byte 0x%02x %s", c, what);
+      y->errors++;
+      return TN_EPARSE;
+    }
+    i += k;
+  }
+  return 0;
+}
+
 int tn_rig_yaml_parse(tn_rig_yaml *y, const char *path, tn_diag *d,
                       const char *buf, size_t len) {
   memset(y, 0, sizeof *y);
@@ -49,6 +110,8 @@ int tn_rig_yaml_parse(tn_rig_yaml *y, const char *path, tn_diag *d,
   y->budget = NODE_BUDGET;
   y->buf = buf;
   y->len = len;
+  if (check_text(y, buf, len))
+    return TN_EPARSE;
   struct fy_diag_cfg dcfg;
   fy_diag_cfg_default(&dcfg);
   dcfg.fp = NULL;

@@ -282,6 +282,11 @@ static const err_case cases[] = {
     {"syntax: bad indent", "name: t\njoints:\n  - name: a\n   axis: y\n", 4, 4,
      "did not find expected '-' indicator"},
     {"empty file", "", 1, 1, "empty file"},
+    {"not UTF-8", "name: t\nrate_hz: \xb6\n", 2, 10,
+     "byte 0xb6 is not UTF-8 text"},
+    {"control character", "name: t\nrate_hz: 5\x01\n", 2, 11,
+     "byte 0x01 is a control character"},
+    {"libfyaml hang guard", "%A\xb6 1\n", 1, 3, "not UTF-8"},
     {"only a comment", "# nothing\n", 1, 1, "empty"},
     {"not a mapping", "- a\n- b\n", 1, 1, "this document is a sequence"},
     /* keys */
