@@ -728,6 +728,7 @@ static void test_reorder_keeps_fk(void **state) {
       "reactidle/003_genuine.bvh", "creativeinquiry/pirouette.bvh"};
   for (size_t i = 0; i < sizeof files / sizeof files[0]; i++) {
     tn_clip *c = read_shared(files[i], NULL, NULL, NULL);
+    double worst = 0;
     for (int order = 0; order < TN_EULER_ORDER_COUNT; order++) {
       tn_bvh_write_opts wo;
       tn_bvh_write_opts_init(&wo);
@@ -737,9 +738,13 @@ static void test_reorder_keeps_fk(void **state) {
         if (r->skel->joints[j].has_rot)
           assert_int_equal(r->skel->joints[j].rot_order, order);
       double e = fk_diff(c, r);
+      if (e > worst)
+        worst = e;
       assert_true(e <= 1e-6);
       tn_clip_free(r);
     }
+    fprintf(stderr, "  %-42s all six orders: max FK error %.2g x height\n",
+            files[i], worst);
     tn_clip_free(c);
   }
 }
