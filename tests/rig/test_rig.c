@@ -250,6 +250,26 @@ static void test_ik_parsed(void **state) {
   tn_diag_free(&d);
 }
 
+static void test_aliases(void **state) {
+  (void)state;
+  const char *text = "name: t\n"
+                     "joints:\n"
+                     "  - {name: a, axis: x, limits: &servo {min: -90, max: "
+                     "90, vel: 100}}\n"
+                     "  - {name: b, parent: a, axis: x, limits: *servo}\n";
+  tn_diag d;
+  tn_diag_init(&d);
+  tn_rig *r = NULL;
+  int rc = load_text(text, &d, &r);
+  if (rc)
+    dump(&d);
+  assert_int_equal(rc, 0);
+  assert_true(fabs(r->joints[1].max_rad - 90 * DEG) < 1e-12);
+  assert_true(fabs(r->joints[1].vel_rad_s - 100 * DEG) < 1e-12);
+  tn_rig_free(r);
+  tn_diag_free(&d);
+}
+
 /* ---- every error class, with its position ---------------------------------- */
 
 typedef struct err_case {
@@ -959,6 +979,7 @@ int main(void) {
       cmocka_unit_test(test_bust_values),
       cmocka_unit_test(test_units_defaults_and_order),
       cmocka_unit_test(test_ik_parsed),
+      cmocka_unit_test(test_aliases),
       cmocka_unit_test(test_error_table),
       cmocka_unit_test(test_all_errors_in_one_pass),
       cmocka_unit_test(test_channel_range_warning),
