@@ -133,7 +133,7 @@ int tn_dtw_align(const tn_clip *a, const tn_clip *b, const tn_dtw_opts *o,
   }
   /* acc[i][j - lo[i]] = cost(i, j) + min(diagonal, from above, from the
    * left); dir records which (0, 1, 2) for the backtrack. */
-  const double inf = INFINITY;
+  const double inf = HUGE_VAL;
   for (int i = 0; i < n; i++) {
     long l = lo[i], h = l + (long)width - 1;
     if (h > m - 1)
@@ -454,7 +454,7 @@ int tn_clean_floor(const tn_clip *c, double floor_y, tn_clip **out,
   int fixed = 0;
   for (int f = 0; f < c->n_frames; f++) {
     tn_fk_pose(s, tn_clip_rot(c, f), tn_clip_pos(c, f), NULL, wp);
-    double low = INFINITY;
+    double low = HUGE_VAL;
     for (int j = 0; j < nj; j++)
       if (contact[j] && wp[j].y < low)
         low = wp[j].y;

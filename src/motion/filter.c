@@ -9,7 +9,6 @@
 #include "core/alloc.h"
 #include "core/err.h"
 
-#include <complex.h>
 #include <math.h>
 #include <string.h>
 
@@ -58,12 +57,14 @@ int tn_filter_butter_design(int order, double cutoff_hz, double rate_hz,
   double wc = tan(TN_PI * cutoff_hz / rate_hz);
   int ns = 0;
   for (int k = 0; k < order / 2; k++) {
-    double complex p =
-        wc * cexp(CMPLX(0.0, TN_PI * (double)(2 * k + order + 1) / (2.0 * order)));
-    double complex z = (1 + p) / (1 - p);
+    double phi = TN_PI * (double)(2 * k + order + 1) / (2.0 * order);
+    double pr = wc * cos(phi), pi = wc * sin(phi);
+    /* z = (1 + p) / (1 - p), multiplied out in real arithmetic. */
+    double d = (1 - pr) * (1 - pr) + pi * pi;
+    double zr = (1 - pr * pr - pi * pi) / d, zi = 2 * pi / d;
     tn_biquad *b = &sos[ns++];
-    b->a1 = -2 * creal(z);
-    b->a2 = creal(z) * creal(z) + cimag(z) * cimag(z);
+    b->a1 = -2 * zr;
+    b->a2 = zr * zr + zi * zi;
     double g = (1 + b->a1 + b->a2) / 4; /* unit gain at DC (z = 1) */
     b->b0 = g;
     b->b1 = 2 * g;

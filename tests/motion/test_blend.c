@@ -5,6 +5,7 @@
  * worked out by hand. */
 #include "testutil.h"
 
+#include "core/alloc.h"
 #include "core/err.h"
 #include "motion/blend.h"
 #include "motion/fk.h"
@@ -337,11 +338,55 @@ static void test_despike(void **state) {
   tn_clip_free(c);
 }
 
+/* Every operation fails cleanly at each allocation it makes, then
+ * succeeds; b has another frame time so append resamples. */
+static void test_alloc_failures(void **state) {
+  (void)state;
+  tn_clip *a, *b;
+  make_warp_pair(&a, &b);
+  tn_clip *b2 = new_clip(50, 1 / 30.0);
+  tn_blend_opts bo;
+  tn_blend_opts_init(&bo);
+  bo.align = 1;
+  for (int which = 0; which < 5; which++) {
+    for (long k = 0;; k++) {
+      tn_clip *o = (tn_clip *)1;
+      tn_alloc_fail_after(k);
+      int r = which == 0   ? tn_blend_clips(a, b, 0.5, NULL, &bo, &o)
+              : which == 1 ? tn_blend_append(a, b2, 0.2, &o)
+              : which == 2 ? tn_blend_loop(a, 0.2, &o)
+              : which == 3 ? tn_clean_floor(a, 0, &o, NULL)
+                           : tn_clean_despike(a, NULL, &o, NULL);
+      tn_alloc_fail_after(-1);
+      if (r == 0) {
+        tn_clip_free(o);
+        break;
+      }
+      assert_int_equal(r, TN_ENOMEM);
+      assert_null(o);
+      assert_true(k < 100);
+    }
+  }
+  double bf[120];
+  for (long k = 0;; k++) {
+    tn_alloc_fail_after(k);
+    int r = tn_dtw_align(a, b, NULL, bf, NULL);
+    tn_alloc_fail_after(-1);
+    if (r == 0)
+      break;
+    assert_int_equal(r, TN_ENOMEM);
+  }
+  tn_clip_free(b2);
+  tn_clip_free(a);
+  tn_clip_free(b);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_weights), cmocka_unit_test(test_dtw),
       cmocka_unit_test(test_append),  cmocka_unit_test(test_loop),
       cmocka_unit_test(test_floor),   cmocka_unit_test(test_despike),
+      cmocka_unit_test(test_alloc_failures),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -5,6 +5,7 @@
  * be read back from the pose. */
 #include "testutil.h"
 
+#include "core/alloc.h"
 #include "core/err.h"
 #include "motion/edit.h"
 
@@ -81,7 +82,7 @@ static void test_speed(void **state) {
   tn_clip_free(o);
   assert_int_equal(tn_edit_speed(c, 0, &o), TN_EINVAL);
   assert_null(o);
-  assert_int_equal(tn_edit_speed(c, NAN, &o), TN_EINVAL);
+  assert_int_equal(tn_edit_speed(c, nan(""), &o), TN_EINVAL);
   tn_clip_free(c);
 }
 
@@ -289,6 +290,49 @@ static void test_root_path(void **state) {
   tn_clip_free(c);
 }
 
+/* Every operation fails cleanly (TN_ENOMEM, *out NULL, nothing leaked under
+ * ASan) at each allocation it makes, then succeeds. */
+static int op_edit(int which, const tn_clip *c, const tn_clip *layer,
+                   tn_clip **o) {
+  tn_warp_key k[2] = {{0.5, 0.2}, {0.7, 0.8}};
+  double e[3] = {0.1, 0.2, 0.3}, src[2] = {0.7, 0.5}, dst[2] = {0.8, 0.2};
+  switch (which) {
+  case 0: return tn_edit_speed(c, 2, o);
+  case 1: return tn_edit_shift(c, 0.25, o);
+  case 2: return tn_edit_trim(c, 0.25, 0.75, o);
+  case 3: return tn_edit_warp(c, k, 2, o);
+  case 4: return tn_edit_align_events(c, src, dst, 2, o);
+  case 5: return tn_edit_resample(c, 20, o);
+  case 6: return tn_edit_scale_angles(c, 2, TN_EDIT_REF_MEAN, NULL, o);
+  case 7: return tn_edit_offset(c, 1, e, o);
+  case 8: return tn_edit_layer(c, layer, 0.5, TN_LAYER_FIRST_FRAME, o);
+  default: return tn_edit_scale_root_path(c, 2, 1, o);
+  }
+}
+
+static void test_alloc_failures(void **state) {
+  (void)state;
+  tn_clip *c = make_clip(), *layer = make_clip();
+  for (int which = 0; which < 10; which++) {
+    for (long k = 0;; k++) {
+      tn_clip *o = (tn_clip *)1;
+      tn_alloc_fail_after(k);
+      int r = op_edit(which, c, layer, &o);
+      tn_alloc_fail_after(-1);
+      if (r == 0) {
+        assert_non_null(o);
+        tn_clip_free(o);
+        break;
+      }
+      assert_int_equal(r, TN_ENOMEM);
+      assert_null(o);
+      assert_true(k < 100);
+    }
+  }
+  tn_clip_free(layer);
+  tn_clip_free(c);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_speed),      cmocka_unit_test(test_shift),
@@ -296,6 +340,7 @@ int main(void) {
       cmocka_unit_test(test_warp_clip),  cmocka_unit_test(test_resample),
       cmocka_unit_test(test_scale_angles), cmocka_unit_test(test_offset),
       cmocka_unit_test(test_layer),      cmocka_unit_test(test_root_path),
+      cmocka_unit_test(test_alloc_failures),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

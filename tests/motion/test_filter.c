@@ -5,10 +5,10 @@
  * the pyramid's transfer function worked out independently. */
 #include "testutil.h"
 
+#include "core/alloc.h"
 #include "core/err.h"
 #include "motion/filter.h"
 
-#include <complex.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -87,12 +87,17 @@ static void test_butter_design(void **state) {
     assert_int_equal(ns, (order + 1) / 2);
     double freqs[] = {0, 1, 3, 6, 10, 20, 40};
     for (size_t k = 0; k < sizeof freqs / sizeof freqs[0]; k++) {
-      double w = 2 * TN_PI * freqs[k] / 120;
-      double complex z1 = cexp(CMPLX(0.0, -w)), h = 1;
-      for (int s = 0; s < ns; s++)
-        h *= (sos[s].b0 + sos[s].b1 * z1 + sos[s].b2 * z1 * z1) /
-             (1 + sos[s].a1 * z1 + sos[s].a2 * z1 * z1);
-      assert_near(cabs(h), butter_mag(freqs[k], 6, 120, order), 1e-10);
+      /* |H(e^jw)| = prod |b0 + b1 z^-1 + b2 z^-2| / |1 + a1 z^-1 + a2 z^-2|
+       * with z^-k = cos(k w) - j sin(k w). */
+      double w = 2 * TN_PI * freqs[k] / 120, h = 1;
+      for (int s = 0; s < ns; s++) {
+        double nr = sos[s].b0 + sos[s].b1 * cos(w) + sos[s].b2 * cos(2 * w);
+        double ni = -sos[s].b1 * sin(w) - sos[s].b2 * sin(2 * w);
+        double dr = 1 + sos[s].a1 * cos(w) + sos[s].a2 * cos(2 * w);
+        double di = -sos[s].a1 * sin(w) - sos[s].a2 * sin(2 * w);
+        h *= sqrt((nr * nr + ni * ni) / (dr * dr + di * di));
+      }
+      assert_near(h, butter_mag(freqs[k], 6, 120, order), 1e-10);
     }
   }
   /* At the cutoff a single pass is -3 dB for any order. */
@@ -407,6 +412,37 @@ static void test_bad_args(void **state) {
   tn_clip_free(c);
 }
 
+/* Filters and bands fail cleanly at each allocation, then succeed. */
+static void test_alloc_failures(void **state) {
+  (void)state;
+  tn_clip *c = make_clip(200, 0.01);
+  for (int i = 0; i < 200; i++)
+    tn_clip_rot(c, i)[1] = axis_rot(2, sin(0.1 * i));
+  tn_filter_spec specs[3] = {
+      {.kind = TN_FILTER_BUTTER, .cutoff_hz = 5, .order = 3},
+      {.kind = TN_FILTER_GAUSS, .sigma_s = 0.05},
+      {.kind = TN_FILTER_SAVGOL, .window = 7, .poly_order = 2},
+  };
+  double g[3] = {0.5, 1, 2};
+  for (int which = 0; which < 4; which++) {
+    for (long k = 0;; k++) {
+      tn_clip *o = (tn_clip *)1;
+      tn_alloc_fail_after(k);
+      int r = which < 3 ? tn_filter_clip(c, &specs[which], NULL, 1, &o)
+                        : tn_filter_bands_clip(c, g, 3, NULL, 1, &o);
+      tn_alloc_fail_after(-1);
+      if (r == 0) {
+        tn_clip_free(o);
+        break;
+      }
+      assert_int_equal(r, TN_ENOMEM);
+      assert_null(o);
+      assert_true(k < 100);
+    }
+  }
+  tn_clip_free(c);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_butter_design),
@@ -420,6 +456,7 @@ int main(void) {
       cmocka_unit_test(test_bands_identity),
       cmocka_unit_test(test_bands_two_frequencies),
       cmocka_unit_test(test_bad_args),
+      cmocka_unit_test(test_alloc_failures),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
