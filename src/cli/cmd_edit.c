@@ -38,8 +38,9 @@ static void usage(FILE *f) {
       "                        about the rest pose (or each joint's mean)\n"
       "  --offset JOINT:RX,RY,RZ  rotate JOINT by these Euler degrees, given\n"
       "                        in the order of its own rotation channels\n"
-      "  --layer FILE[:W]      add W (default 1) times FILE's motion relative\n"
-      "                        to its first frame (same joint names)\n"
+      "  --layer FILE[:W][:rest]  add W (default 1) times FILE's motion\n"
+      "                        relative to its first frame (or its rest pose);\n"
+      "                        joints matched by name\n"
       "  --root-path KH[:KV]   scale the root's horizontal travel by KH and\n"
       "                        its vertical by KV (default 1)\n"
       "filters (rotation-respecting, translations alongside):\n"
@@ -276,7 +277,17 @@ static int parse_op(const char *cmd, op *o) {
   }
   case OP_LAYER:
   case OP_APPEND: {
-    int r = split_num_suffix(s, o->file, sizeof o->file, &o->a);
+    char tmp[4096];
+    size_t len = strlen(s);
+    if (len >= sizeof tmp)
+      goto bad;
+    strcpy(tmp, s);
+    o->flag = 0;
+    if (o->kind == OP_LAYER && len > 5 && !strcmp(tmp + len - 5, ":rest")) {
+      o->flag = 1;
+      tmp[len - 5] = '\0';
+    }
+    int r = split_num_suffix(tmp, o->file, sizeof o->file, &o->a);
     if (r < 0 || !o->file[0])
       goto bad;
     if (r == 0)
@@ -452,7 +463,8 @@ static int run_op(op *o, tn_clip **c, const char *joints,
     if (load_other(o->file, ro, &other) != 0)
       return TN_EXIT_FAIL;
     if (o->kind == OP_LAYER) {
-      r = tn_edit_layer(*c, other, o->a, TN_LAYER_FIRST_FRAME, &next);
+      r = tn_edit_layer(*c, other, o->a,
+                        o->flag ? TN_LAYER_REST : TN_LAYER_FIRST_FRAME, &next);
       if (r == TN_EINVAL) {
         tn_clip_free(other);
         return tn_cli_fail("--layer %s: no joint names in common", o->file);

@@ -231,6 +231,12 @@ static void test_value_ops(void **state) {
   assert_true(max_rot_diff(o, lib) < FILE_EPS);
   tn_clip_free(lib);
   tn_clip_free(o);
+  o = run_edit(TN_DEMO_CLIP, out_path("lr.bvh"), "--layer",
+               TN_DEMO_CLIP ":0.5:rest", NULL);
+  assert_int_equal(tn_edit_layer(in, in, 0.5, TN_LAYER_REST, &lib), 0);
+  assert_true(max_rot_diff(o, lib) < FILE_EPS);
+  tn_clip_free(lib);
+  tn_clip_free(o);
   tn_clip_free(in);
 }
 
