@@ -454,6 +454,10 @@ static void dec1(const char *vec, int status, uint8_t id, uint8_t b4,
   if (status) {
     assert_int_equal(tn_dxl1_status_decode(b, n, &pk), 0);
     assert_int_equal(pk.error, b4);
+    /* The status vector is reproduced by the encoder too. */
+    uint8_t out[64];
+    assert_int_equal(tn_dxl1_encode(out, sizeof out, id, b4, pe, np), (int)n);
+    assert_memory_equal(out, b, n);
   } else {
     assert_int_equal(tn_dxl1_packet_decode(b, n, &pk), 0);
     assert_int_equal(pk.inst, b4);

@@ -65,6 +65,7 @@ static void test_vectors(void **state) {
   size_t n = hex("FF FF 01 02 00 FC", b);
   assert_int_equal(tn_ft_reply_decode(b, n, 1, 0, &pk), 0);
   assert_int_equal(pk.status, 0);
+  EXPECT_ENC(tn_ft_encode(out, cap, 1, 0, NULL, 0), "FF FF 01 02 00 FC");
   /* F2, F3: present position 1304 from a little-endian STS reply. */
   EXPECT_ENC(tn_ft_read_encode(out, cap, 1, TN_FT_STS_PRESENT_POSITION, 2),
              "FF FF 01 04 02 38 02 BE");
@@ -74,6 +75,9 @@ static void test_vectors(void **state) {
   assert_int_equal(tn_ft_position_get(TN_FT_STS, pk.params), 1304);
   /* Read as SCS it would be 0x1805: the family matters. */
   assert_int_equal(tn_ft_position_get(TN_FT_SCS, pk.params), 0x1805);
+  /* The reply is reproduced by the encoder (status 0, data 18 05). */
+  const uint8_t f3[2] = {0x18, 0x05};
+  EXPECT_ENC(tn_ft_encode(out, cap, 1, 0, f3, 2), "FF FF 01 04 00 18 05 DD");
   /* F4 */
   EXPECT_ENC(tn_ft_write_pos_encode(out, cap, TN_FT_STS, 1, 2048, 0, 1000),
              "FF FF 01 09 03 2A 00 08 00 00 E8 03 D5");
