@@ -696,6 +696,43 @@ static void test_p1_round_trip(void **state) {
   fx_close(&f);
 }
 
+static void test_p1_mx_bulk_read(void **state) {
+  (void)state;
+  static const char *const kv[] = {"protocol", "1", "series", "mx", "read",
+                                   "bulk"};
+  const tn_dev_channel mx[2] = {{1, 2048, UPR2, 0, 4095},
+                                {2, 2048, UPR2, 0, 4095}};
+  fx f;
+  fx_open(&f, 1, kv, 3, mx, 2, 0);
+  tn_dxl_put_u16(B.table[1] + TN_DXL_AX_PRESENT_POSITION, 3000);
+  tn_dxl_put_u16(B.table[2] + TN_DXL_AX_PRESENT_POSITION, 1000);
+  tn_hwtest_received_clear(f.p);
+  double r[2];
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), 0);
+  /* One Bulk Read in vector P9's layout: 00, then len, id, addr each. */
+  uint8_t got[32], want[13];
+  assert_int_equal(tn_hwtest_received(f.p, got, sizeof got), 13);
+  tn_hwtest_hex("FF FF FE 09 92 00 02 01 24 02 02 24 17", want, 13);
+  assert_memory_equal(got, want, 13);
+  assert_true(fabs(r[0] - (3000 - 2048) / UPR2) < 1e-9);
+  assert_true(fabs(r[1] - (1000 - 2048) / UPR2) < 1e-9);
+  /* MX goals reach 4095; Moving Speed unit 0.114 rev/min: 1 rad/s = 651.9
+   * pulse/s / 7.782 = 83.8 -> 84. */
+  const double a[2] = {1.0, -10.0};
+  assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 2, 0), 0);
+  assert_int_equal(tn_dev_set_speed(f.d, 0, 1.0), 0);
+  tn_dev_info info;
+  assert_int_equal(tn_dev_ping(f.d, 1, &info), 0);
+  assert_int_equal(tn_dxl_get_u16(B.table[1] + TN_DXL_AX_GOAL_POSITION), 2700);
+  assert_int_equal(tn_dxl_get_u16(B.table[2] + TN_DXL_AX_GOAL_POSITION), 0);
+  assert_int_equal(tn_dxl_get_u16(B.table[1] + TN_DXL_AX_MOVING_SPEED), 84);
+  tn_dev_wire w;
+  assert_int_equal(tn_dev_wire_get(f.d, 2, TN_DEV_WIRE_READBACK, &w), 0);
+  assert_int_equal(w.tx_bytes, 14 + 13);
+  assert_int_equal(w.frames, 2);
+  fx_close(&f);
+}
+
 static void test_p1_status_and_faults(void **state) {
   (void)state;
   static const char *const kv[] = {"protocol", "1", "timeout_ms", "100"};
@@ -750,6 +787,7 @@ int main(void) {
       cmocka_unit_test(test_open_checks),
       cmocka_unit_test(test_return_delay_option),
       cmocka_unit_test(test_p1_round_trip),
+      cmocka_unit_test(test_p1_mx_bulk_read),
       cmocka_unit_test(test_p1_status_and_faults),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
