@@ -113,7 +113,10 @@ static void print_report_text(FILE *f, const tn_retarget_rig *rig,
   fprintf(f, "tendon: %s: source map %s (%d of %d bones), up %s", in,
           rep->source_map ? rep->source_map : "(given)", rep->n_bones_mapped,
           TN_BONE_COUNT, rep->up_axis);
-  if (rep->rest_frame >= 0)
+  if (rep->rest_frame >= 0 && rep->rest_auto_frame)
+    fprintf(f, ", rest frame %d (the zero pose is no standing pose)",
+            rep->rest_frame);
+  else if (rep->rest_frame >= 0)
     fprintf(f, ", rest frame %d", rep->rest_frame);
   else
     fprintf(f, ", rest pose %s (arms %d deg below horizontal)",
@@ -155,10 +158,10 @@ static void print_report_json(FILE *f, const tn_retarget_rig *rig,
   json_num(f, rep->up.y);
   fputs(", ", f);
   json_num(f, rep->up.z);
-  fprintf(f, "], \"rest_frame\": %d, \"rest_arms_deg\": %d, "
-             "\"tpose_frame0\": %s, \"rate_hz\": ",
-          rep->rest_frame, rep->rest_arms_deg,
-          rep->tpose_frame0 ? "true" : "false");
+  fprintf(f, "], \"rest_frame\": %d, \"rest_auto_frame\": %s, "
+             "\"rest_arms_deg\": %d, \"tpose_frame0\": %s, \"rate_hz\": ",
+          rep->rest_frame, rep->rest_auto_frame ? "true" : "false",
+          rep->rest_arms_deg, rep->tpose_frame0 ? "true" : "false");
   json_num(f, rate);
   fprintf(f, ", \"frames\": %d, \"joints\": [", n_frames);
   int first = 1;

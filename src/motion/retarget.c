@@ -250,6 +250,48 @@ static tn_vec3 src_bone_dir(const tn_skeleton *s, const int *map, int b,
   return tn_v3_normalize(sum);
 }
 
+static void body_axes(const int *map, const tn_vec3 *P, tn_vec3 *up,
+                      tn_vec3 *left);
+
+/* How far a pose (world positions) is from the canonical layout once its
+ * body frame is turned upright: the sum over limb bones of 1 - cos(angle to
+ * the canonical direction). *plausible (may be NULL) is cleared when a
+ * standing performer could not hold it: an upper arm or forearm pointing up
+ * more than 45 degrees or across the body, a thigh or shin not pointing
+ * down. */
+static double pose_score(const tn_skeleton *s, const int *map,
+                         const tn_vec3 *P, int *plausible) {
+  static const int limbs[] = {
+      TN_BONE_L_UPPER_ARM, TN_BONE_L_FOREARM, TN_BONE_R_UPPER_ARM,
+      TN_BONE_R_FOREARM,   TN_BONE_L_THIGH,   TN_BONE_L_SHIN,
+      TN_BONE_R_THIGH,     TN_BONE_R_SHIN,
+  };
+  tn_vec3 up, left;
+  body_axes(map, P, &up, &left);
+  tn_quat g = frame_to_canonical(up, left);
+  double score = 0;
+  for (size_t i = 0; i < sizeof limbs / sizeof limbs[0]; i++) {
+    int b = limbs[i];
+    if (map[b] < 0)
+      continue;
+    tn_vec3 d = src_bone_dir(s, map, b, P);
+    if (tn_v3_len(d) < 0.5)
+      continue;
+    d = tn_q_rotate(g, d);
+    tn_vec3 c = tn_bone_rest_dir(b);
+    score += 1.0 - tn_v3_dot(d, c);
+    if (!plausible)
+      continue;
+    if (i < 4) {
+      if (d.y > cos(45 * TN_DEG) || tn_v3_dot(d, c) < -cos(45 * TN_DEG))
+        *plausible = 0;
+    } else if (-d.y < cos(60 * TN_DEG)) {
+      *plausible = 0;
+    }
+  }
+  return score;
+}
+
 /* Body up (hips to the highest mapped spine bone) and left (left minus right
  * of the hips and shoulders) in a pose. Zero vectors when not available. */
 static void body_axes(const int *map, const tn_vec3 *P, tn_vec3 *up,
@@ -493,6 +535,99 @@ static void work_free(work *w) {
   tn_free((void *)w->names);
 }
 
+/* The roll of a limb's rest alignment, from the motion. Aligning a bone's
+ * rest direction fixes where it points but not its roll about itself, and
+ * the roll decides which way the elbow's hinge faces: a zero pose with the
+ * arms along the spine (jesse_dance) or a rest frame with the palms forward
+ * leaves it a quarter or half turn off, and a hinge servo then sees the
+ * bend in the wrong plane. The hinge shows in the data: the rotation axis of
+ * the forearm relative to the upper arm keeps to one line. So turn the
+ * limb's alignment about the bone (upper bone and everything below it that
+ * is mapped, together, so their relative rest is kept) until that line is
+ * the canonical hinge: elbows bend forward (about -Y for the left arm, +Y
+ * for the right, in the T-pose), knees backward (about +X). When the bends
+ * go mostly one way the sign is taken from them too; otherwise only the line
+ * is aligned (at most a quarter turn). */
+static void align_hinges(const tn_clip *src, const int *map, work *w,
+                         tn_quat *C, tn_quat gz, const tn_quat *Rrest,
+                         tn_quat *M) {
+  static const struct {
+    int upper, lower, extra;
+    tn_vec3 hinge;
+  } H[] = {
+      {TN_BONE_L_UPPER_ARM, TN_BONE_L_FOREARM, TN_BONE_L_HAND, {0, -1, 0}},
+      {TN_BONE_R_UPPER_ARM, TN_BONE_R_FOREARM, TN_BONE_R_HAND, {0, 1, 0}},
+      {TN_BONE_L_THIGH, TN_BONE_L_SHIN, TN_BONE_L_FOOT, {1, 0, 0}},
+      {TN_BONE_R_THIGH, TN_BONE_R_SHIN, TN_BONE_R_FOOT, {1, 0, 0}},
+  };
+  enum { NH = sizeof H / sizeof H[0] };
+  double S[NH][3][3];
+  tn_vec3 sum[NH];
+  double abs_sum[NH];
+  memset(S, 0, sizeof S);
+  memset(abs_sum, 0, sizeof abs_sum);
+  for (int h = 0; h < NH; h++)
+    sum[h] = tn_v3(0, 0, 0);
+  const tn_skeleton *s = src->skel;
+  int step = src->n_frames > 512 ? src->n_frames / 512 : 1;
+  int n = 0;
+  for (int f = 0; f < src->n_frames; f += step, n++) {
+    tn_fk_pose(s, tn_clip_rot(src, f), tn_clip_pos(src, f), w->wr, w->wp);
+    for (int h = 0; h < NH; h++) {
+      int u = H[h].upper, l = H[h].lower;
+      if (map[u] < 0 || map[l] < 0)
+        continue;
+      tn_quat wu = tn_q_mul(w->wr[map[u]], M[u]);
+      tn_quat wl = tn_q_mul(w->wr[map[l]], M[l]);
+      tn_vec3 r = tn_q_log(tn_q_mul(tn_q_conj(wu), wl));
+      tn_vec3 c = tn_bone_rest_dir(u);
+      r = tn_v3_sub(r, tn_v3_scale(c, tn_v3_dot(r, c)));
+      double rv[3] = {r.x, r.y, r.z};
+      for (int i = 0; i < 3; i++)
+        for (int k = 0; k < 3; k++)
+          S[h][i][k] += rv[i] * rv[k];
+      sum[h] = tn_v3_add(sum[h], r);
+      abs_sum[h] += tn_v3_len(r);
+    }
+  }
+  for (int h = 0; h < NH; h++) {
+    int u = H[h].upper;
+    if (map[u] < 0 || map[H[h].lower] < 0 || n == 0)
+      continue;
+    /* Too little bending to tell a hinge (0.05 rad rms): leave it. */
+    double tr = S[h][0][0] + S[h][1][1] + S[h][2][2];
+    if (!(tr > n * 0.05 * 0.05))
+      continue;
+    tn_vec3 e = H[h].hinge;
+    for (int it = 0; it < 50; it++) {
+      double v[3] = {e.x, e.y, e.z}, o[3];
+      for (int i = 0; i < 3; i++)
+        o[i] = S[h][i][0] * v[0] + S[h][i][1] * v[1] + S[h][i][2] * v[2];
+      e = tn_v3_normalize(tn_v3(o[0], o[1], o[2]));
+    }
+    tn_vec3 c = tn_bone_rest_dir(u);
+    e = tn_v3_normalize(tn_v3_sub(e, tn_v3_scale(c, tn_v3_dot(e, c))));
+    if (tn_v3_len(e) < 0.5)
+      continue;
+    int decisive = fabs(tn_v3_dot(sum[h], e)) > 0.6 * abs_sum[h];
+    if (decisive && tn_v3_dot(sum[h], e) < 0)
+      e = tn_v3_scale(e, -1);
+    double ang = atan2(tn_v3_dot(c, tn_v3_cross(e, H[h].hinge)),
+                       tn_v3_dot(e, H[h].hinge));
+    if (!decisive && fabs(ang) > TN_PI / 2)
+      ang -= ang > 0 ? TN_PI : -TN_PI;
+    tn_quat T = tn_q_axis_angle(c, ang);
+    int bones[3] = {u, H[h].lower, H[h].extra};
+    for (int i = 0; i < 3; i++) {
+      int b = bones[i];
+      if (map[b] < 0)
+        continue;
+      C[b] = tn_q_mul(T, C[b]);
+      M[b] = tn_q_conj(tn_q_normalize(tn_q_mul(tn_q_mul(C[b], gz), Rrest[b])));
+    }
+  }
+}
+
 /* Source-side setup: rest alignment M_b = (A_b R_rest_b)^-1, the motion's
  * global alignment G, and what the report says about the source. */
 static void source_setup(const tn_clip *src, const int *map,
@@ -530,12 +665,25 @@ static void source_setup(const tn_clip *src, const int *map,
     if (map[b] < 0 || !o->align_bones)
       continue;
     tn_vec3 d = src_bone_dir(s, map, b, w->wp);
-    if (tn_v3_len(d) > 0.5)
-      C[b] = tn_q_from_to(tn_q_rotate(gz, d), tn_bone_rest_dir(b));
+    if (tn_v3_len(d) < 0.5)
+      continue;
+    tn_vec3 c = tn_bone_rest_dir(b);
+    if (p != TN_BONE_NONE && tn_v3_dot(c, tn_bone_rest_dir(p)) > 0.99)
+      /* A bone continuing its parent's line (forearm after upper arm) is
+       * straightened from where the parent's alignment left it, so its roll
+       * follows the parent's and a bent rest elbow stays a pure hinge. */
+      C[b] = tn_q_mul(tn_q_from_to(tn_q_rotate(tn_q_mul(C[p], gz), d), c), C[p]);
+    else
+      C[b] = tn_q_from_to(tn_q_rotate(gz, d), c);
   }
-  for (int b = 0; b < TN_BONE_COUNT; b++)
+  tn_quat Rrest[TN_BONE_COUNT];
+  for (int b = 0; b < TN_BONE_COUNT; b++) {
+    Rrest[b] = map[b] >= 0 ? w->wr[map[b]] : tn_q_identity();
     if (map[b] >= 0)
-      M[b] = tn_q_conj(tn_q_normalize(tn_q_mul(tn_q_mul(C[b], gz), w->wr[map[b]])));
+      M[b] = tn_q_conj(tn_q_normalize(tn_q_mul(tn_q_mul(C[b], gz), Rrest[b])));
+  }
+  if (o->align_bones)
+    align_hinges(src, map, w, C, gz, Rrest, M);
 
   /* The motion's up is the mean hips-to-head direction over (a sample of)
    * the frames, so a skeleton whose zero pose lies down but whose root stands
@@ -675,7 +823,37 @@ int tn_retarget_run(const tn_clip *src, const tn_retarget_source_map *smap,
       w.names[c++] = rig->joints[k].name;
   }
 
-  /* The rest pose: zero rotations and offsets, or a frame of a clip. */
+  /* The rest pose: zero rotations and offsets, or a frame of a clip. A zero
+   * pose that no performer could stand in (jesse_dance's, where every OFFSET
+   * points along its own bone's +X, so arms and legs lie along the spine)
+   * says nothing about which way a bone's twist is zero; then the frame of
+   * the motion nearest the canonical layout serves, as a rest frame would. */
+  if (!rest_src) {
+    for (int j = 0; j < nj; j++) {
+      w.rest_r[j] = tn_q_identity();
+      w.rest_p[j] = s->joints[j].offset;
+    }
+    tn_fk_pose(s, w.rest_r, w.rest_p, w.wr, w.wp);
+    int plausible = 1;
+    pose_score(s, map, w.wp, &plausible);
+    if (!plausible) {
+      int step = src->n_frames > 512 ? src->n_frames / 512 : 1;
+      double best = HUGE_VAL;
+      for (int f = 0; f < src->n_frames; f += step) {
+        tn_fk_pose(s, tn_clip_rot(src, f), tn_clip_pos(src, f), w.wr, w.wp);
+        double sc = pose_score(s, map, w.wp, NULL);
+        if (sc < best) {
+          best = sc;
+          rest_frame = f;
+        }
+      }
+      rest_src = src;
+      if (report) {
+        report->rest_frame = rest_frame;
+        report->rest_auto_frame = 1;
+      }
+    }
+  }
   for (int j = 0; j < nj; j++) {
     w.rest_r[j] = rest_src ? tn_clip_rot(rest_src, rest_frame)[j]
                            : tn_q_identity();

@@ -158,7 +158,9 @@ void tn_retarget_source_map_init(tn_retarget_source_map *m);
 
 /* ---- options and report ---------------------------------------------------- */
 typedef enum tn_retarget_rest {
-  TN_RT_REST_AUTO,  /* the source's zero pose, aligned to the layout */
+  TN_RT_REST_AUTO,  /* the source's zero pose, aligned to the layout; if
+                       no standing performer could hold it, the frame of
+                       the clip nearest the canonical layout */
   TN_RT_REST_FRAME, /* frame rest_frame of the clip itself */
   TN_RT_REST_CLIP,  /* frame rest_frame of rest_clip (same skeleton) */
 } tn_retarget_rest;
@@ -195,6 +197,9 @@ typedef struct tn_retarget_report {
   char up_axis[3];   /* nearest principal axis of up: "+Y", "+Z", "-X", ... */
   tn_vec3 rest_up;   /* body up of the rest pose in source coordinates */
   int rest_frame;    /* frame used as rest; -1 for the zero pose */
+  int rest_auto_frame; /* 1 when AUTO found the zero pose implausible (limbs
+                          along the spine, say) and took rest_frame, the
+                          frame nearest the canonical layout, instead */
   int tpose_frame0;  /* 1 when frame 0 is a T-pose (offer --rest-frame 0) */
   int rest_arms_deg; /* rest-pose arm angle below horizontal, degrees
                         (about 0 for a T-pose, 30..60 for an A-pose) */

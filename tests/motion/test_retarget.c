@@ -413,9 +413,11 @@ static void test_tpose_apose_same(void **state) {
   o.align_bones = 0;
   o.limits = 0;
   tn_traj *tn = run(ca, &r.rig, &o, NULL);
-  assert_true(fabs(col(tn, 0, "l_shoulder") - (col(tt, 0, "l_shoulder") +
+  tn_traj *tn0 = run(ct, &r.rig, &o, NULL); /* a T-pose needs none */
+  assert_true(fabs(col(tn, 0, "l_shoulder") - (col(tn0, 0, "l_shoulder") +
                                                40 * DEG)) < 1e-6);
   tn_traj_free(tn);
+  tn_traj_free(tn0);
   tn_traj_free(tt);
   tn_traj_free(ta);
   tn_retarget_report_free(&rt);
@@ -731,6 +733,85 @@ static void test_missing_bones(void **state) {
   tn_clip_free(c);
 }
 
+/* A skeleton like jesse_dance.bvh: every joint's local frame turned by its
+ * own arbitrary rotation Q_j (OFFSETs expressed in those frames), so the
+ * zero pose is a tangle no one could stand in, while every frame's world
+ * pose is exactly the T-pose skeleton's. */
+static tn_clip *scramble(const tn_clip *c, tn_test_rng *rng) {
+  tn_clip *o = NULL;
+  assert_int_equal(tn_clip_copy(c, &o), 0);
+  int n = c->skel->n_joints;
+  tn_quat *Q = calloc((size_t)n, sizeof *Q);
+  for (int j = 0; j < n; j++)
+    Q[j] = tn_q_exp(tn_v3(tn_test_rng_uniform(rng, -3, 3),
+                          tn_test_rng_uniform(rng, -3, 3),
+                          tn_test_rng_uniform(rng, -3, 3)));
+  for (int j = 0; j < n; j++) {
+    int p = c->skel->joints[j].parent;
+    if (p >= 0)
+      o->skel->joints[j].offset =
+          tn_q_rotate(tn_q_conj(Q[p]), c->skel->joints[j].offset);
+  }
+  for (int f = 0; f < c->n_frames; f++) {
+    const tn_quat *r = tn_clip_rot(c, f);
+    tn_quat *ro = tn_clip_rot(o, f);
+    tn_vec3 *po = tn_clip_pos(o, f);
+    for (int j = 0; j < n; j++) {
+      int p = c->skel->joints[j].parent;
+      tn_quat qp = p >= 0 ? Q[p] : tn_q_identity();
+      ro[j] = c->skel->joints[j].end_site
+                  ? tn_q_identity()
+                  : tn_q_mul(tn_q_conj(qp), tn_q_mul(r[j], Q[j]));
+      if (p >= 0)
+        po[j] = o->skel->joints[j].offset;
+    }
+  }
+  free(Q);
+  return o;
+}
+
+/* Elbows bending forward one way (as elbows do), arms moving. */
+static void m_arms(double t, tn_quat *loc, tn_vec3 *root, void *u) {
+  (void)root;
+  (void)u;
+  double w = 2 * TN_PI * 0.5;
+  loc[S_LUA] = tn_q_mul(qz(-0.9 * (0.5 + 0.5 * sin(w * t))), qy(-0.3 * cos(w * t)));
+  loc[S_RUA] = tn_q_mul(qz(0.7 * (0.5 + 0.5 * cos(w * t))), qy(0.4 * sin(w * t)));
+  loc[S_LFA] = qy(-(0.2 + 0.9 * (0.5 + 0.5 * sin(1.3 * w * t))));
+  loc[S_RFA] = qy(0.1 + 1.1 * (0.5 + 0.5 * cos(0.8 * w * t)));
+}
+
+static void test_tangled_zero_pose(void **state) {
+  (void)state;
+  tn_test_rng rng;
+  tn_test_rng_seed(&rng, 99);
+  src_desc d = {0, V_Y_UP};
+  tn_clip *c = make_source(&d, 300, 0.01, m_arms, NULL);
+  tn_clip *sc = scramble(c, &rng);
+  rig_fix r;
+  make_rig(&r, 0);
+  tn_retarget_report rep;
+  tn_traj *t0 = run(c, &r.rig, NULL, NULL);
+  tn_traj *t1 = run(sc, &r.rig, NULL, &rep);
+  assert_int_equal(rep.rest_auto_frame, 1);
+  assert_true(rep.rest_frame >= 0 && rep.rest_frame < 300);
+  double worst = 0;
+  for (int f = 0; f < t0->n_frames; f++) {
+    worst = fmax(worst, fabs(col(t0, f, "l_elbow") - col(t1, f, "l_elbow")));
+    worst = fmax(worst, fabs(col(t0, f, "r_elbow") - col(t1, f, "r_elbow")));
+    /* the forward bend: the rig elbows turn about +Y, so left negative */
+    assert_true(col(t1, f, "l_elbow") < -0.19 && col(t1, f, "r_elbow") > 0.09);
+  }
+  if (worst > 1e-6)
+    fprintf(stderr, "elbow difference %g rad\n", worst);
+  assert_true(worst < 1e-6);
+  tn_retarget_report_free(&rep);
+  tn_traj_free(t0);
+  tn_traj_free(t1);
+  tn_clip_free(sc);
+  tn_clip_free(c);
+}
+
 /* ---- the limiter ---------------------------------------------------------------- */
 
 static void check_limits(const double *x, int n, int stride, double h,
@@ -941,6 +1022,7 @@ int main(void) {
       cmocka_unit_test(test_limit_property),
       cmocka_unit_test(test_retarget_property),
       cmocka_unit_test(test_alloc_failures),
+      cmocka_unit_test(test_tangled_zero_pose),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
