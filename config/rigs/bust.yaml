@@ -101,7 +101,8 @@ devices:
     driver: maestro
     uri: serial:/dev/ttyACM0
     options:
-      device_number: 12   # Pololu protocol device number (factory default)
+      model: mini12        # 12 outputs: the driver refuses channels above 11
+      protocol: compact    # over the USB Command Port; use 'pololu' with device: N on a shared TTL line
 
 channels:
   # zero = quarter-microseconds at the joint's 0 deg; sign of units_per_deg

@@ -9,6 +9,7 @@
 
 #include "core/alloc.h"
 #include "core/err.h"
+#include "hw/device.h"
 #include "rig/rig_yaml.h"
 
 #include <math.h>
@@ -743,6 +744,42 @@ static void read_device(loader *L, struct fy_node *item, int idx) {
       continue;
     }
     vs = tn_rig_yaml_text(val);
+    /* Option names belong to the driver; when it is built in, check the
+     * key here so the mistake gets a line number (values are checked when
+     * the device opens). */
+    const tn_dev_ops *ops = dv->driver ? tn_dev_driver_find(dv->driver) : NULL;
+    if (ops) {
+      const char *known[TN_RIG_MAX_OPTIONS + 3];
+      int nk = 0;
+      known[nk++] = "timeout_ms";
+      known[nk++] = "interbyte_ms";
+      for (int q = 0; ops->options && ops->options[q] && nk < TN_RIG_MAX_OPTIONS;
+           q++)
+        known[nk++] = ops->options[q];
+      known[nk] = NULL;
+      int ok = 0;
+      for (int q = 0; q < nk && !ok; q++)
+        ok = !strcmp(ks, known[q]);
+      if (!ok) {
+        const char *near = tn_rig_did_you_mean(ks, known);
+        char list[256];
+        size_t w = 0;
+        list[0] = '\0';
+        for (int q = 0; q < nk && w < sizeof list - 40; q++)
+          w += (size_t)snprintf(list + w, sizeof list - w, "%s%s", q ? ", " : "",
+                                known[q]);
+        if (near)
+          tn_rig_yaml_error(y, k, NULL,
+                            "unknown option '%s' for driver %s; did you mean "
+                            "'%s'?",
+                            ks, dv->driver, near);
+        else
+          tn_rig_yaml_error(y, k, NULL,
+                            "unknown option '%s' for driver %s (known: %s)", ks,
+                            dv->driver, list);
+        continue;
+      }
+    }
     tn_hw_option *o = &dv->options[dv->n_options++];
     o->key = tn_rig_yaml_strdup(y, ks);
     o->value = tn_rig_yaml_strdup(y, vs);

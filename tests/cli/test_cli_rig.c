@@ -161,7 +161,7 @@ static void test_show_json(void **state) {
                        "\"euler:YXZ:1\", \"gain\": 0.8"));
   assert_true(has(out, "{\"name\": \"maestro\", \"driver\": \"maestro\", "
                        "\"uri\": \"serial:/dev/ttyACM0\", \"options\": "
-                       "{\"device_number\": \"12\"}}"));
+                       "{\"model\": \"mini12\", \"protocol\": \"compact\"}}"));
   assert_true(has(out, "{\"joint\": \"waist\", \"device\": \"maestro\", "
                        "\"channel\": 0, \"zero\": 6000, \"units_per_deg\": 30, "
                        "\"min\": 3968, \"max\": 8000}"));

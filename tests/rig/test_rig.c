@@ -133,7 +133,9 @@ static void test_bust_values(void **state) {
   assert_int_equal(tn_rig_device_config(r, 0, &cfg), 0);
   assert_string_equal(cfg.driver, "maestro");
   assert_string_equal(cfg.uri, "serial:/dev/ttyACM0");
-  assert_string_equal(tn_hw_config_option(&cfg, "device_number"), "12");
+  assert_string_equal(tn_hw_config_option(&cfg, "model"), "mini12");
+  assert_string_equal(tn_hw_config_option(&cfg, "protocol"), "compact");
+  assert_int_equal(cfg.n_options, 2);
   assert_int_equal(tn_rig_device_config(r, 1, &cfg), TN_EINVAL);
   assert_int_equal(r->safety.stop, TN_RIG_STOP_RAMP_TO_REST);
   assert_int_equal(r->safety.watchdog_ms, 200);
@@ -446,6 +448,10 @@ static const err_case cases[] = {
     {"options not scalars", BASE "  - name: d2\n    driver: ssc32\n    uri: "
                                  "sim\n    options: {a: [1, 2]}\n",
      14, 18, "option 'a' must be a single value, not a sequence"},
+    {"driver option, near miss", BASE "  - name: d2\n    driver: dynamixel\n    "
+                                      "uri: sim\n    options: {protocl: 2}\n",
+     14, 15, "unknown option 'protocl' for driver dynamixel; did you mean "
+             "'protocol'?"},
     /* channels */
     {"channel: unknown joint", BASE "channels:\n  nekc: " CH_OK "\n", 12, 3,
      "unknown joint 'nekc'; did you mean 'neck'?"},
