@@ -879,6 +879,41 @@ static void test_numbers_vs_strtod(void **state) {
   free(text);
 }
 
+/* Rotation angles through a single Xrotation channel, against libm on the
+ * angle reduced exactly in degrees (fmod is exact), over quadrant edges,
+ * large and tiny angles. */
+static void test_angles_vs_libm(void **state) {
+  (void)state;
+  static const double deg[] = {
+      0,     90,   180,  270,   360,         -90,         -180,     45,
+      44.99999999, 45.00000001, 89.999999999, 135, 225, 315, 548, -720,
+      573.2, 1e-10, -3e-300, 1000000.123, 123456789.5, -987654321.25,
+      2.5e9, 12345.678901234};
+  int n = (int)(sizeof deg / sizeof deg[0]);
+  char text[4096];
+  int len = snprintf(text, sizeof text,
+                     "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 "
+                     "Xrotation Yrotation Zrotation\n}\nMOTION\nFrames: "
+                     "%d\nFrame Time: 1\n",
+                     n);
+  for (int i = 0; i < n; i++)
+    len += snprintf(text + len, sizeof text - (size_t)len, "%.17g 0 0\n",
+                    deg[i]);
+  tn_clip *c = read_text(text, NULL, NULL, NULL);
+  for (int i = 0; i < n; i++) {
+    double h = fmod(deg[i] / 2, 360.0); /* deg/2 is exact */
+    tn_quat want = tn_q(cos(h * TN_DEG), sin(h * TN_DEG), 0, 0);
+    tn_quat got = tn_clip_rot(c, i)[0];
+    double e = fmax(fabs(got.w - want.w), fabs(got.x - want.x));
+    if (e > 1e-15)
+      fprintf(stderr, "%.17g deg: (%.17g %.17g) want (%.17g %.17g)\n",
+              deg[i], got.w, got.x, want.w, want.x);
+    assert_true(e <= 1e-15);
+    assert_true(got.y == 0 && got.z == 0);
+  }
+  tn_clip_free(c);
+}
+
 /* ---- malformed input ----------------------------------------------------- */
 
 #define L1_5                                                                   \
@@ -1324,6 +1359,7 @@ int main(void) {
       cmocka_unit_test(test_write_units_and_precision),
       cmocka_unit_test(test_write_adds_channels),
       cmocka_unit_test(test_numbers_vs_strtod),
+      cmocka_unit_test(test_angles_vs_libm),
       cmocka_unit_test(test_bad_input_table),
       cmocka_unit_test(test_limits),
       cmocka_unit_test(test_hostile_sizes_do_not_allocate),
