@@ -703,7 +703,11 @@ static void *stream_thread(void *arg) {
     }
     if (s->cfg.observe)
       s->cfg.observe(s->cfg.observe_user, now, s->pos);
-    for (int j = 0; j < s->nj; j++) {
+    /* Tracking counts while playing: the soft start's first command is a
+     * jump for a servo that cannot report where it is, and saying so in
+     * the tracking error would hide how well the clip is followed. */
+    int tracking = s->ph == PH_PLAY || s->ph == PH_HOLD_END;
+    for (int j = 0; tracking && j < s->nj; j++) {
       double p = s->pos[j];
       if (!isfinite(p))
         continue;

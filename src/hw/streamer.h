@@ -157,7 +157,8 @@ typedef struct tn_stream_result {
 
 typedef struct tn_stream_joint_stats {
   uint64_t pos_limited, vel_limited, acc_limited, braked; /* ticks */
-  double track_max_rad; /* max |command - actual| */
+  double track_max_rad; /* max |command - actual| while playing (the soft
+                           start and the stop are not counted) */
   double track_rms_rad;
   uint64_t track_n;     /* ticks with an actual position */
   double start_rad;     /* where the soft start began */

@@ -1,0 +1,965 @@
+/* `tendon play IN --rig FILE [--sim] ...`: the main job. Retargets a mocap
+ * clip onto a rig (with the rig's limits), opens every device (or, with
+ * --sim, the built-in emulators over ptys), streams the trajectory through
+ * the safety limiter and prints what happened: timing, limits applied,
+ * tracking error per joint, faults. SIGINT and SIGTERM run the rig's stop
+ * behaviour before exiting. It does not edit motion or talk to a device
+ * outside the streamer (apart from opening it). */
+#include "cli/cli.h"
+#include "cli/cli_bvh.h"
+
+#include "core/err.h"
+#include "core/traj.h"
+#include "hw/device.h"
+#include "hw/streamer.h"
+#include "motion/bvh.h"
+#include "motion/retarget.h"
+#include "rig/rig.h"
+#include "rig/skelmap.h"
+#include "sim/emu.h"
+#include "sim/sim.h"
+
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#define RAD2DEG (180.0 / TN_PI)
+#define MAX_OVERRIDES 64
+#define MAX_FAULTS 32
+#define MAX_OPTS 80
+
+static volatile sig_atomic_t g_signal;
+
+static void on_signal(int sig) { g_signal = sig; }
+
+static void usage(FILE *f) {
+  fprintf(
+      f,
+      "usage: tendon play IN.bvh --rig RIG.yaml [--sim] [--device NAME=URI]...\n"
+      "                   [--log OUT.csv] [--json] [--speed K] [--loop N]\n"
+      "                   [--from T] [--to T] [--hold-end] [options]\n"
+      "Perform a mocap clip on a rig: retarget it (within the rig's limits),\n"
+      "open every device and stream the joint trajectory in real time through\n"
+      "the safety limiter, with a soft start and the rig's stop behaviour at\n"
+      "the end, on Ctrl-C (SIGINT), SIGTERM or a device fault.\n"
+      "\n"
+      "  --rig FILE            the rig (config/rigs/*.yaml)\n"
+      "  --sim                 dry run: every device of the rig is a built-in\n"
+      "                        emulator on its own pty; the summary reports\n"
+      "                        what the simulated puppet did\n"
+      "  --device NAME=URI     open device NAME at URI instead of the rig's\n"
+      "                        (e.g. a pty served by `tendon sim`); repeatable\n"
+      "  --log OUT.csv         every tick: time,<joint>_cmd,<joint>_pos,...\n"
+      "                        (seconds, degrees; _pos empty when unknown)\n"
+      "  --json                the summary as JSON on stdout\n"
+      "  --speed K             play K times as fast (default 1)\n"
+      "  --loop N              play N times (default 1; 0 = until stopped)\n"
+      "  --from T, --to T      play only clip seconds T1..T2\n"
+      "  --hold-end            hold the last frame until stopped\n"
+      "  --rate HZ             stream rate (default: the rig's rate_hz)\n"
+      "  --lower-rate          when a bus cannot carry the rate, run that\n"
+      "                        device slower instead of refusing\n"
+      "  --readback            read positions back every tick where the\n"
+      "                        device can (costs bus time; budgeted)\n"
+      "  --rt                  SCHED_FIFO and mlockall when permitted\n"
+      "  --fault SPEC          with --sim: inject a fault (see tendon sim)\n"
+      "  --source-map M        a skeleton map file or name (default: the\n"
+      "                        rig's, else detected)\n"
+      "  --skeletons DIR       skeleton maps folder (default:\n"
+      "                        $TENDON_SKELETONS, ../skeletons next to the\n"
+      "                        rig, ./config/skeletons)\n" TN_CLI_BVH_OPTS_HELP
+      "  -h, --help            this text\n"
+      "Exit status: 0 played to the end, 1 failed (a device fault, the\n"
+      "watchdog, bad input), 2 usage, 130 stopped by SIGINT, 143 by SIGTERM\n"
+      "(the stop behaviour has run in every case).\n");
+}
+
+static int is_dir(const char *p) {
+  struct stat st;
+  return p && stat(p, &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+static int is_file(const char *p) {
+  struct stat st;
+  return p && stat(p, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+/* The same search as `tendon retarget`: --skeletons, $TENDON_SKELETONS,
+ * the rig's ../skeletons, ./config/skeletons. */
+static const char *find_skeletons(const char *opt, const char *rig_path,
+                                  char *buf, size_t n) {
+  if (opt)
+    return opt;
+  const char *env = getenv("TENDON_SKELETONS");
+  if (env && *env)
+    return env;
+  const char *slash = strrchr(rig_path, '/');
+  int len = slash ? (int)(slash - rig_path) : 1;
+  snprintf(buf, n, "%.*s/../skeletons", len, slash ? rig_path : ".");
+  if (is_dir(buf))
+    return buf;
+  snprintf(buf, n, "config/skeletons");
+  return is_dir(buf) ? buf : NULL;
+}
+
+static int source_map(const char *opt, const char *dir, const tn_rig *rig,
+                      const tn_clip *c, const char *in, tn_skelmap_set **set,
+                      tn_skelmap **single, tn_retarget_source_map *srcmap) {
+  tn_diag d;
+  tn_diag_init(&d);
+  int rc = 0;
+  if (opt && is_file(opt)) {
+    rc = tn_skelmap_load_file(opt, &d, single);
+    tn_cli_print_diag(&d);
+    tn_diag_free(&d);
+    if (rc)
+      return TN_EXIT_FAIL;
+    if (tn_skelmap_source_map(*single, c->skel, srcmap) <= 0)
+      return tn_cli_fail("%s: the map %s finds none of its joints", in, opt);
+    return 0;
+  }
+  if (!dir) {
+    tn_diag_free(&d);
+    return tn_cli_fail("no skeleton-map folder found; give one with "
+                       "--skeletons DIR or set TENDON_SKELETONS");
+  }
+  int n = tn_skelmap_set_load_dir(dir, &d, set);
+  tn_cli_print_diag(&d);
+  tn_diag_free(&d);
+  if (n < 0)
+    return tn_cli_fail("%s: %s", dir, tn_strerror(n));
+  const char *name = opt ? opt : rig->source_map;
+  if (name) {
+    int i = tn_skelmap_set_find(*set, name);
+    if (i < 0)
+      return tn_cli_fail("source map '%s' is neither a file nor a map in %s",
+                         name, dir);
+    if (tn_skelmap_source_map((*set)->maps[i], c->skel, srcmap) <= 0)
+      return tn_cli_fail("%s: the map %s finds none of its joints", in, name);
+    return 0;
+  }
+  if (tn_skelmap_detect_source_map(*set, c->skel, srcmap, NULL) < 0)
+    return tn_cli_fail("%s: no skeleton map in %s matches its joint names; "
+                       "name one with --source-map",
+                       in, dir);
+  return 0;
+}
+
+/* One rig device as it is opened and (with --sim) emulated. */
+typedef struct play_dev {
+  int rig_index;
+  tn_hw_device_config cfg;     /* for the driver */
+  tn_hw_option opts[MAX_OPTS];
+  tn_hw_device_config emu_cfg; /* for the emulator */
+  tn_hw_option emu_opts[MAX_OPTS];
+  char ids[2048], channels_s[24], min_s[24], max_s[24];
+  tn_dev_channel *ch;
+  int n_ch;
+  tn_dev *dev;
+  int sim_index;
+} play_dev;
+
+/* Driver config: the rig's options the driver knows (others are named and
+ * dropped: an emulator-only key must not stop the real device). */
+static void build_driver_cfg(const tn_rig *r, play_dev *p) {
+  tn_rig_device_config(r, p->rig_index, &p->cfg);
+  const tn_dev_ops *ops = tn_dev_driver_find(p->cfg.driver);
+  int n = 0;
+  for (int i = 0; i < p->cfg.n_options && n < MAX_OPTS; i++) {
+    const char *k = p->cfg.options[i].key;
+    int ok = !strcmp(k, "timeout_ms") || !strcmp(k, "interbyte_ms");
+    for (int j = 0; ops && ops->options && ops->options[j]; j++)
+      ok |= !strcmp(k, ops->options[j]);
+    if (ok)
+      p->opts[n++] = p->cfg.options[i];
+    else if (ops)
+      fprintf(stderr, "tendon: warning: %s: device '%s': driver %s has no "
+                      "option '%s'; ignored\n",
+              r->path, p->cfg.name, p->cfg.driver, k);
+  }
+  p->cfg.options = p->opts;
+  p->cfg.n_options = n;
+}
+
+static void add_opt(tn_hw_device_config *c, tn_hw_option *o, const char *k,
+                    const char *v) {
+  if (tn_hw_config_option(c, k) || c->n_options >= MAX_OPTS)
+    return;
+  o[c->n_options].key = k;
+  o[c->n_options].value = v;
+  c->n_options++;
+}
+
+/* Emulator config: all of the rig's options, plus the bus IDs and PWM
+ * ranges the channels use (as `tendon sim --rig` does). */
+static void build_emu_cfg(const tn_rig *r, play_dev *p) {
+  tn_rig_device_config(r, p->rig_index, &p->emu_cfg);
+  int n = p->emu_cfg.n_options < MAX_OPTS ? p->emu_cfg.n_options : MAX_OPTS;
+  memcpy(p->emu_opts, p->emu_cfg.options, (size_t)n * sizeof *p->emu_opts);
+  p->emu_cfg.options = p->emu_opts;
+  p->emu_cfg.n_options = n;
+  size_t len = 0;
+  double lo = INFINITY, hi = -INFINITY;
+  long max_ch = -1;
+  for (int i = 0; i < p->n_ch; i++) {
+    if (len + 16 < sizeof p->ids)
+      len += (size_t)snprintf(p->ids + len, sizeof p->ids - len, "%s%d",
+                              len ? "," : "", p->ch[i].id);
+    lo = fmin(lo, p->ch[i].min);
+    hi = fmax(hi, p->ch[i].max);
+    if (p->ch[i].id > max_ch)
+      max_ch = p->ch[i].id;
+  }
+  const char *drv = p->emu_cfg.driver;
+  if (len && (!strcmp(drv, "dynamixel") || !strcmp(drv, "feetech") ||
+              !strcmp(drv, "lx16a")))
+    add_opt(&p->emu_cfg, p->emu_opts, "ids", p->ids);
+  if (!strcmp(drv, "maestro") && max_ch >= 0) {
+    long boards[] = {6, 12, 18, 24}, need = 24;
+    for (int k = 0; k < 4; k++)
+      if (max_ch < boards[k]) {
+        need = boards[k];
+        break;
+      }
+    snprintf(p->channels_s, sizeof p->channels_s, "%ld", need);
+    add_opt(&p->emu_cfg, p->emu_opts, "channels", p->channels_s);
+    /* The board's own min/max must let the rig's ranges through. */
+    snprintf(p->min_s, sizeof p->min_s, "%ld",
+             (long)floor(fmax(0, fmin(lo, 3968))));
+    snprintf(p->max_s, sizeof p->max_s, "%ld",
+             (long)ceil(fmin(16383, fmax(hi, 8000))));
+    add_opt(&p->emu_cfg, p->emu_opts, "min_qus", p->min_s);
+    add_opt(&p->emu_cfg, p->emu_opts, "max_qus", p->max_s);
+  }
+}
+
+/* The simulated puppet's shaft positions, for tracking and the log. */
+typedef struct observer {
+  int n;
+  tn_emu **emu;  /* per joint, NULL when unknown */
+  int *emu_ch;
+  const tn_dev_channel **cal;
+} observer;
+
+static void observe_sim(void *user, tn_ns now, double *pos) {
+  observer *o = user;
+  for (int j = 0; j < o->n; j++)
+    if (o->emu[j])
+      pos[j] = tn_dev_channel_decode(o->cal[j],
+                                     tn_emu_channel_pos(o->emu[j],
+                                                        o->emu_ch[j], now));
+}
+
+static void json_num(FILE *f, double v) {
+  if (!isfinite(v))
+    fputs("null", f);
+  else
+    fprintf(f, "%.4f", fabs(v) < 5e-5 ? 0.0 : v);
+}
+
+static void errors_text(const tn_dev_stats *st, char *buf, size_t n) {
+  size_t len = 0;
+  buf[0] = '\0';
+  for (int k = 0; k < TN_DEV_ERR_COUNT && len < n; k++)
+    if (st->err[k])
+      len += (size_t)snprintf(buf + len, n - len, "%s%s %llu",
+                              len ? ", " : "", tn_dev_err_kind_name(k),
+                              (unsigned long long)st->err[k]);
+  if (len == 0)
+    snprintf(buf, n, "none");
+}
+
+typedef struct summary_in {
+  const char *in;
+  const tn_rig *rig;
+  int sim;
+  int exit_code;
+  const tn_stream *s;
+  const tn_stream_result *res;
+  const tn_stream_joint *joints;
+  int nj;
+  play_dev *pd;
+  int npd;
+  const tn_retarget_report *rep;
+  const tn_retarget_rig *rt;
+} summary_in;
+
+static const tn_retarget_joint_report *rt_rep(const summary_in *S,
+                                              const char *name) {
+  for (int k = 0; k < S->rt->n_joints; k++)
+    if (!strcmp(S->rt->joints[k].name, name))
+      return &S->rep->joints[k];
+  return NULL;
+}
+
+static void print_summary(FILE *f, const summary_in *S) {
+  const tn_stream_result *r = S->res;
+  fprintf(f, "tendon play: %s on %s (%d joints, %d device%s%s)\n", S->in,
+          S->rig->name, S->nj, S->npd, S->npd == 1 ? "" : "s",
+          S->sim ? ", simulated" : "");
+  fprintf(f, "  result: %s: %s (exit %d)\n", tn_stream_end_name(r->end),
+          r->msg, S->exit_code);
+  fprintf(f,
+          "  duration %.3f s, %llu ticks, soft start %.3f s, stop %s %.3f s "
+          "(%s)\n",
+          r->duration_s, (unsigned long long)r->ticks, r->soft_start_s,
+          tn_rig_stop_name(S->rig->safety.stop), r->stop_s,
+          r->stop_settled ? "settled" : "not settled");
+  fprintf(f,
+          "  lateness p50 %.3f ms, p99 %.3f ms, max %.3f ms; missed deadlines "
+          "%llu; cpu per tick mean %.1f us, max %.1f us\n",
+          (double)r->late_p50_ns * 1e-6, (double)r->late_p99_ns * 1e-6,
+          (double)r->late_max_ns * 1e-6, (unsigned long long)r->missed,
+          r->cpu_mean_us, r->cpu_max_us);
+  fprintf(f, "  scheduling: %s%s%s\n",
+          r->rt_active ? "SCHED_FIFO" : "normal", r->rt_msg[0] ? "; " : "",
+          r->rt_msg);
+  for (int k = 0; k < S->npd; k++) {
+    tn_stream_device_stats ds;
+    tn_stream_device_stats_get(S->s, k, &ds);
+    char errs[256];
+    errors_text(&ds.dev, errs, sizeof errs);
+    fprintf(f,
+            "  device %s (%s): %g Hz%s, %.0f B/s out, %.0f B/s in, bus %.0f "
+            "%% of a tick, watchdog %s; errors: %s%s%s\n",
+            S->pd[k].cfg.name, S->pd[k].cfg.driver, ds.rate_hz,
+            ds.rate_lowered ? " (lowered by the budget)" : "",
+            ds.tx_bytes_per_s, ds.rx_bytes_per_s, ds.budget.load * 100,
+            ds.watchdog == 1 ? "armed" : "none", errs,
+            ds.faulted ? "; FAULT: " : "", ds.faulted ? ds.fault_msg : "");
+  }
+  fprintf(f, "  %-18s %8s %8s %8s | %7s %7s %7s %7s | %9s %9s\n", "joint",
+          "rt_clamp", "rt_vel", "rt_acc", "pos_lim", "vel_lim", "acc_lim",
+          "braked", "track_max", "track_rms");
+  for (int j = 0; j < S->nj; j++) {
+    tn_stream_joint_stats js;
+    tn_stream_joint_stats_get(S->s, j, &js);
+    const tn_retarget_joint_report *jr = rt_rep(S, S->joints[j].name);
+    char tmax[32] = "-", trms[32] = "-";
+    if (js.track_n) {
+      snprintf(tmax, sizeof tmax, "%.2f deg", js.track_max_rad * RAD2DEG);
+      snprintf(trms, sizeof trms, "%.2f deg", js.track_rms_rad * RAD2DEG);
+    }
+    fprintf(f, "  %-18s %8d %8d %8d | %7llu %7llu %7llu %7llu | %9s %9s\n",
+            S->joints[j].name, jr ? jr->frames_clamped : 0,
+            jr ? jr->frames_vel_limited : 0, jr ? jr->frames_acc_limited : 0,
+            (unsigned long long)js.pos_limited,
+            (unsigned long long)js.vel_limited,
+            (unsigned long long)js.acc_limited, (unsigned long long)js.braked,
+            tmax, trms);
+  }
+  fprintf(f, "  faults: %d\n", r->faults);
+}
+
+static void print_json(FILE *f, const summary_in *S) {
+  const tn_stream_result *r = S->res;
+  fputs("{\"input\": ", f);
+  tn_cli_json_str(f, S->in);
+  fputs(", \"rig\": ", f);
+  tn_cli_json_str(f, S->rig->name);
+  fprintf(f, ", \"simulated\": %s, \"end\": \"%s\", \"message\": ",
+          S->sim ? "true" : "false", tn_stream_end_name(r->end));
+  tn_cli_json_str(f, r->msg);
+  fprintf(f, ", \"exit\": %d, \"duration_s\": ", S->exit_code);
+  json_num(f, r->duration_s);
+  fprintf(f, ", \"ticks\": %llu, \"missed\": %llu, \"soft_start_s\": ",
+          (unsigned long long)r->ticks, (unsigned long long)r->missed);
+  json_num(f, r->soft_start_s);
+  fprintf(f, ", \"stop\": \"%s\", \"stop_s\": ",
+          tn_rig_stop_name(S->rig->safety.stop));
+  json_num(f, r->stop_s);
+  fprintf(f, ", \"stop_settled\": %s, \"late_ms\": {\"p50\": ",
+          r->stop_settled ? "true" : "false");
+  json_num(f, (double)r->late_p50_ns * 1e-6);
+  fputs(", \"p99\": ", f);
+  json_num(f, (double)r->late_p99_ns * 1e-6);
+  fputs(", \"max\": ", f);
+  json_num(f, (double)r->late_max_ns * 1e-6);
+  fputs("}, \"cpu_us\": {\"mean\": ", f);
+  json_num(f, r->cpu_mean_us);
+  fputs(", \"max\": ", f);
+  json_num(f, r->cpu_max_us);
+  fprintf(f, "}, \"realtime\": %s, \"faults\": %d, \"devices\": [",
+          r->rt_active ? "true" : "false", r->faults);
+  for (int k = 0; k < S->npd; k++) {
+    tn_stream_device_stats ds;
+    tn_stream_device_stats_get(S->s, k, &ds);
+    fputs(k ? ",\n  {\"name\": " : "\n  {\"name\": ", f);
+    tn_cli_json_str(f, S->pd[k].cfg.name);
+    fputs(", \"driver\": ", f);
+    tn_cli_json_str(f, S->pd[k].cfg.driver);
+    fputs(", \"rate_hz\": ", f);
+    json_num(f, ds.rate_hz);
+    fprintf(f, ", \"rate_lowered\": %s, \"tx_bytes_per_s\": ",
+            ds.rate_lowered ? "true" : "false");
+    json_num(f, ds.tx_bytes_per_s);
+    fputs(", \"rx_bytes_per_s\": ", f);
+    json_num(f, ds.rx_bytes_per_s);
+    fputs(", \"bus_load\": ", f);
+    json_num(f, ds.budget.load);
+    fprintf(f, ", \"watchdog\": %s, \"write_errors\": %llu, "
+               "\"read_errors\": %llu, \"errors\": {",
+            ds.watchdog == 1 ? "true" : "false",
+            (unsigned long long)ds.write_errors,
+            (unsigned long long)ds.read_errors);
+    for (int e = 0; e < TN_DEV_ERR_COUNT; e++)
+      fprintf(f, "%s\"%s\": %llu", e ? ", " : "", tn_dev_err_kind_name(e),
+              (unsigned long long)ds.dev.err[e]);
+    fprintf(f, "}, \"faulted\": %s, \"fault\": ",
+            ds.faulted ? "true" : "false");
+    if (ds.faulted)
+      tn_cli_json_str(f, ds.fault_msg);
+    else
+      fputs("null", f);
+    fputc('}', f);
+  }
+  fputs("\n], \"joints\": [", f);
+  for (int j = 0; j < S->nj; j++) {
+    tn_stream_joint_stats js;
+    tn_stream_joint_stats_get(S->s, j, &js);
+    const tn_retarget_joint_report *jr = rt_rep(S, S->joints[j].name);
+    fputs(j ? ",\n  {\"name\": " : "\n  {\"name\": ", f);
+    tn_cli_json_str(f, S->joints[j].name);
+    fprintf(f,
+            ", \"retarget_clamped\": %d, \"retarget_vel_limited\": %d, "
+            "\"retarget_acc_limited\": %d, \"pos_limited\": %llu, "
+            "\"vel_limited\": %llu, \"acc_limited\": %llu, \"braked\": %llu, "
+            "\"start_deg\": ",
+            jr ? jr->frames_clamped : 0, jr ? jr->frames_vel_limited : 0,
+            jr ? jr->frames_acc_limited : 0,
+            (unsigned long long)js.pos_limited,
+            (unsigned long long)js.vel_limited,
+            (unsigned long long)js.acc_limited, (unsigned long long)js.braked);
+    json_num(f, js.start_rad * RAD2DEG);
+    fprintf(f, ", \"start_readback\": %s, \"track_max_deg\": ",
+            js.start_readback ? "true" : "false");
+    json_num(f, js.track_n ? js.track_max_rad * RAD2DEG : (double)NAN);
+    fputs(", \"track_rms_deg\": ", f);
+    json_num(f, js.track_n ? js.track_rms_rad * RAD2DEG : (double)NAN);
+    fputc('}', f);
+  }
+  fputs("\n]}\n", f);
+}
+
+static int write_log(const char *path, const tn_stream *s,
+                     const tn_stream_joint *joints, int nj) {
+  FILE *f = tn_cli_open_out(path);
+  if (!f)
+    return -1;
+  fputs("time", f);
+  for (int j = 0; j < nj; j++)
+    fprintf(f, ",%s_cmd,%s_pos", joints[j].name, joints[j].name);
+  fputc('\n', f);
+  long dropped = 0, rows = tn_stream_log_rows(s, &dropped);
+  for (long i = 0; i < rows; i++) {
+    double t;
+    const double *cmd, *pos;
+    tn_stream_log_row(s, i, &t, &cmd, &pos);
+    fprintf(f, "%.6f", t);
+    for (int j = 0; j < nj; j++) {
+      fprintf(f, ",%.4f,", cmd[j] * RAD2DEG);
+      if (isfinite(pos[j]))
+        fprintf(f, "%.4f", pos[j] * RAD2DEG);
+    }
+    fputc('\n', f);
+  }
+  if (dropped)
+    fprintf(stderr, "tendon: warning: %s: the log kept the first %ld ticks "
+                    "(%ld more were not logged)\n",
+            path, rows, dropped);
+  return tn_cli_close_out(f, path);
+}
+
+typedef struct play_opts {
+  const char *in, *rig_path, *log_path, *smap, *skel_dir;
+  const char *overrides[MAX_OVERRIDES];
+  int n_overrides;
+  const char *faults[MAX_FAULTS];
+  int n_faults;
+  int sim, json, hold_end, lower_rate, readback, rt;
+  double speed, from, to, rate;
+  long loops;
+  tn_bvh_read_opts bopts;
+} play_opts;
+
+static int parse_args(int argc, char **argv, play_opts *o) {
+  const char *speed_s = NULL, *loop_s = NULL, *from_s = NULL, *to_s = NULL,
+             *rate_s = NULL;
+  for (int i = 1; i < argc; i++) {
+    const char *a = argv[i], *v = NULL;
+    int r;
+    if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
+      usage(stdout);
+      return 1;
+    } else if (!strcmp(a, "--sim")) {
+      o->sim = 1;
+    } else if (!strcmp(a, "--json")) {
+      o->json = 1;
+    } else if (!strcmp(a, "--hold-end")) {
+      o->hold_end = 1;
+    } else if (!strcmp(a, "--lower-rate")) {
+      o->lower_rate = 1;
+    } else if (!strcmp(a, "--readback")) {
+      o->readback = 1;
+    } else if (!strcmp(a, "--rt")) {
+      o->rt = 1;
+    } else if ((r = tn_cli_opt(argc, argv, &i, "--device", &v)) != 0) {
+      if (r < 0)
+        return -1;
+      if (!strchr(v, '=') || v[0] == '=')
+        {
+        tn_cli_usage_error(argv[0], "--device wants NAME=URI, not "
+                                           "'%s'", v);
+        return -1;
+      }
+      if (o->n_overrides >= MAX_OVERRIDES)
+        {
+        tn_cli_usage_error(argv[0], "too many --device");
+        return -1;
+      }
+      o->overrides[o->n_overrides++] = v;
+    } else if ((r = tn_cli_opt(argc, argv, &i, "--fault", &v)) != 0) {
+      if (r < 0)
+        return -1;
+      if (o->n_faults >= MAX_FAULTS)
+        {
+        tn_cli_usage_error(argv[0], "too many --fault");
+        return -1;
+      }
+      o->faults[o->n_faults++] = v;
+    } else if ((r = tn_cli_opt(argc, argv, &i, "--rig", &o->rig_path)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--log", &o->log_path)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--speed", &speed_s)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--loop", &loop_s)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--from", &from_s)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--to", &to_s)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--rate", &rate_s)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--source-map", &o->smap)) !=
+                   0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--skeletons", &o->skel_dir)) !=
+                   0 ||
+               (r = tn_cli_bvh_opt(argc, argv, &i, &o->bopts)) != 0) {
+      if (r < 0)
+        return -1;
+    } else if (a[0] == '-' && a[1] != '\0') {
+      tn_cli_usage_error(argv[0], "unknown option '%s'", a);
+      return -1;
+    } else if (o->in) {
+      tn_cli_usage_error(argv[0], "only one IN file, got '%s' and '%s'", o->in,
+                         a);
+      return -1;
+    } else {
+      o->in = a;
+    }
+  }
+  if (!o->in) {
+    tn_cli_usage_error(argv[0], "missing IN (a BVH file)");
+    return -1;
+  }
+  if (!o->rig_path) {
+    tn_cli_usage_error(argv[0], "missing --rig FILE");
+    return -1;
+  }
+  if (o->n_faults && !o->sim) {
+    tn_cli_usage_error(argv[0], "--fault needs --sim");
+    return -1;
+  }
+  if (speed_s && (tn_cli_parse_double(speed_s, &o->speed) != 0 ||
+                  !(o->speed > 0) || o->speed > 100)) {
+    tn_cli_usage_error(argv[0], "--speed wants a factor in (0, 100], not '%s'",
+                       speed_s);
+    return -1;
+  }
+  if (loop_s && tn_cli_parse_int(loop_s, 0, 1000000, &o->loops) != 0) {
+    tn_cli_usage_error(argv[0], "--loop wants a count >= 0, not '%s'", loop_s);
+    return -1;
+  }
+  if (from_s && (tn_cli_parse_double(from_s, &o->from) != 0 || o->from < 0)) {
+    tn_cli_usage_error(argv[0], "--from wants seconds >= 0, not '%s'", from_s);
+    return -1;
+  }
+  if (to_s && (tn_cli_parse_double(to_s, &o->to) != 0 || o->to < 0)) {
+    tn_cli_usage_error(argv[0], "--to wants seconds >= 0, not '%s'", to_s);
+    return -1;
+  }
+  if (from_s && to_s && o->to < o->from) {
+    tn_cli_usage_error(argv[0], "--to %g is before --from %g", o->to, o->from);
+    return -1;
+  }
+  if (rate_s && (tn_cli_parse_double(rate_s, &o->rate) != 0 ||
+                 !(o->rate > 0) || o->rate > 100000)) {
+    tn_cli_usage_error(argv[0], "--rate wants a rate in Hz, not '%s'", rate_s);
+    return -1;
+  }
+  return 0;
+}
+
+static int load_rig(const char *path, tn_rig **r) {
+  tn_diag d;
+  tn_diag_init(&d);
+  int rc = tn_rig_load_file(path, &d, r);
+  tn_cli_print_diag(&d);
+  int nerr = d.n_errors;
+  tn_diag_free(&d);
+  if (rc) {
+    if (nerr == 0)
+      fprintf(stderr, "tendon: %s: %s\n", path, tn_strerror(rc));
+    return -1;
+  }
+  return 0;
+}
+
+static tn_stream_stop stop_of(tn_rig_stop s) {
+  switch (s) {
+  case TN_RIG_STOP_HOLD: return TN_STREAM_STOP_HOLD;
+  case TN_RIG_STOP_RELAX: return TN_STREAM_STOP_RELAX;
+  case TN_RIG_STOP_RAMP_TO_REST: return TN_STREAM_STOP_RAMP_TO_REST;
+  }
+  return TN_STREAM_STOP_RAMP_TO_REST;
+}
+
+static tn_stream_fault_policy fault_of(tn_rig_fault f) {
+  switch (f) {
+  case TN_RIG_FAULT_DISABLE: return TN_STREAM_FAULT_DISABLE;
+  case TN_RIG_FAULT_IGNORE: return TN_STREAM_FAULT_IGNORE;
+  case TN_RIG_FAULT_STOP: return TN_STREAM_FAULT_STOP;
+  }
+  return TN_STREAM_FAULT_STOP;
+}
+
+int tn_cmd_play(int argc, char **argv) {
+  play_opts o;
+  memset(&o, 0, sizeof o);
+  o.speed = 1;
+  o.loops = 1;
+  o.to = -1;
+  tn_bvh_read_opts_init(&o.bopts);
+  int pr = parse_args(argc, argv, &o);
+  if (pr > 0)
+    return TN_EXIT_OK;
+  if (pr < 0)
+    return TN_EXIT_USAGE;
+
+  int rc = TN_EXIT_FAIL;
+  tn_rig *rig = NULL;
+  tn_clip *c = NULL;
+  tn_skelmap_set *set = NULL;
+  tn_skelmap *single = NULL;
+  tn_traj *t = NULL;
+  tn_retarget_report rep;
+  memset(&rep, 0, sizeof rep);
+  play_dev *pd = NULL;
+  int npd = 0;
+  tn_sim *sim = NULL;
+  tn_stream_joint *joints = NULL;
+  tn_stream_device *sdev = NULL;
+  tn_stream *s = NULL;
+  observer obs = {0, NULL, NULL, NULL};
+  struct sigaction old_int, old_term;
+  int handlers = 0;
+
+  if (load_rig(o.rig_path, &rig) != 0)
+    goto done;
+  if (tn_cli_bvh_load(o.in, &o.bopts, &c, NULL) != 0)
+    goto done;
+  char dirbuf[4096];
+  const char *dir =
+      find_skeletons(o.skel_dir, o.rig_path, dirbuf, sizeof dirbuf);
+  tn_retarget_source_map srcmap;
+  tn_retarget_source_map_init(&srcmap);
+  if (source_map(o.smap, dir, rig, c, o.in, &set, &single, &srcmap))
+    goto done;
+  const tn_retarget_rig *rt = tn_rig_retarget(rig);
+  tn_retarget_opts ro;
+  tn_retarget_opts_init(&ro);
+  ro.limits = 1;
+  if (o.rate > 0)
+    ro.rate_hz = o.rate;
+  int err = tn_retarget_run(c, &srcmap, rt, &ro, &t, &rep);
+  if (err) {
+    fprintf(stderr, "tendon: %s onto %s: %s\n", o.in, o.rig_path,
+            tn_strerror(err));
+    goto done;
+  }
+
+  /* Devices with channels, their calibration tables. */
+  pd = calloc((size_t)(rig->n_devices > 0 ? rig->n_devices : 1), sizeof *pd);
+  joints = calloc((size_t)(rig->n_channels > 0 ? rig->n_channels : 1),
+                  sizeof *joints);
+  if (!pd || !joints) {
+    fprintf(stderr, "tendon: out of memory\n");
+    goto done;
+  }
+  int nj = 0;
+  for (int d = 0; d < rig->n_devices; d++) {
+    play_dev *p = &pd[npd];
+    p->rig_index = d;
+    for (int k = 0; k < rig->n_channels; k++)
+      p->n_ch += rig->channels[k].device == d;
+    if (p->n_ch == 0)
+      continue;
+    p->ch = calloc((size_t)p->n_ch, sizeof *p->ch);
+    if (!p->ch) {
+      fprintf(stderr, "tendon: out of memory\n");
+      goto done;
+    }
+    int i = 0;
+    for (int k = 0; k < rig->n_channels; k++) {
+      const tn_rig_channel *rc_ = &rig->channels[k];
+      if (rc_->device != d)
+        continue;
+      p->ch[i] = (tn_dev_channel){(int)rc_->channel, rc_->zero,
+                                  rc_->units_per_rad, rc_->min, rc_->max};
+      const tn_rig_joint *rj = &rig->joints[rc_->joint];
+      joints[nj] = (tn_stream_joint){
+          .name = rj->name,
+          .lim = {rj->min_rad, rj->max_rad, rj->vel_rad_s, rj->acc_rad_s2},
+          .rest_rad = rj->rest_rad,
+          .traj_index = tn_traj_find(t, rj->name),
+          .device = npd,
+          .channel = i};
+      if (joints[nj].traj_index < 0)
+        joints[nj].traj_index = -1;
+      nj++;
+      i++;
+    }
+    build_driver_cfg(rig, p);
+    build_emu_cfg(rig, p);
+    p->sim_index = -1;
+    npd++;
+  }
+  if (npd == 0) {
+    fprintf(stderr, "tendon: %s: no channels: nothing to play\n", o.rig_path);
+    goto done;
+  }
+  /* --device NAME=URI */
+  for (int k = 0; k < o.n_overrides; k++) {
+    const char *eq = strchr(o.overrides[k], '=');
+    size_t len = (size_t)(eq - o.overrides[k]);
+    int found = 0;
+    for (int i = 0; i < npd; i++)
+      if (strlen(pd[i].cfg.name) == len &&
+          !strncmp(pd[i].cfg.name, o.overrides[k], len)) {
+        pd[i].cfg.uri = eq + 1;
+        pd[i].sim_index = -2; /* not emulated */
+        found = 1;
+      }
+    if (!found) {
+      rc = tn_cli_usage_error(argv[0], "--device %s: the rig has no device "
+                                       "'%.*s' with channels",
+                              o.overrides[k], (int)len, o.overrides[k]);
+      goto done;
+    }
+  }
+  if (o.sim) {
+    tn_hw_device_config cfgs[TN_RIG_MAX_DEVICES];
+    int map[TN_RIG_MAX_DEVICES], n = 0;
+    for (int i = 0; i < npd; i++)
+      if (pd[i].sim_index != -2) {
+        map[n] = i;
+        cfgs[n++] = pd[i].emu_cfg;
+      }
+    if (n > 0) {
+      tn_sim_options so = {.seed = 1, .faults = o.faults,
+                           .n_faults = o.n_faults};
+      int ei = -1;
+      err = tn_sim_new(&sim, cfgs, n, &so, &ei);
+      if (err) {
+        fprintf(stderr, "tendon: --sim: %s%s%s: %s\n",
+                err == TN_EPARSE ? "fault " : "device ",
+                err == TN_EPARSE && ei >= 0 && ei < o.n_faults
+                    ? o.faults[ei]
+                    : (ei >= 0 && ei < n ? cfgs[ei].name : "?"),
+                "", tn_strerror(err));
+        goto done;
+      }
+      int os = 0;
+      err = tn_sim_start(sim, &os);
+      if (err) {
+        fprintf(stderr, "tendon: --sim: %s%s%s\n", tn_strerror(err),
+                os ? ": " : "", os ? strerror(os) : "");
+        goto done;
+      }
+      for (int k = 0; k < n; k++) {
+        pd[map[k]].sim_index = k;
+        pd[map[k]].cfg.uri = tn_sim_uri(sim, k);
+      }
+    }
+  }
+  sdev = calloc((size_t)npd, sizeof *sdev);
+  if (!sdev) {
+    fprintf(stderr, "tendon: out of memory\n");
+    goto done;
+  }
+  for (int i = 0; i < npd; i++) {
+    char msg[256];
+    err = tn_dev_open(&pd[i].cfg, pd[i].ch, pd[i].n_ch, &pd[i].dev, msg,
+                      sizeof msg);
+    if (err) {
+      fprintf(stderr, "tendon: device '%s' (%s, %s): %s\n", pd[i].cfg.name,
+              pd[i].cfg.driver, pd[i].cfg.uri, msg[0] ? msg : tn_strerror(err));
+      goto done;
+    }
+    sdev[i] = (tn_stream_device){.dev = pd[i].dev,
+                                 .readback_every = o.readback ? 1 : 0};
+  }
+  /* With --sim, the emulators' shafts are the actual positions. */
+  if (sim) {
+    obs.n = nj;
+    obs.emu = calloc((size_t)nj, sizeof *obs.emu);
+    obs.emu_ch = calloc((size_t)nj, sizeof *obs.emu_ch);
+    obs.cal = calloc((size_t)nj, sizeof *obs.cal);
+    if (!obs.emu || !obs.emu_ch || !obs.cal) {
+      fprintf(stderr, "tendon: out of memory\n");
+      goto done;
+    }
+    for (int j = 0; j < nj; j++) {
+      const play_dev *p = &pd[joints[j].device];
+      if (p->sim_index < 0)
+        continue;
+      tn_emu *e = tn_sim_emu(sim, p->sim_index);
+      const tn_dev_channel *cal = &p->ch[joints[j].channel];
+      for (int k = 0; k < tn_emu_n_channels(e); k++)
+        if (tn_emu_channel_id(e, k) == cal->id) {
+          obs.emu[j] = e;
+          obs.emu_ch[j] = k;
+          obs.cal[j] = cal;
+        }
+    }
+  }
+
+  tn_stream_config sc;
+  tn_stream_config_init(&sc);
+  sc.traj = t;
+  sc.joints = joints;
+  sc.n_joints = nj;
+  sc.devices = sdev;
+  sc.n_devices = npd;
+  sc.rate_hz = o.rate > 0 ? o.rate : rig->rate_hz;
+  sc.safety = (tn_stream_safety){
+      .soft_start_s = rig->safety.soft_start_s,
+      .stop = stop_of(rig->safety.stop),
+      .watchdog_ms = rig->safety.watchdog_ms,
+      .on_fault = fault_of(rig->safety.on_fault),
+      .max_errors = rig->safety.max_errors > 0 ? rig->safety.max_errors : 3};
+  double dur = tn_traj_duration(t);
+  double from = o.from < dur ? o.from : dur;
+  double to = o.to < 0 || o.to > dur ? dur : o.to;
+  if (to < from)
+    to = from;
+  sc.play = (tn_stream_play){.speed = o.speed, .loops = (int)o.loops,
+                             .from_s = from, .to_s = to,
+                             .hold_end = o.hold_end};
+  sc.budget = o.lower_rate ? TN_STREAM_BUDGET_LOWER : TN_STREAM_BUDGET_REFUSE;
+  sc.realtime = o.rt;
+  sc.stop_flag = &g_signal;
+  if (sim) {
+    sc.observe = observe_sim;
+    sc.observe_user = &obs;
+  }
+  if (o.log_path) {
+    /* Soft start, play, stop: each bounded from the limits. */
+    double ss = rig->safety.soft_start_s, stop = 0;
+    for (int j = 0; j < nj; j++) {
+      const tn_safety_limits *l = &joints[j].lim;
+      double range = l->max_rad - l->min_rad;
+      ss = fmax(ss, fmax(1.5 * range / l->vel_rad_s,
+                         sqrt(6 * range / l->acc_rad_s2)));
+      stop = fmax(stop, l->vel_rad_s / l->acc_rad_s2 +
+                            tn_safety_move_time(range, l->vel_rad_s,
+                                                l->acc_rad_s2));
+    }
+    double play = o.loops == 0 || o.hold_end ? 600 : (to - from) * (double)o.loops / o.speed;
+    double secs = ss + fmin(play, 3600) + stop + 2;
+    sc.log_capacity = (long)ceil(secs * sc.rate_hz) + 16;
+  }
+  char msg[512];
+  err = tn_stream_new(&s, &sc, msg, sizeof msg);
+  if (err == TN_EBUDGET) {
+    fprintf(stderr, "tendon: %s\ntendon: lower --rate, or give --lower-rate "
+                    "to run that device at the rate its bus can carry\n",
+            msg);
+    goto done;
+  }
+  if (err) {
+    fprintf(stderr, "tendon: %s\n", msg[0] ? msg : tn_strerror(err));
+    goto done;
+  }
+  for (int i = 0; i < npd; i++) {
+    tn_stream_device_stats ds;
+    tn_stream_device_stats_get(s, i, &ds);
+    if (ds.rate_lowered)
+      fprintf(stderr, "tendon: note: %s; running it at %g Hz\n",
+              ds.budget.text, ds.rate_hz);
+  }
+
+  struct sigaction sa;
+  memset(&sa, 0, sizeof sa);
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  g_signal = 0;
+  sigaction(SIGINT, &sa, &old_int);
+  sigaction(SIGTERM, &sa, &old_term);
+  handlers = 1;
+  tn_stream_result res;
+  err = tn_stream_start(s);
+  if (err) {
+    fprintf(stderr, "tendon: cannot start streaming: %s\n", tn_strerror(err));
+    goto done;
+  }
+  tn_stream_wait(s, &res);
+  if (o.rt && res.rt_msg[0])
+    fprintf(stderr, "tendon: note: %s\n", res.rt_msg);
+  int code = TN_EXIT_OK;
+  switch (res.end) {
+  case TN_STREAM_END_DONE: code = TN_EXIT_OK; break;
+  case TN_STREAM_END_STOPPED:
+    code = g_signal == SIGTERM ? 143 : g_signal == SIGINT ? 130 : TN_EXIT_FAIL;
+    break;
+  case TN_STREAM_END_FAULT:
+  case TN_STREAM_END_WATCHDOG: code = TN_EXIT_FAIL; break;
+  }
+  summary_in S = {o.in, rig, sim != NULL, code, s, &res, joints, nj, pd, npd,
+                  &rep, rt};
+  if (o.json)
+    print_json(stdout, &S);
+  else
+    print_summary(stdout, &S);
+  fflush(stdout);
+  if (res.end == TN_STREAM_END_FAULT || res.end == TN_STREAM_END_WATCHDOG)
+    fprintf(stderr, "tendon: %s\n", res.msg);
+  if (o.log_path && write_log(o.log_path, s, joints, nj) != 0)
+    code = TN_EXIT_FAIL;
+  rc = code;
+done:
+  if (handlers) {
+    sigaction(SIGINT, &old_int, NULL);
+    sigaction(SIGTERM, &old_term, NULL);
+  }
+  tn_stream_free(s);
+  if (pd)
+    for (int i = 0; i < npd; i++)
+      tn_dev_close(pd[i].dev);
+  if (sim)
+    tn_sim_stop(sim);
+  tn_sim_free(sim);
+  if (pd)
+    for (int i = 0; i < rig->n_devices; i++)
+      free(pd[i].ch);
+  free(pd);
+  free(joints);
+  free(sdev);
+  free(obs.emu);
+  free(obs.emu_ch);
+  free(obs.cal);
+  tn_retarget_report_free(&rep);
+  tn_traj_free(t);
+  tn_clip_free(c);
+  tn_skelmap_free(single);
+  tn_skelmap_set_free(set);
+  tn_rig_free(rig);
+  return rc;
+}
