@@ -308,6 +308,7 @@ static void test_reference_bias(void **state) {
   }
   fprintf(stderr, "bias: |q-ref|^2 plain %.5f biased %.5f\n", d1, d2);
   assert_true(d2 < 0.5 * d1);
+  tn_ik_work_free(w);
 }
 
 static void test_bad_arguments(void **state) {
