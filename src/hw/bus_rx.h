@@ -4,6 +4,9 @@
  * garbage and false headers, and tells a silent bus (TN_ETIMEOUT) from a
  * frame cut short (TN_ESHORT) from a corrupt one (the validator's code).
  *
+ * The byte-level part (feed, next, gap) is pure and is what the fuzz target
+ * drives; tn_bus_rx_frame adds the link reads and the deadline.
+ *
  * Not here: protocol knowledge (the finder and validator are passed in),
  * retries, error counting (the tn_dev wrappers count what drivers return).
  * One tn_bus_rx belongs to one device and is used by one thread. */
@@ -27,21 +30,38 @@ typedef int (*tn_bus_valid_fn)(const uint8_t *frame, size_t len);
 typedef struct tn_bus_rx {
   tn_bus_find_fn find;
   tn_bus_valid_fn valid;
+  int bad; /* validator code of the last rejected candidate, or 0 */
   size_t n;
   uint8_t buf[TN_BUS_RX_CAP];
 } tn_bus_rx;
 
+/* valid may be NULL (every candidate the finder proposes is taken). */
 void tn_bus_rx_init(tn_bus_rx *rx, tn_bus_find_fn find, tn_bus_valid_fn valid);
-/* Forget buffered bytes (before a new request, after an error). */
+/* Forget buffered bytes and the last rejection (before a new request,
+ * after an error). */
 void tn_bus_rx_reset(tn_bus_rx *rx);
 
-/* The next valid frame, copied into frame[0..cap); returns its length.
- * Reads from link until deadline (absolute CLOCK_MONOTONIC), each read ending
- * at a gap of interbyte_ns. Errors: TN_ETIMEOUT (nothing, or only noise,
- * arrived), TN_ESHORT (the start of a frame, then silence), the validator's
- * code (a candidate failed it and nothing valid followed before a gap),
- * TN_ELONG (a frame larger than cap), link errors (TN_EGONE ...). Frames
- * already buffered are returned without reading. */
+/* Append received bytes; returns how many fitted (the rest is dropped:
+ * a buffer this full holds only noise the finder could not use). */
+size_t tn_bus_rx_feed(tn_bus_rx *rx, const uint8_t *data, size_t n);
+/* The next valid frame among the buffered bytes, copied into frame[0..cap):
+ * its length (> 0), 0 when none is complete yet, TN_ELONG when it is larger
+ * than cap (it is dropped). Noise and rejected candidates are dropped. */
+int tn_bus_rx_next(tn_bus_rx *rx, uint8_t *frame, size_t cap);
+/* The line went quiet: no more bytes will complete what is buffered. Looks
+ * past a false header that wanted more bytes for a valid frame inside them;
+ * returns a frame length as tn_bus_rx_next, or TN_ESHORT (the start of a
+ * frame was there), or the last validator code, or 0 (nothing at all).
+ * The buffer is empty afterwards unless a frame was returned. */
+int tn_bus_rx_gap(tn_bus_rx *rx, uint8_t *frame, size_t cap);
+
+/* The next valid frame, reading from link until deadline (absolute
+ * CLOCK_MONOTONIC), each read ending at a gap of interbyte_ns; returns its
+ * length. Errors: TN_ETIMEOUT (nothing, or only noise, arrived), TN_ESHORT
+ * (the start of a frame, then silence), the validator's code (a candidate
+ * failed it and nothing valid followed before a gap), TN_ELONG (a frame
+ * larger than cap), link errors (TN_EGONE ...). Frames already buffered are
+ * returned without reading. */
 int tn_bus_rx_frame(tn_bus_rx *rx, tn_link *link, tn_ns deadline,
                     tn_ns interbyte_ns, uint8_t *frame, size_t cap);
 
