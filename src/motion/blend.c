@@ -106,6 +106,8 @@ int tn_dtw_align(const tn_clip *a, const tn_clip *b, const tn_dtw_opts *o,
   long rmin = (long)ceil(slope) + 2;
   if (r < rmin)
     r = rmin;
+  if (n == 1)
+    r = m; /* one frame of a pairs with all of b */
   if (r > m)
     r = m;
   size_t width = (size_t)(2 * r + 1), cells;

@@ -160,6 +160,12 @@ static void test_dtw(void **state) {
   assert_int_equal(tn_dtw_align(a, b, &o, bf, NULL), 0);
   o.max_cells = 100;
   assert_int_equal(tn_dtw_align(a, b, &o, bf, NULL), TN_ELIMIT);
+  /* One frame of a matches the middle of b on average. */
+  tn_clip *one;
+  assert_int_equal(tn_clip_slice(a, 0, 1, &one), 0);
+  assert_int_equal(tn_dtw_align(one, b, NULL, bf, NULL), 0);
+  assert_near(bf[0], 74.5, 1e-12);
+  tn_clip_free(one);
   /* Aligned blending of a with its own warp gives back (nearly) a; the
    * unaligned blend is far off in the middle. */
   tn_blend_opts bo;

@@ -143,6 +143,9 @@ static void test_butter_sinusoids(void **state) {
     assert_near(as / 0.2, 0.5, 2e-4); /* filtfilt at the cutoff */
     fit(x, 400, 1600, 0.5, fs, &as, &ac);
     assert_near(as / 0.4, 1, 1e-3); /* pass band */
+    /* The analog formula 1 / (1 + (f / fc)^2n), squared, agrees where the
+     * bilinear frequency warping is negligible (well below fs / 2). */
+    assert_near(as / 0.4, 1 / (1 + pow(0.5 / fc, 2 * order)), 1e-3);
     /* The root did not move and was not touched. */
     assert_true(tn_q_angle(tn_clip_rot(o, 1000)[0]) < 1e-12);
     free(x);
