@@ -1071,8 +1071,8 @@ int tn_retarget_run(const tn_clip *src, const tn_retarget_source_map *smap,
       continue;
     tn_retarget_joint lim = rig->joints[k];
     if (!o->limits) {
-      lim.min = -INFINITY;
-      lim.max = INFINITY;
+      lim.min = -HUGE_VAL;
+      lim.max = HUGE_VAL;
       lim.vel_max = 0;
       lim.acc_max = 0;
     }
