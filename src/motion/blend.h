@@ -88,9 +88,10 @@ int tn_blend_append(const tn_clip *a, const tn_clip *b, double blend_s,
 /* Make a clip loop: its last k frames (k as above) are aligned to its first
  * frame in the floor plane and blended into its first k frames; the output
  * has n - k frames, and playing it again from frame 0 after its last frame
- * continues every rotation and the root height without a jump (the root's
- * horizontal travel over one cycle is left for a player to accumulate).
- * TN_ERANGE when k > n / 2. */
+ * continues every joint rotation and the root height without a jump (the
+ * root's horizontal travel and turn about +Y over one cycle are left for a
+ * player to accumulate, so in-place motions loop best). TN_ERANGE when
+ * k > n / 2. */
 int tn_blend_loop(const tn_clip *c, double blend_s, tn_clip **out);
 
 /* ---- clean-up ---------------------------------------------------------------- */
