@@ -10,6 +10,7 @@
 #include "motion/fk.h"
 #include "motion/retarget.h"
 #include "rig/rig.h"
+#include "rig/skelmap.h"
 
 #include <dirent.h>
 #include <math.h>
@@ -272,12 +273,91 @@ static void test_tpose_frame0(void **state) {
   free(in);
 }
 
+/* Exact limit checks (no tolerance) on a trajectory for rig rt. */
+static void check_traj_limits(const tn_traj *t, const tn_retarget_rig *rt,
+                              const char *what) {
+  double h = t->period_s;
+  for (int k = 0, c = 0; k < rt->n_joints; k++) {
+    const tn_retarget_joint *j = &rt->joints[k];
+    if (j->type != TN_RT_REVOLUTE)
+      continue;
+    assert_string_equal(t->names[c], j->name);
+    for (int f = 0; f < t->n_frames; f++) {
+      double x = tn_traj_get(t, f, c);
+      int bad = !(x >= j->min && x <= j->max);
+      if (f >= 1 && j->vel_max > 0)
+        bad |= !(fabs(x - tn_traj_get(t, f - 1, c)) / h <= j->vel_max);
+      if (f >= 2 && j->acc_max > 0)
+        bad |= !(fabs(x - 2 * tn_traj_get(t, f - 1, c) + tn_traj_get(t, f - 2, c)) /
+                     (h * h) <=
+                 j->acc_max);
+      if (bad)
+        fprintf(stderr, "%s: joint %s frame %d breaks its limits\n", what,
+                j->name, f);
+      assert_false(bad);
+    }
+    c++;
+  }
+}
+
+/* Property on every example rig: real clips and random motions (every joint
+ * of the demo skeleton turned by an independent random rotation each frame,
+ * about as infeasible as motion gets) never leave the position limits or
+ * step past the velocity and acceleration limits, checked on the finite
+ * differences of the library's output exactly. */
+static void test_limits_every_rig(void **state) {
+  (void)state;
+  int n_rigs = 0, n_clips = 0;
+  char **rigs = list_rigs(&n_rigs);
+  char **clips = tn_test_mocap_dir() ? tn_test_list_files("bvh", &n_clips) : NULL;
+  char dir[4096];
+  snprintf(dir, sizeof dir, "%s/config/skeletons", tn_test_source_dir());
+  tn_skelmap_set *set = NULL;
+  assert_true(tn_skelmap_set_load_dir(dir, NULL, &set) > 0);
+  tn_clip *demo = NULL;
+  assert_int_equal(tn_bvh_read_file(TN_DEMO_CLIP, NULL, &demo, NULL, NULL), 0);
+  tn_test_rng rng;
+  tn_test_rng_seed(&rng, 2024);
+  for (int r = 0; r < n_rigs; r++) {
+    tn_rig *rig = NULL;
+    assert_int_equal(tn_rig_load_file(rigs[r], NULL, &rig), 0);
+    const tn_retarget_rig *rt = tn_rig_retarget(rig);
+    for (int i = -3; i < n_clips; i++) {
+      tn_clip *c = NULL;
+      if (i < 0) {
+        assert_int_equal(tn_clip_copy(demo, &c), 0);
+        for (size_t q = 0; q < (size_t)c->n_frames * (size_t)c->skel->n_joints; q++)
+          c->rot[q] = tn_q_exp(tn_v3(tn_test_rng_uniform(&rng, -3, 3),
+                                     tn_test_rng_uniform(&rng, -3, 3),
+                                     tn_test_rng_uniform(&rng, -3, 3)));
+      } else {
+        assert_int_equal(tn_bvh_read_file(clips[i], NULL, &c, NULL, NULL), 0);
+      }
+      tn_retarget_source_map m;
+      assert_true(tn_skelmap_detect_source_map(set, c->skel, &m, NULL) >= 0);
+      tn_traj *t = NULL;
+      assert_int_equal(tn_retarget_run(c, &m, rt, NULL, &t, NULL), 0);
+      check_traj_limits(t, rt, i < 0 ? "random motion" : clips[i]);
+      tn_traj_free(t);
+      tn_clip_free(c);
+    }
+    tn_rig_free(rig);
+  }
+  tn_clip_free(demo);
+  tn_skelmap_set_free(set);
+  tn_test_free_list(clips);
+  for (int r = 0; r < n_rigs; r++)
+    free(rigs[r]);
+  free(rigs);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_help_and_usage),
       cmocka_unit_test(test_demo_wave),
       cmocka_unit_test(test_every_clip_every_rig),
       cmocka_unit_test(test_tpose_frame0),
+      cmocka_unit_test(test_limits_every_rig),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
