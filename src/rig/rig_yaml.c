@@ -324,6 +324,9 @@ void tn_rig_yaml_loc(const tn_rig_yaml *y, struct fy_node *n, int *line,
   *col = p.col;
 }
 
+#if defined(__GNUC__)
+__attribute__((format(printf, 5, 0)))
+#endif
 static void vreport(tn_rig_yaml *y, tn_diag_level lv, struct fy_node *n,
                     struct fy_node *fallback, const char *fmt, va_list ap) {
   int line = 0, col = 0;
