@@ -8,6 +8,8 @@
 #include "core/alloc.h"
 #include "core/err.h"
 #include "motion/blend.h"
+#include "motion/edit.h"
+#include "motion/filter.h"
 #include "motion/fk.h"
 
 #include <math.h>
@@ -387,12 +389,83 @@ static void test_alloc_failures(void **state) {
   tn_clip_free(b);
 }
 
+static void assert_clip_sane(const tn_clip *c) {
+  size_t n = (size_t)c->n_frames * (size_t)c->skel->n_joints;
+  for (size_t i = 0; i < n; i++) {
+    tn_quat q = c->rot[i];
+    assert_true(isfinite(q.w) && isfinite(q.x) && isfinite(q.y) && isfinite(q.z));
+    assert_true(fabs(tn_q_dot(q, q) - 1) < 1e-9);
+    assert_true(isfinite(c->pos[i].x) && isfinite(c->pos[i].y) &&
+                isfinite(c->pos[i].z));
+  }
+}
+
+/* Property test: random clips (rotations anywhere, including half turns and
+ * sign flips between frames) through every operation stay finite and unit,
+ * and End Sites keep identity rotations. */
+static void test_random_clips(void **state) {
+  (void)state;
+  tn_test_rng r;
+  tn_test_rng_seed(&r, 7);
+  for (int trial = 0; trial < 20; trial++) {
+    int n = 2 + (int)(tn_test_rng_u64(&r) % 300);
+    tn_clip *c = new_clip(n, 1 / 60.0);
+    for (int f = 0; f < n; f++)
+      for (int j = 0; j < 5; j++) {
+        if (c->skel->joints[j].end_site)
+          continue;
+        tn_quat q = tn_q_normalize(tn_q(tn_test_rng_uniform(&r, -1, 1),
+                                        tn_test_rng_uniform(&r, -1, 1),
+                                        tn_test_rng_uniform(&r, -1, 1),
+                                        tn_test_rng_uniform(&r, -1, 1)));
+        /* Half the trials smooth, half noise. */
+        if (trial % 2 == 0)
+          q = tn_q_axis_angle(tn_v3(0, 1, 0), 0.05 * f * (j + 1));
+        tn_clip_rot(c, f)[j] = q;
+        tn_clip_pos(c, f)[0] = tn_v3(tn_test_rng_uniform(&r, -1, 1), 1, 0.01 * f);
+      }
+    tn_clip *o;
+    tn_filter_spec specs[3] = {
+        {.kind = TN_FILTER_BUTTER, .cutoff_hz = 5, .order = 1 + trial % 8},
+        {.kind = TN_FILTER_GAUSS, .sigma_s = 0.01 + 0.01 * trial},
+        {.kind = TN_FILTER_SAVGOL, .window = 3, .poly_order = 1},
+    };
+    for (int k = 0; k < 3; k++) {
+      assert_int_equal(tn_filter_clip(c, &specs[k], NULL, 1, &o), 0);
+      assert_clip_sane(o);
+      tn_clip_free(o);
+    }
+    double g[2] = {2, 0.5};
+    assert_int_equal(tn_filter_bands_clip(c, g, n > 2 ? 2 : 1, NULL, 1, &o), 0);
+    assert_clip_sane(o);
+    tn_clip_free(o);
+    assert_int_equal(tn_edit_scale_angles(c, 1.7, TN_EDIT_REF_MEAN, NULL, &o), 0);
+    assert_clip_sane(o);
+    tn_clip_free(o);
+    assert_int_equal(tn_edit_speed(c, 0.37, &o), 0);
+    assert_clip_sane(o);
+    tn_clip_free(o);
+    assert_int_equal(tn_blend_clips(c, c, 0.3, NULL, NULL, &o), 0);
+    assert_clip_sane(o);
+    tn_clip_free(o);
+    assert_int_equal(tn_blend_append(c, c, 0.01, &o), 0);
+    assert_clip_sane(o);
+    assert_true(tn_q_angle(tn_clip_rot(o, o->n_frames - 1)[2]) == 0);
+    tn_clip_free(o);
+    assert_int_equal(tn_clean_despike(c, NULL, &o, NULL), 0);
+    assert_clip_sane(o);
+    tn_clip_free(o);
+    tn_clip_free(c);
+  }
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_weights), cmocka_unit_test(test_dtw),
       cmocka_unit_test(test_append),  cmocka_unit_test(test_loop),
       cmocka_unit_test(test_floor),   cmocka_unit_test(test_despike),
       cmocka_unit_test(test_alloc_failures),
+      cmocka_unit_test(test_random_clips),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
