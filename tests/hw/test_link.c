@@ -434,6 +434,28 @@ static void test_tcp_link(void **state) {
   close(ls);
 }
 
+/* ---- usb: (no device is plugged in here: only what fails before one) ---- */
+
+static void test_usb_uri(void **state) {
+  (void)state;
+#ifdef TN_HAVE_LIBUSB
+  expect_open_fails("usb:1ffb", TN_EINVAL, "VID:PID");
+  expect_open_fails("usb:zz:0089", TN_EINVAL, "VID:PID");
+  expect_open_fails("usb:1ffb:12345", TN_EINVAL, "VID:PID");
+  expect_open_fails("usb:1ffb:0089?timeout=1", TN_EINVAL, "'timeout'");
+  /* No such device: not found (or, in a sandbox without /dev/bus/usb, the
+   * libusb error), never a crash or a hang. */
+  tn_link *l = NULL;
+  tn_link_err e;
+  int rc = tn_link_open("usb:1ffb:00ff", NULL, 500, &l, &e);
+  assert_true(rc < 0);
+  assert_null(l);
+  assert_true(e.msg[0] != '\0');
+#else
+  expect_open_fails("usb:1ffb:0089", TN_ENOTSUP, "unknown link scheme 'usb'");
+#endif
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_byte_time),
@@ -449,6 +471,7 @@ int main(void) {
       cmocka_unit_test(test_fault_injection),
       cmocka_unit_test(test_wrapper_checks),
       cmocka_unit_test(test_tcp_link),
+      cmocka_unit_test(test_usb_uri),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
