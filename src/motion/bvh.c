@@ -843,6 +843,9 @@ int tn_bvh_read_mem(const char *buf, size_t len, const char *path,
                         ? opts->max_frames
                         : TN_CLIP_MAX_FRAMES;
   parser ps = {buf, buf + len, buf, 1, path, diag};
+  /* Line numbers are ints; a BVH file near 2 GB is not one anybody has. */
+  if (len > (size_t)INT_MAX)
+    return fail_at(&ps, 0, 0, TN_ELIMIT, "input is larger than 2 GB");
   if (len >= 3 && memcmp(buf, "\xef\xbb\xbf", 3) == 0) /* UTF-8 BOM */
     ps.p += 3;
 
