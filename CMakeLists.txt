@@ -188,6 +188,20 @@ if(TN_TESTS)
   endforeach()
 endif()
 
+# --- tests against a real Linux kernel in a qemu guest (USB) ---------------
+# The build machines' kernel has no USB; tests/vm/run.sh boots Debian's
+# kernel under qemu with these programs (see ../shared/notes/kernel-vm.md).
+# Not with sanitizers or fuzzing: the guest runs plain builds only.
+if(TN_TESTS AND LIBUSB_FOUND AND NOT TN_ASAN AND NOT TN_UBSAN AND NOT TN_FUZZ)
+  add_executable(maestro_gadget tests/vm/maestro_gadget.c)
+  target_link_options(maestro_gadget PRIVATE -static)
+  add_executable(usb_client tests/vm/usb_client.c)
+  target_link_libraries(usb_client PRIVATE tendon_static)
+  add_test(NAME vm.usb COMMAND ${CMAKE_SOURCE_DIR}/tests/vm/run.sh ${CMAKE_BINARY_DIR})
+  set_tests_properties(vm.usb PROPERTIES TIMEOUT 400 SKIP_RETURN_CODE 77 LABELS vm
+      RUN_SERIAL ON)
+endif()
+
 # --- fuzz targets: libFuzzer binaries with TN_FUZZ, corpus replay always ---
 file(GLOB TN_FUZZ_SRC CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/fuzz/fuzz_*.c")
 foreach(src IN LISTS TN_FUZZ_SRC)

@@ -17,8 +17,11 @@ here=$(pwd)
 build=${BUILD_DIR:-$here/build}
 action=${1:-build}
 
+# The last four run the USB tests against a real kernel in a qemu guest
+# (tests/vm/run.sh); without them that one test is skipped, visibly.
 packages=(build-essential cmake pkg-config libfyaml-dev libcmocka-dev
-          libusb-1.0-0-dev libhidapi-dev libmodbus-dev clang libclang-rt-14-dev)
+          libusb-1.0-0-dev libhidapi-dev libmodbus-dev clang libclang-rt-14-dev
+          qemu-system-x86 busybox-static kmod cpio)
 
 install_missing() {
   local missing=() p
