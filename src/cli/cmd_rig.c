@@ -28,7 +28,8 @@ static void usage(FILE *f) {
   fprintf(f,
           "usage: tendon rig check FILE\n"
           "       tendon rig show FILE [--json] [-o OUT]\n"
-          "       tendon rig detect MOCAP.bvh [--skeletons DIR] [--source-map FILE]\n"
+          "       tendon rig detect MOCAP.bvh [--skeletons DIR] [--source-map "
+          "FILE]\n"
           "                         [--json]\n"
           "\n"
           "check  validate a rig file; prints a one-line summary, or every\n"
@@ -193,7 +194,8 @@ static void show_json(FILE *f, const tn_rig *r) {
     }
     fputs("}}", f);
   }
-  fputs(r->n_devices ? "\n  ],\n  \"channels\": [" : "],\n  \"channels\": [", f);
+  fputs(r->n_devices ? "\n  ],\n  \"channels\": [" : "],\n  \"channels\": [",
+        f);
   for (int i = 0; i < r->n_channels; i++) {
     const tn_rig_channel *c = &r->channels[i];
     fputs(i ? ",\n    {\"joint\": " : "\n    {\"joint\": ", f);
@@ -222,8 +224,9 @@ static void show_json(FILE *f, const tn_rig *r) {
 
 static void show_text(FILE *f, const tn_rig *r) {
   fprintf(f, "rig %s: %s\n", r->name, r->description);
-  fprintf(f, "rate %g Hz; safety: soft start %g s, stop %s, watchdog %d ms, "
-             "on fault %s after %d errors\n",
+  fprintf(f,
+          "rate %g Hz; safety: soft start %g s, stop %s, watchdog %d ms, "
+          "on fault %s after %d errors\n",
           r->rate_hz, r->safety.soft_start_s, tn_rig_stop_name(r->safety.stop),
           r->safety.watchdog_ms, tn_rig_fault_name(r->safety.on_fault),
           r->safety.max_errors);
@@ -345,7 +348,8 @@ static int cmd_detect(int argc, char **argv) {
   int result = TN_EXIT_OK;
   if (best < 0) {
     result = tn_cli_fail("%s: no skeleton map fits its joint names (not even "
-                         "the hips)", file);
+                         "the hips)",
+                         file);
   } else {
     const tn_skelmap *m = set->maps[best];
     int jb[TN_BONE_COUNT];
@@ -408,8 +412,8 @@ int tn_cmd_rig(int argc, char **argv) {
     return cmd_detect(argc, argv);
   int is_check = !strcmp(sub, "check"), is_show = !strcmp(sub, "show");
   if (!is_check && !is_show)
-    return tn_cli_usage_error("rig", "unknown rig command '%s' (check, show, detect)",
-                              sub);
+    return tn_cli_usage_error(
+        "rig", "unknown rig command '%s' (check, show, detect)", sub);
   const char *file = NULL, *outp = NULL;
   int json = 0;
   for (int i = 2; i < argc; i++) {

@@ -47,7 +47,8 @@ const char *tn_rig_fault_name(tn_rig_fault f) {
   return (unsigned)f < 3 ? fault_names[f] : "?";
 }
 
-/* --- URIs ------------------------------------------------------------------ */
+/* --- URIs ------------------------------------------------------------------
+ */
 
 static int all_digits(const char *s, size_t n) {
   if (n == 0)
@@ -174,8 +175,9 @@ int tn_rig_uri_check(const char *uri, char *why, size_t ws) {
   if (sl == 3 && !memcmp(uri, "can", 3)) {
     size_t n = strlen(rest);
     if (n == 0 || n > 15) {
-      snprintf(why, ws, "can: expected an interface name (can:can0), at most "
-                        "15 characters");
+      snprintf(why, ws,
+               "can: expected an interface name (can:can0), at most "
+               "15 characters");
       return TN_EINVAL;
     }
     for (size_t i = 0; i < n; i++)
@@ -190,8 +192,9 @@ int tn_rig_uri_check(const char *uri, char *why, size_t ws) {
     const char *pc = strchr(rest, ':');
     if (!pc || !is_hex4(rest, (size_t)(pc - rest)) ||
         !is_hex4(pc + 1, strlen(pc + 1))) {
-      snprintf(why, ws, "%.3s: expected %.3s:VID:PID with 4 hex digits each "
-                        "(%.3s:1ffb:0089)",
+      snprintf(why, ws,
+               "%.3s: expected %.3s:VID:PID with 4 hex digits each "
+               "(%.3s:1ffb:0089)",
                uri, uri, uri);
       return TN_EINVAL;
     }
@@ -204,10 +207,11 @@ int tn_rig_uri_check(const char *uri, char *why, size_t ws) {
   return TN_EINVAL;
 }
 
-/* --- loader state ------------------------------------------------------------ */
+/* --- loader state ------------------------------------------------------------
+ */
 
 typedef struct jtmp {
-  struct fy_node *node;        /* the joint's mapping */
+  struct fy_node *node; /* the joint's mapping */
   struct fy_node *name_node;
   struct fy_node *parent_node; /* NULL when absent or null */
   const char *parent_name;     /* NULL for the root */
@@ -220,7 +224,7 @@ typedef struct loader {
   jtmp *jt;
   const char **jnames; /* NULL-terminated, file order, for did-you-mean */
   const char **dnames;
-  int joints_sound;    /* tree checks passed: sorting is safe */
+  int joints_sound; /* tree checks passed: sorting is safe */
 } loader;
 
 static int valid_name(const char *s) {
@@ -291,7 +295,8 @@ static int ref_bone(loader *L, struct fy_node *v, struct fy_node *at,
     const char *near = tn_rig_did_you_mean(s, bone_names);
     if (near)
       tn_rig_yaml_error(&L->y, v, at,
-                        "unknown source bone '%s'; did you mean '%s'?", s, near);
+                        "unknown source bone '%s'; did you mean '%s'?", s,
+                        near);
     else
       tn_rig_yaml_error(&L->y, v, at,
                         "unknown source bone '%s' (canonical bones: hips, "
@@ -303,7 +308,8 @@ static int ref_bone(loader *L, struct fy_node *v, struct fy_node *at,
   return b;
 }
 
-/* --- joints ---------------------------------------------------------------- */
+/* --- joints ----------------------------------------------------------------
+ */
 
 static const char *const joint_keys[] = {"name", "parent", "offset", "type",
                                          "axis", "limits", "rest",   NULL};
@@ -320,8 +326,8 @@ static void read_axis(loader *L, struct fy_node *v, struct fy_node *at,
     if (tn_rig_yaml_word(y, v, at, "axis", names, &k))
       return;
     double sgn = k >= 3 ? -1.0 : 1.0;
-    j->axis = tn_v3(k % 3 == 0 ? sgn : 0, k % 3 == 1 ? sgn : 0,
-                    k % 3 == 2 ? sgn : 0);
+    j->axis =
+        tn_v3(k % 3 == 0 ? sgn : 0, k % 3 == 1 ? sgn : 0, k % 3 == 2 ? sgn : 0);
     return;
   }
   double a[3];
@@ -486,16 +492,16 @@ static void read_joint(loader *L, struct fy_node *item, int idx) {
     return;
   }
   if (!axn)
-    tn_rig_yaml_error(y, item, NULL,
-                      "revolute joint '%s' needs an 'axis' (x, y, z or [x, y, z])",
-                      name);
+    tn_rig_yaml_error(
+        y, item, NULL,
+        "revolute joint '%s' needs an 'axis' (x, y, z or [x, y, z])", name);
   else
     read_axis(L, ax, axn, j);
   int have_limits = 0;
   if (!lin)
-    tn_rig_yaml_error(y, item, NULL,
-                      "revolute joint '%s' needs 'limits' {min, max} in degrees",
-                      name);
+    tn_rig_yaml_error(
+        y, item, NULL,
+        "revolute joint '%s' needs 'limits' {min, max} in degrees", name);
   else
     read_limits(L, li, lin, j, name, &have_limits);
   double rest = 0;
@@ -549,8 +555,8 @@ static void link_joints(loader *L, struct fy_node *seq_key) {
       unknown_ref(L, t->parent_node, "parent joint", t->parent_name, L->jnames);
       sound = 0;
     } else if (p == i) {
-      tn_rig_yaml_error(y, t->parent_node, NULL,
-                        "joint '%s' is its own parent", t->parent_name);
+      tn_rig_yaml_error(y, t->parent_node, NULL, "joint '%s' is its own parent",
+                        t->parent_name);
       sound = 0;
     } else {
       r->joints[i].parent = p;
@@ -601,7 +607,8 @@ static void link_joints(loader *L, struct fy_node *seq_key) {
   }
   tn_free(on_cycle);
   if (n > 0 && root < 0 && sound) {
-    tn_rig_yaml_error(y, seq_key, NULL, "no root joint (one joint has no parent)");
+    tn_rig_yaml_error(y, seq_key, NULL,
+                      "no root joint (one joint has no parent)");
     sound = 0;
   }
   L->joints_sound = sound;
@@ -648,7 +655,8 @@ static void read_joints(loader *L, struct fy_node *seq, struct fy_node *key) {
   link_joints(L, key);
 }
 
-/* --- devices --------------------------------------------------------------- */
+/* --- devices ---------------------------------------------------------------
+ */
 
 static const char *const device_keys[] = {"name", "driver", "uri", "options",
                                           NULL};
@@ -672,9 +680,9 @@ static void read_device(loader *L, struct fy_node *item, int idx) {
   } else if (!read_name(L, v, kn, "device name", &name)) {
     for (int k = 0; k < idx; k++)
       if (L->r->devices[k].name && !strcmp(L->r->devices[k].name, name)) {
-        tn_rig_yaml_error(y, v, kn,
-                          "duplicate device name '%s' (first declared at %d:%d)",
-                          name, L->r->devices[k].line, L->r->devices[k].col);
+        tn_rig_yaml_error(
+            y, v, kn, "duplicate device name '%s' (first declared at %d:%d)",
+            name, L->r->devices[k].line, L->r->devices[k].col);
         name = NULL;
         break;
       }
@@ -738,9 +746,8 @@ static void read_device(loader *L, struct fy_node *item, int idx) {
       continue;
     }
     if (!tn_rig_yaml_text(val)) {
-      tn_rig_yaml_error(y, val, k,
-                        "option '%s' must be a single value, not %s", ks,
-                        tn_rig_yaml_kind(val));
+      tn_rig_yaml_error(y, val, k, "option '%s' must be a single value, not %s",
+                        ks, tn_rig_yaml_kind(val));
       continue;
     }
     vs = tn_rig_yaml_text(val);
@@ -753,8 +760,8 @@ static void read_device(loader *L, struct fy_node *item, int idx) {
       int nk = 0;
       known[nk++] = "timeout_ms";
       known[nk++] = "interbyte_ms";
-      for (int q = 0; ops->options && ops->options[q] && nk < TN_RIG_MAX_OPTIONS;
-           q++)
+      for (int q = 0;
+           ops->options && ops->options[q] && nk < TN_RIG_MAX_OPTIONS; q++)
         known[nk++] = ops->options[q];
       known[nk] = NULL;
       int ok = 0;
@@ -766,8 +773,8 @@ static void read_device(loader *L, struct fy_node *item, int idx) {
         size_t w = 0;
         list[0] = '\0';
         for (int q = 0; q < nk && w < sizeof list - 40; q++)
-          w += (size_t)snprintf(list + w, sizeof list - w, "%s%s", q ? ", " : "",
-                                known[q]);
+          w += (size_t)snprintf(list + w, sizeof list - w, "%s%s",
+                                q ? ", " : "", known[q]);
         if (near)
           tn_rig_yaml_error(y, k, NULL,
                             "unknown option '%s' for driver %s; did you mean "
@@ -791,7 +798,8 @@ static void read_devices(loader *L, struct fy_node *seq, struct fy_node *key) {
   if (tn_rig_yaml_is_null(seq))
     return;
   if (!tn_rig_yaml_is_seq(seq)) {
-    tn_rig_yaml_error(y, seq, key, "'devices' must be a list of devices, not %s",
+    tn_rig_yaml_error(y, seq, key,
+                      "'devices' must be a list of devices, not %s",
                       tn_rig_yaml_kind(seq));
     return;
   }
@@ -823,10 +831,11 @@ static void read_devices(loader *L, struct fy_node *seq, struct fy_node *key) {
   L->dnames[w] = NULL;
 }
 
-/* --- channels -------------------------------------------------------------- */
+/* --- channels --------------------------------------------------------------
+ */
 
-static const char *const channel_keys[] = {"device", "channel", "zero",
-                                           "units_per_deg", "min", "max", NULL};
+static const char *const channel_keys[] = {
+    "device", "channel", "zero", "units_per_deg", "min", "max", NULL};
 
 static int req_num(loader *L, struct fy_node *map, const char *key,
                    const char *owner, double *out) {
@@ -849,8 +858,10 @@ static void read_channel(loader *L, struct fy_node *key, struct fy_node *spec) {
   if (j < 0)
     unknown_ref(L, key, "joint", jn, L->jnames);
   else if (r->joints[j].type == TN_RIG_FIXED) {
-    tn_rig_yaml_error(y, key, NULL, "joint '%s' is fixed and cannot have a "
-                                    "channel", jn);
+    tn_rig_yaml_error(y, key, NULL,
+                      "joint '%s' is fixed and cannot have a "
+                      "channel",
+                      jn);
     j = -1;
   }
   char owner[96];
@@ -896,7 +907,8 @@ static void read_channel(loader *L, struct fy_node *key, struct fy_node *spec) {
     tn_rig_yaml_error(y, spec, key, "%s needs 'channel' (number or bus ID)",
                       owner);
     bad = 1;
-  } else if (tn_rig_yaml_int(y, chn, kn, "channel", 0, 0x1FFFFFFF, &c.channel)) {
+  } else if (tn_rig_yaml_int(y, chn, kn, "channel", 0, 0x1FFFFFFF,
+                             &c.channel)) {
     bad = 1;
   }
   double upd = 0;
@@ -991,12 +1003,12 @@ static void read_channels(loader *L, struct fy_node *map, struct fy_node *key) {
                  tn_rig_yaml_deref(y, fy_node_pair_value(p)));
 }
 
-/* --- retarget -------------------------------------------------------------- */
+/* --- retarget --------------------------------------------------------------
+ */
 
 static const char *const retarget_keys[] = {"source_map", "joints", "ik", NULL};
-static const char *const map_keys[] = {"bone",       "weights", "relative_to",
-                                       "component",  "gain",    "offset_deg",
-                                       NULL};
+static const char *const map_keys[] = {
+    "bone", "weights", "relative_to", "component", "gain", "offset_deg", NULL};
 static const char *const ik_keys[] = {"chain", "effector", "target", "base",
                                       "scale", "weight",   NULL};
 
@@ -1006,7 +1018,8 @@ static int parse_component(const char *s, tn_rig_map *m) {
     m->component = TN_RIG_TWIST;
     return 0;
   }
-  static const char *const orders[] = {"XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"};
+  static const char *const orders[] = {"XYZ", "XZY", "YXZ",
+                                       "YZX", "ZXY", "ZYX"};
   if (strncmp(s, "euler:", 6) || strlen(s) != 11 || s[9] != ':')
     return -1;
   for (int o = 0; o < 6; o++)
@@ -1031,8 +1044,10 @@ static void read_map(loader *L, struct fy_node *key, struct fy_node *spec) {
     unknown_ref(L, key, "joint", jn, L->jnames);
     bad = 1;
   } else if (r->joints[j].type == TN_RIG_FIXED) {
-    tn_rig_yaml_error(y, key, NULL, "joint '%s' is fixed and cannot be "
-                                    "retargeted", jn);
+    tn_rig_yaml_error(y, key, NULL,
+                      "joint '%s' is fixed and cannot be "
+                      "retargeted",
+                      jn);
     bad = 1;
   }
   char owner[96];
@@ -1056,8 +1071,10 @@ static void read_map(loader *L, struct fy_node *key, struct fy_node *spec) {
   struct fy_node *kn;
   struct fy_node *v = tn_rig_yaml_get(y, spec, "bone", &kn);
   if (!kn) {
-    tn_rig_yaml_error(y, spec, key, "%s needs 'bone' (a canonical source bone "
-                                    "or a list of them)", owner);
+    tn_rig_yaml_error(y, spec, key,
+                      "%s needs 'bone' (a canonical source bone "
+                      "or a list of them)",
+                      owner);
     bad = 1;
   } else if (tn_rig_yaml_is_seq(v)) {
     int cnt = fy_node_sequence_item_count(v);
@@ -1183,8 +1200,9 @@ static void read_ik(loader *L, struct fy_node *item) {
   struct fy_node *kn;
   struct fy_node *v = tn_rig_yaml_get(y, item, "chain", &kn);
   if (!kn) {
-    tn_rig_yaml_error(y, item, NULL, "IK group needs 'chain' (a list of rig "
-                                     "joints, root to tip)");
+    tn_rig_yaml_error(y, item, NULL,
+                      "IK group needs 'chain' (a list of rig "
+                      "joints, root to tip)");
     bad = 1;
   } else if (!tn_rig_yaml_is_seq(v) || fy_node_sequence_item_count(v) < 1 ||
              fy_node_sequence_item_count(v) > TN_RIG_MAX_IK_CHAIN) {
@@ -1293,8 +1311,7 @@ static void read_retarget(loader *L, struct fy_node *map, struct fy_node *key) {
   struct fy_node *kn;
   struct fy_node *v = tn_rig_yaml_get(y, map, "source_map", &kn);
   const char *s;
-  if (kn && !tn_rig_yaml_is_null(v) &&
-      !read_name(L, v, kn, "'source_map'", &s))
+  if (kn && !tn_rig_yaml_is_null(v) && !read_name(L, v, kn, "'source_map'", &s))
     r->source_map = tn_rig_yaml_strdup(y, s);
   v = tn_rig_yaml_get(y, map, "joints", &kn);
   if (kn && !tn_rig_yaml_is_null(v)) {
@@ -1348,10 +1365,11 @@ static void read_retarget(loader *L, struct fy_node *map, struct fy_node *key) {
   }
 }
 
-/* --- safety ---------------------------------------------------------------- */
+/* --- safety ----------------------------------------------------------------
+ */
 
-static const char *const safety_keys[] = {"soft_start_s", "stop", "watchdog_ms",
-                                          "on_fault", "max_errors", NULL};
+static const char *const safety_keys[] = {
+    "soft_start_s", "stop", "watchdog_ms", "on_fault", "max_errors", NULL};
 
 static void read_safety(loader *L, struct fy_node *map, struct fy_node *key) {
   tn_rig_yaml *y = &L->y;
@@ -1389,7 +1407,8 @@ static void read_safety(loader *L, struct fy_node *map, struct fy_node *key) {
     s->max_errors = (int)l;
 }
 
-/* --- the whole file -------------------------------------------------------- */
+/* --- the whole file --------------------------------------------------------
+ */
 
 static const char *const top_keys[] = {"name",     "description", "rate_hz",
                                        "joints",   "retarget",    "devices",
@@ -1559,9 +1578,9 @@ static void sort_msgs(tn_diag *d, int from) {
   for (int i = from + 1; i < d->n; i++) {
     tn_diag_msg m = d->msgs[i];
     int k = i;
-    while (k > from && (d->msgs[k - 1].line > m.line ||
-                        (d->msgs[k - 1].line == m.line &&
-                         d->msgs[k - 1].col > m.col))) {
+    while (k > from &&
+           (d->msgs[k - 1].line > m.line ||
+            (d->msgs[k - 1].line == m.line && d->msgs[k - 1].col > m.col))) {
       d->msgs[k] = d->msgs[k - 1];
       k--;
     }

@@ -25,11 +25,11 @@ typedef enum tn_rig_joint_type {
 } tn_rig_joint_type;
 
 typedef struct tn_rig_joint {
-  char *name;      /* owned */
-  int parent;      /* index into joints[] (always < own index), -1 for the root */
-  tn_vec3 offset;  /* metres, in the parent's frame */
+  char *name; /* owned */
+  int parent; /* index into joints[] (always < own index), -1 for the root */
+  tn_vec3 offset; /* metres, in the parent's frame */
   tn_rig_joint_type type;
-  tn_vec3 axis;    /* unit vector for revolute joints, zero for fixed ones */
+  tn_vec3 axis; /* unit vector for revolute joints, zero for fixed ones */
   double min_rad, max_rad; /* position limits; 0 for fixed joints */
   double vel_rad_s;        /* velocity limit (> 0) */
   double acc_rad_s2;       /* acceleration limit (> 0) */
@@ -50,16 +50,16 @@ typedef enum tn_rig_component {
  * relative to its own canonical parent, each raised to its weight, composed
  * in order; then the component is projected onto the joint. */
 typedef struct tn_rig_map {
-  int joint;                        /* index into tn_rig.joints */
-  int n_sources;                    /* 1..TN_RIG_MAX_SOURCES */
-  int sources[TN_RIG_MAX_SOURCES];  /* tn_bone values */
+  int joint;                          /* index into tn_rig.joints */
+  int n_sources;                      /* 1..TN_RIG_MAX_SOURCES */
+  int sources[TN_RIG_MAX_SOURCES];    /* tn_bone values */
   double weights[TN_RIG_MAX_SOURCES]; /* default 1 */
-  int relative_to;                  /* tn_bone, or TN_BONE_NONE (default) */
+  int relative_to;                    /* tn_bone, or TN_BONE_NONE (default) */
   tn_rig_component component;
-  tn_euler_order order;             /* TN_RIG_EULER only */
-  int euler_index;                  /* 0..2, TN_RIG_EULER only */
-  double gain;                      /* multiplies the angle (default 1) */
-  double offset_rad;                /* added after the gain (default 0) */
+  tn_euler_order order; /* TN_RIG_EULER only */
+  int euler_index;      /* 0..2, TN_RIG_EULER only */
+  double gain;          /* multiplies the angle (default 1) */
+  double offset_rad;    /* added after the gain (default 0) */
   int line, col;
 } tn_rig_map;
 
@@ -69,27 +69,28 @@ typedef struct tn_rig_map {
  * scaled by the limb-length ratio (scale_auto) or by `scale`. */
 typedef struct tn_rig_ik {
   int n_chain;
-  int *chain;          /* owned, rig joint indices, root to tip */
-  tn_vec3 effector;    /* metres */
-  int target_bone;     /* tn_bone */
-  int base_bone;       /* tn_bone */
-  int scale_auto;      /* 1: scale by the limb-length ratio */
-  double scale;        /* used when !scale_auto */
-  double weight;       /* 0..1 */
+  int *chain;       /* owned, rig joint indices, root to tip */
+  tn_vec3 effector; /* metres */
+  int target_bone;  /* tn_bone */
+  int base_bone;    /* tn_bone */
+  int scale_auto;   /* 1: scale by the limb-length ratio */
+  double scale;     /* used when !scale_auto */
+  double weight;    /* 0..1 */
   int line, col;
 } tn_rig_ik;
 
 typedef struct tn_rig_device {
-  char *name;             /* owned */
-  char *driver;           /* owned, one of tn_hw_driver_names() */
-  char *uri;              /* owned, validated by scheme */
-  tn_hw_option *options;  /* owned array; key/value strings owned too */
+  char *name;            /* owned */
+  char *driver;          /* owned, one of tn_hw_driver_names() */
+  char *uri;             /* owned, validated by scheme */
+  tn_hw_option *options; /* owned array; key/value strings owned too */
   int n_options;
   int line, col;
 } tn_rig_device;
 
 /* A joint's servo: device value = zero + units_per_rad * angle_rad, which
- * must stay inside [min, max] (device units: quarter-microseconds, ticks...). */
+ * must stay inside [min, max] (device units: quarter-microseconds, ticks...).
+ */
 typedef struct tn_rig_channel {
   int joint;            /* index into joints[] */
   int device;           /* index into devices[] */
@@ -107,17 +108,17 @@ typedef enum tn_rig_stop {
 } tn_rig_stop;
 
 typedef enum tn_rig_fault {
-  TN_RIG_FAULT_STOP,     /* a device fault stops the whole rig (stop policy) */
-  TN_RIG_FAULT_DISABLE,  /* drop the faulty device, keep the others running */
-  TN_RIG_FAULT_IGNORE,   /* count the fault and keep going */
+  TN_RIG_FAULT_STOP,    /* a device fault stops the whole rig (stop policy) */
+  TN_RIG_FAULT_DISABLE, /* drop the faulty device, keep the others running */
+  TN_RIG_FAULT_IGNORE,  /* count the fault and keep going */
 } tn_rig_fault;
 
 typedef struct tn_rig_safety {
-  double soft_start_s;  /* ramp from the current pose at start (default 2) */
-  tn_rig_stop stop;     /* default TN_RIG_STOP_RAMP_TO_REST */
-  int watchdog_ms;      /* no tick for this long means stop (default 250) */
+  double soft_start_s;   /* ramp from the current pose at start (default 2) */
+  tn_rig_stop stop;      /* default TN_RIG_STOP_RAMP_TO_REST */
+  int watchdog_ms;       /* no tick for this long means stop (default 250) */
   tn_rig_fault on_fault; /* default TN_RIG_FAULT_STOP */
-  int max_errors;       /* consecutive I/O errors that make a fault (default 3) */
+  int max_errors; /* consecutive I/O errors that make a fault (default 3) */
 } tn_rig_safety;
 
 typedef struct tn_rig {
@@ -126,12 +127,12 @@ typedef struct tn_rig {
   char *path;        /* owned, the path the rig was loaded from */
   double rate_hz;    /* streaming rate, default 50 */
   int n_joints;
-  tn_rig_joint *joints;   /* parents before children */
+  tn_rig_joint *joints; /* parents before children */
   int n_maps;
-  tn_rig_map *maps;       /* in file order */
+  tn_rig_map *maps; /* in file order */
   int n_ik;
   tn_rig_ik *ik;
-  char *source_map;       /* owned: retarget.source_map, NULL = detect */
+  char *source_map; /* owned: retarget.source_map, NULL = detect */
   int n_devices;
   tn_rig_device *devices;
   int n_channels;
@@ -159,8 +160,9 @@ typedef struct tn_rig {
  * Thread-safe (no shared state). */
 int tn_rig_load_mem(const char *buf, size_t len, const char *path, tn_diag *d,
                     tn_rig **out);
-/* Read and load a file: as tn_rig_load_mem, plus TN_ENOENT / TN_EACCESS /
- * TN_EIO when it cannot be read (also reported into d as "path: ..."). */
+/* Read and load a file ("-" is stdin): as tn_rig_load_mem, plus TN_ENOENT /
+ * TN_EACCESS / TN_EIO when it cannot be read (also reported into d as "path:
+ * ..."). */
 int tn_rig_load_file(const char *path, tn_diag *d, tn_rig **out);
 /* Free; accepts NULL. */
 void tn_rig_free(tn_rig *r);

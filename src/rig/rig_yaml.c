@@ -176,7 +176,8 @@ int tn_rig_yaml_read_file(const char *path, size_t max_bytes, tn_diag *d,
                           char **buf, size_t *len) {
   *buf = NULL;
   *len = 0;
-  FILE *f = fopen(path, "rb");
+  int is_stdin = !strcmp(path, "-");
+  FILE *f = is_stdin ? stdin : fopen(path, "rb");
   if (!f) {
     int e = errno;
     tn_diag_error(d, path, 0, 0, "%s", strerror(e));
@@ -185,7 +186,8 @@ int tn_rig_yaml_read_file(const char *path, size_t max_bytes, tn_diag *d,
   size_t cap = 4096, n = 0;
   char *b = tn_malloc(cap + 1);
   if (!b) {
-    fclose(f);
+    if (!is_stdin)
+      fclose(f);
     return TN_ENOMEM;
   }
   for (;;) {
@@ -196,7 +198,8 @@ int tn_rig_yaml_read_file(const char *path, size_t max_bytes, tn_diag *d,
         int e = errno;
         tn_diag_error(d, path, 0, 0, "read error: %s", strerror(e));
         tn_free(b);
-        fclose(f);
+        if (!is_stdin)
+          fclose(f);
         return TN_EIO;
       }
       break;
@@ -204,20 +207,23 @@ int tn_rig_yaml_read_file(const char *path, size_t max_bytes, tn_diag *d,
     if (cap >= max_bytes) {
       tn_diag_error(d, path, 0, 0, "file larger than %zu bytes", max_bytes);
       tn_free(b);
-      fclose(f);
+      if (!is_stdin)
+        fclose(f);
       return TN_ELIMIT;
     }
     size_t ncap = cap * 2 > max_bytes ? max_bytes : cap * 2;
     char *nb = tn_realloc(b, ncap + 1);
     if (!nb) {
       tn_free(b);
-      fclose(f);
+      if (!is_stdin)
+        fclose(f);
       return TN_ENOMEM;
     }
     b = nb;
     cap = ncap;
   }
-  fclose(f);
+  if (!is_stdin)
+    fclose(f);
   b[n] = '\0';
   *buf = b;
   *len = n;
@@ -327,8 +333,9 @@ void tn_rig_yaml_loc(const tn_rig_yaml *y, struct fy_node *n, int *line,
 #if defined(__GNUC__)
 __attribute__((format(printf, 5, 0)))
 #endif
-static void vreport(tn_rig_yaml *y, tn_diag_level lv, struct fy_node *n,
-                    struct fy_node *fallback, const char *fmt, va_list ap) {
+static void
+vreport(tn_rig_yaml *y, tn_diag_level lv, struct fy_node *n,
+        struct fy_node *fallback, const char *fmt, va_list ap) {
   int line = 0, col = 0;
   tn_rig_yaml_loc(y, n, &line, &col);
   if (!line)
@@ -402,8 +409,12 @@ int tn_rig_yaml_is_null(struct fy_node *n) {
                        !memcmp(s, "NULL", 4)));
 }
 
-int tn_rig_yaml_is_map(struct fy_node *n) { return n && fy_node_is_mapping(n); }
-int tn_rig_yaml_is_seq(struct fy_node *n) { return n && fy_node_is_sequence(n); }
+int tn_rig_yaml_is_map(struct fy_node *n) {
+  return n && fy_node_is_mapping(n);
+}
+int tn_rig_yaml_is_seq(struct fy_node *n) {
+  return n && fy_node_is_sequence(n);
+}
 
 const char *tn_rig_yaml_text(struct fy_node *n) {
   if (!n || !fy_node_is_scalar(n) || fy_node_is_alias(n))
@@ -436,10 +447,11 @@ int tn_rig_yaml_str(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
                     const char *what, const char **out) {
   const char *s = tn_rig_yaml_text(n);
   if (!s || tn_rig_yaml_is_null(n)) {
-    tn_rig_yaml_error(y, n, at, "'%s' must be a string, not %s", what,
-                      n && fy_node_is_scalar(n) && !tn_rig_yaml_is_null(n)
-                          ? "text with a NUL byte"
-                          : tn_rig_yaml_kind(tn_rig_yaml_is_null(n) ? NULL : n));
+    tn_rig_yaml_error(
+        y, n, at, "'%s' must be a string, not %s", what,
+        n && fy_node_is_scalar(n) && !tn_rig_yaml_is_null(n)
+            ? "text with a NUL byte"
+            : tn_rig_yaml_kind(tn_rig_yaml_is_null(n) ? NULL : n));
     return -1;
   }
   *out = s;
@@ -524,8 +536,8 @@ int tn_rig_yaml_int(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
 int tn_rig_yaml_vec3(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
                      const char *what, double out[3]) {
   if (!tn_rig_yaml_is_seq(n) || fy_node_sequence_item_count(n) != 3) {
-    tn_rig_yaml_error(y, n, at, "'%s' must be a list of three numbers [x, y, z]",
-                      what);
+    tn_rig_yaml_error(y, n, at,
+                      "'%s' must be a list of three numbers [x, y, z]", what);
     return -1;
   }
   void *it = NULL;
@@ -588,7 +600,8 @@ void tn_rig_yaml_keys(tn_rig_yaml *y, struct fy_node *map, const char *what,
     char ex[64];
     const char *near = tn_rig_did_you_mean(s, allowed);
     if (near) {
-      tn_rig_yaml_error(y, k, NULL, "unknown key '%s' in %s; did you mean '%s'?",
+      tn_rig_yaml_error(y, k, NULL,
+                        "unknown key '%s' in %s; did you mean '%s'?",
                         excerpt(k, ex, sizeof ex), what, near);
     } else {
       char list[320];
@@ -647,7 +660,9 @@ char *tn_rig_yaml_strdup(tn_rig_yaml *y, const char *s) {
 
 /* Optimal-string-alignment distance, ignoring ASCII case: a swapped pair
  * ("nekc") or a wrong case ("LX16A") is one typo, not two. */
-static char low(char c) { return c >= 'A' && c <= 'Z' ? (char)(c + 32) : c; }
+static char low(char c) {
+  return c >= 'A' && c <= 'Z' ? (char)(c + 32) : c;
+}
 
 int tn_rig_edit_distance(const char *a, const char *b, int cap) {
   size_t la = strlen(a), lb = strlen(b);
@@ -697,7 +712,8 @@ const char *tn_rig_did_you_mean(const char *s, const char *const *cands) {
   size_t ls = strlen(s);
   for (int i = 0; cands[i]; i++) {
     int dist = tn_rig_edit_distance(s, cands[i], 2);
-    if (dist < bd && (size_t)dist * 2 < (ls > strlen(cands[i]) ? ls : strlen(cands[i]))) {
+    if (dist < bd &&
+        (size_t)dist * 2 < (ls > strlen(cands[i]) ? ls : strlen(cands[i]))) {
       bd = dist;
       best = cands[i];
     }

@@ -28,9 +28,9 @@ typedef struct tn_rig_yaml {
 int tn_rig_yaml_parse(tn_rig_yaml *y, const char *path, tn_diag *d,
                       const char *buf, size_t len);
 void tn_rig_yaml_done(tn_rig_yaml *y);
-/* Read a whole file into a malloc'ed NUL-terminated buffer, refusing files
- * larger than max_bytes. 0, TN_ENOENT, TN_EACCESS, TN_EIO, TN_ELIMIT,
- * TN_ENOMEM (reported into d as "path: reason"). */
+/* Read a whole file ("-" is stdin) into a malloc'ed NUL-terminated buffer,
+ * refusing files larger than max_bytes. 0, TN_ENOENT, TN_EACCESS, TN_EIO,
+ * TN_ELIMIT, TN_ENOMEM (reported into d as "path: reason"). */
 int tn_rig_yaml_read_file(const char *path, size_t max_bytes, tn_diag *d,
                           char **buf, size_t *len);
 

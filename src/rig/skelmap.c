@@ -50,8 +50,9 @@ static void add_cand(tn_rig_yaml *y, tn_skelmap *m, int b, struct fy_node *v,
   if (tn_rig_yaml_str(y, v, at, "joint name", &s))
     return;
   if (!valid_joint_name(s)) {
-    tn_rig_yaml_error(y, v, at, "joint name must be 1..255 characters without "
-                                "spaces");
+    tn_rig_yaml_error(y, v, at,
+                      "joint name must be 1..255 characters without "
+                      "spaces");
     return;
   }
   if (m->n_cand[b] >= TN_SKELMAP_MAX_CANDIDATES) {
@@ -90,8 +91,9 @@ static void read_map(tn_rig_yaml *y, tn_skelmap *m, struct fy_node *root) {
   if (kn && !tn_rig_yaml_is_null(v)) {
     int n = tn_rig_yaml_is_seq(v) ? fy_node_sequence_item_count(v) : -1;
     if (n < 0 || n > MAX_DETECT) {
-      tn_rig_yaml_error(y, v, kn, "'detect' must be a list of at most %d joint "
-                                  "names",
+      tn_rig_yaml_error(y, v, kn,
+                        "'detect' must be a list of at most %d joint "
+                        "names",
                         MAX_DETECT);
     } else if (n > 0) {
       m->detect = tn_calloc((size_t)n, sizeof *m->detect);
@@ -113,13 +115,15 @@ static void read_map(tn_rig_yaml *y, tn_skelmap *m, struct fy_node *root) {
   }
   v = tn_rig_yaml_get(y, root, "bones", &kn);
   if (!kn) {
-    tn_rig_yaml_error(y, root, NULL, "the skeleton map needs 'bones' "
-                                     "(canonical bone: joint name)");
+    tn_rig_yaml_error(y, root, NULL,
+                      "the skeleton map needs 'bones' "
+                      "(canonical bone: joint name)");
     return;
   }
   if (!tn_rig_yaml_is_map(v)) {
-    tn_rig_yaml_error(y, v, kn, "'bones' must be a mapping of canonical bone: "
-                                "joint name or [names], not %s",
+    tn_rig_yaml_error(y, v, kn,
+                      "'bones' must be a mapping of canonical bone: "
+                      "joint name or [names], not %s",
                       tn_rig_yaml_kind(v));
     return;
   }

@@ -1,6 +1,6 @@
 /* Skeleton naming maps (config/skeletons/NAME.yaml): for each canonical bone
- * (tn_bone, motion/retarget.h) the joint names one mocap convention uses for it,
- * and detection of the convention from a skeleton's joint names. This file
+ * (tn_bone, motion/retarget.h) the joint names one mocap convention uses for
+ * it, and detection of the convention from a skeleton's joint names. This file
  * does not know rest poses or rotations; the retargeter does.
  * A loaded map or set is immutable and may be shared between threads. */
 #ifndef TN_RIG_SKELMAP_H
@@ -50,10 +50,10 @@ int tn_skelmap_resolve_skeleton(const tn_skelmap *m, const tn_skeleton *s,
 /* How well a map fits a skeleton. Maps compare by found (more is better),
  * then detect_hits, then rank_sum (lower: more first-choice candidates). */
 typedef struct tn_skelmap_score {
-  int found;        /* canonical bones found, 0..TN_BONE_COUNT */
-  int detect_hits;  /* entries of detect[] present */
-  int rank_sum;     /* sum over found bones of the candidate's position */
-  double fraction;  /* found / TN_BONE_COUNT */
+  int found;       /* canonical bones found, 0..TN_BONE_COUNT */
+  int detect_hits; /* entries of detect[] present */
+  int rank_sum;    /* sum over found bones of the candidate's position */
+  double fraction; /* found / TN_BONE_COUNT */
 } tn_skelmap_score;
 
 tn_skelmap_score tn_skelmap_score_names(const tn_skelmap *m,

@@ -80,9 +80,9 @@ static void test_check_errors(void **state) {
   free(err);
 
   /* A file that does not exist, and usage errors. */
-  assert_int_equal(tn_test_tendon(&out, &err, "rig", "check",
-                                  "/nonexistent/x.yaml", NULL),
-                   1);
+  assert_int_equal(
+      tn_test_tendon(&out, &err, "rig", "check", "/nonexistent/x.yaml", NULL),
+      1);
   assert_non_null(strstr(err, "tendon: /nonexistent/x.yaml: "));
   free(out);
   free(err);
@@ -97,9 +97,8 @@ static void test_check_errors(void **state) {
   assert_int_equal(tn_test_tendon(&out, &err, "rig", "check", NULL), 2);
   free(out);
   free(err);
-  assert_int_equal(tn_test_tendon(&out, &err, "rig", "check", "--bogus", path,
-                                  NULL),
-                   2);
+  assert_int_equal(
+      tn_test_tendon(&out, &err, "rig", "check", "--bogus", path, NULL), 2);
   free(out);
   free(err);
   assert_int_equal(tn_test_tendon(&out, &err, "rig", "--help", NULL), 0);

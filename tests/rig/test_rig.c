@@ -39,9 +39,12 @@ static int has_error(const tn_diag *d, int line, int col, const char *frag) {
   return 0;
 }
 
-static void dump(const tn_diag *d) { tn_diag_print(d, stderr, "  got: "); }
+static void dump(const tn_diag *d) {
+  tn_diag_print(d, stderr, "  got: ");
+}
 
-/* ---- the example rigs ------------------------------------------------------ */
+/* ---- the example rigs ------------------------------------------------------
+ */
 
 static const char *const example_rigs[] = {"bust", "humanoid", "two_arm",
                                            "head"};
@@ -143,7 +146,8 @@ static void test_bust_values(void **state) {
   tn_rig_free(r);
 }
 
-/* ---- units, defaults, ordering ---------------------------------------------- */
+/* ---- units, defaults, ordering ----------------------------------------------
+ */
 
 static void test_units_defaults_and_order(void **state) {
   (void)state;
@@ -272,7 +276,8 @@ static void test_aliases(void **state) {
   tn_diag_free(&d);
 }
 
-/* ---- every error class, with its position ---------------------------------- */
+/* ---- every error class, with its position ----------------------------------
+ */
 
 typedef struct err_case {
   const char *name;
@@ -284,18 +289,20 @@ typedef struct err_case {
 /* A valid base: a fixed root, one revolute joint, one device. Cases that
  * add sections start at line 11. */
 #define BASE                                                                   \
-  "name: t\n"                                 /* 1 */                          \
-  "joints:\n"                                 /* 2 */                          \
-  "  - name: base\n"                          /* 3 */                          \
-  "    type: fixed\n"                         /* 4 */                          \
-  "  - name: neck\n"                          /* 5 */                          \
-  "    parent: base\n"                        /* 6 */                          \
-  "    axis: y\n"                             /* 7 */                          \
-  "    limits: {min: -10, max: 10}\n"         /* 8 */                          \
-  "devices:\n"                                /* 9 */                          \
+  "name: t\n"                                    /* 1 */                       \
+  "joints:\n"                                    /* 2 */                       \
+  "  - name: base\n"                             /* 3 */                       \
+  "    type: fixed\n"                            /* 4 */                       \
+  "  - name: neck\n"                             /* 5 */                       \
+  "    parent: base\n"                           /* 6 */                       \
+  "    axis: y\n"                                /* 7 */                       \
+  "    limits: {min: -10, max: 10}\n"            /* 8 */                       \
+  "devices:\n"                                   /* 9 */                       \
   "  - {name: dev, driver: maestro, uri: sim}\n" /* 10 */
 
-#define CH_OK "{device: dev, channel: 0, zero: 6000, units_per_deg: 40, min: 3968, max: 8000}"
+#define CH_OK                                                                  \
+  "{device: dev, channel: 0, zero: 6000, units_per_deg: 40, min: 3968, max: "  \
+  "8000}"
 
 static const err_case cases[] = {
     /* YAML syntax, positions from libfyaml */
@@ -316,34 +323,42 @@ static const err_case cases[] = {
      "unknown key 'chanels' in the rig file; did you mean 'channels'?"},
     {"unknown key, no near miss", BASE "colour: red\n", 11, 1,
      "unknown key 'colour' in the rig file (expected: name, description"},
-    {"unknown joint key", "name: t\njoints:\n  - name: a\n    axis: y\n"
-                          "    limits: {min: -1, max: 1}\n    rets: 0\n",
+    {"unknown joint key",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -1, max: 1}\n    rets: 0\n",
      6, 5, "unknown key 'rets' in joint 'a'; did you mean 'rest'?"},
-    {"unknown limits key", "name: t\njoints:\n  - name: a\n    axis: y\n"
-                           "    limits: {min: -1, maxx: 1}\n",
+    {"unknown limits key",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -1, maxx: 1}\n",
      5, 23, "did you mean 'max'?"},
     /* missing required keys */
-    {"missing name", "joints:\n  - name: a\n    axis: y\n    limits: {min: -1, "
-                     "max: 1}\n",
+    {"missing name",
+     "joints:\n  - name: a\n    axis: y\n    limits: {min: -1, "
+     "max: 1}\n",
      1, 1, "the rig needs a 'name'"},
     {"missing joints", "name: t\n", 1, 1, "the rig needs 'joints'"},
-    {"joint without name", "name: t\njoints:\n  - axis: y\n    limits: {min: "
-                           "-1, max: 1}\n",
+    {"joint without name",
+     "name: t\njoints:\n  - axis: y\n    limits: {min: "
+     "-1, max: 1}\n",
      3, 5, "joint needs a 'name'"},
-    {"revolute without axis", "name: t\njoints:\n  - name: a\n    limits: "
-                              "{min: -1, max: 1}\n",
+    {"revolute without axis",
+     "name: t\njoints:\n  - name: a\n    limits: "
+     "{min: -1, max: 1}\n",
      3, 5, "revolute joint 'a' needs an 'axis'"},
     {"revolute without limits", "name: t\njoints:\n  - name: a\n    axis: y\n",
      3, 5, "revolute joint 'a' needs 'limits'"},
-    {"limits without max", "name: t\njoints:\n  - name: a\n    axis: y\n"
-                           "    limits: {min: -1}\n",
+    {"limits without max",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -1}\n",
      5, 13, "need 'max'"},
-    {"channel without zero", BASE "channels:\n  neck: {device: dev, channel: "
-                                  "0, units_per_deg: 40, min: 3968, max: 8000}\n",
+    {"channel without zero",
+     BASE "channels:\n  neck: {device: dev, channel: "
+          "0, units_per_deg: 40, min: 3968, max: 8000}\n",
      12, 9, "needs 'zero'"},
-    {"device without driver", "name: t\njoints:\n  - {name: a, axis: y, "
-                              "limits: {min: -1, max: 1}}\ndevices:\n  - {name: "
-                              "d, uri: sim}\n",
+    {"device without driver",
+     "name: t\njoints:\n  - {name: a, axis: y, "
+     "limits: {min: -1, max: 1}}\ndevices:\n  - {name: "
+     "d, uri: sim}\n",
      5, 5, "device 'd' needs a 'driver'"},
     /* wrong types */
     {"rate_hz not a number", "name: t\nrate_hz: fast\n", 2, 10,
@@ -354,110 +369,136 @@ static const err_case cases[] = {
      "'joints' must be a list of joints"},
     {"joint not a mapping", "name: t\njoints:\n  - neck\n", 3, 5,
      "each joint must be a mapping"},
-    {"offset of two numbers", "name: t\njoints:\n  - name: a\n    offset: [1, "
-                              "2]\n    axis: y\n    limits: {min: -1, max: 1}\n",
+    {"offset of two numbers",
+     "name: t\njoints:\n  - name: a\n    offset: [1, "
+     "2]\n    axis: y\n    limits: {min: -1, max: 1}\n",
      4, 13, "'offset' must be a list of three numbers"},
-    {"channel not integer", BASE "channels:\n  neck: {device: dev, channel: "
-                                 "1.5, zero: 6000, units_per_deg: 40, min: 3968, "
-                                 "max: 8000}\n",
+    {"channel not integer",
+     BASE "channels:\n  neck: {device: dev, channel: "
+          "1.5, zero: 6000, units_per_deg: 40, min: 3968, "
+          "max: 8000}\n",
      12, 32, "'channel' must be an integer, not '1.5'"},
-    {"bad axis word", "name: t\njoints:\n  - name: a\n    axis: w\n    limits: "
-                      "{min: -1, max: 1}\n",
+    {"bad axis word",
+     "name: t\njoints:\n  - name: a\n    axis: w\n    limits: "
+     "{min: -1, max: 1}\n",
      4, 11, "unknown axis 'w'"},
-    {"zero axis", "name: t\njoints:\n  - name: a\n    axis: [0, 0, 0]\n    "
-                  "limits: {min: -1, max: 1}\n",
+    {"zero axis",
+     "name: t\njoints:\n  - name: a\n    axis: [0, 0, 0]\n    "
+     "limits: {min: -1, max: 1}\n",
      4, 11, "'axis' must not be the zero vector"},
     {"bad joint type", "name: t\njoints:\n  - name: a\n    type: prismatic\n",
      4, 11, "unknown joint type 'prismatic'"},
-    {"bad joint name", "name: t\njoints:\n  - name: 'left arm'\n    axis: y\n"
-                       "    limits: {min: -1, max: 1}\n",
+    {"bad joint name",
+     "name: t\njoints:\n  - name: 'left arm'\n    axis: y\n"
+     "    limits: {min: -1, max: 1}\n",
      3, 11, "joint name must be 1..63 letters"},
     /* non-finite numbers */
     {"nan", "name: t\nrate_hz: .nan\n", 2, 10, "must be a finite number"},
-    {"inf", "name: t\njoints:\n  - name: a\n    axis: y\n    limits: {min: "
-            "-.inf, max: 1}\n",
+    {"inf",
+     "name: t\njoints:\n  - name: a\n    axis: y\n    limits: {min: "
+     "-.inf, max: 1}\n",
      5, 19, "must be a finite number"},
     {"overflow", "name: t\nrate_hz: 1e999\n", 2, 10, "must be a finite number"},
     /* ranges */
     {"rate_hz range", "name: t\nrate_hz: 0\n", 2, 10, "(0, 1000]"},
-    {"min > max", "name: t\njoints:\n  - name: a\n    axis: y\n    limits: "
-                  "{min: 20, max: -20}\n",
+    {"min > max",
+     "name: t\njoints:\n  - name: a\n    axis: y\n    limits: "
+     "{min: 20, max: -20}\n",
      5, 19, "min 20 must be less than max -20"},
-    {"rest outside", "name: t\njoints:\n  - name: a\n    axis: y\n    limits: "
-                     "{min: -20, max: 20}\n    rest: 25\n",
+    {"rest outside",
+     "name: t\njoints:\n  - name: a\n    axis: y\n    limits: "
+     "{min: -20, max: 20}\n    rest: 25\n",
      6, 11, "rest angle 25 of joint 'a' is outside its limits [-20, 20]"},
-    {"default rest outside", "name: t\njoints:\n  - name: a\n    axis: y\n"
-                             "    limits: {min: 10, max: 20}\n",
+    {"default rest outside",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: 10, max: 20}\n",
      5, 13, "do not contain its rest angle"},
-    {"vel not positive", "name: t\njoints:\n  - name: a\n    axis: y\n"
-                         "    limits: {min: -1, max: 1, vel: 0}\n",
+    {"vel not positive",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -1, max: 1, vel: 0}\n",
      5, 36, "'vel' must be greater than 0"},
     /* tree */
-    {"unknown parent, near miss", "name: t\njoints:\n  - {name: neck, axis: y, "
-                                  "limits: {min: -1, max: 1}}\n  - {name: head, "
-                                  "parent: nek, axis: x, limits: {min: -1, max: "
-                                  "1}}\n",
+    {"unknown parent, near miss",
+     "name: t\njoints:\n  - {name: neck, axis: y, "
+     "limits: {min: -1, max: 1}}\n  - {name: head, "
+     "parent: nek, axis: x, limits: {min: -1, max: "
+     "1}}\n",
      4, 26, "unknown parent joint 'nek'; did you mean 'neck'?"},
-    {"cycle", "name: t\njoints:\n  - {name: r, axis: y, limits: {min: -1, max: "
-              "1}}\n  - {name: a, parent: b, axis: y, limits: {min: -1, max: "
-              "1}}\n  - {name: b, parent: a, axis: y, limits: {min: -1, max: "
-              "1}}\n",
+    {"cycle",
+     "name: t\njoints:\n  - {name: r, axis: y, limits: {min: -1, max: "
+     "1}}\n  - {name: a, parent: b, axis: y, limits: {min: -1, max: "
+     "1}}\n  - {name: b, parent: a, axis: y, limits: {min: -1, max: "
+     "1}}\n",
      4, 23, "cycle: a -> b -> a"},
-    {"own parent", "name: t\njoints:\n  - {name: r, axis: y, limits: {min: -1, "
-                   "max: 1}}\n  - {name: a, parent: a, axis: y, limits: {min: "
-                   "-1, max: 1}}\n",
+    {"own parent",
+     "name: t\njoints:\n  - {name: r, axis: y, limits: {min: -1, "
+     "max: 1}}\n  - {name: a, parent: a, axis: y, limits: {min: "
+     "-1, max: 1}}\n",
      4, 23, "joint 'a' is its own parent"},
-    {"two roots", "name: t\njoints:\n  - {name: r, axis: y, limits: {min: -1, "
-                  "max: 1}}\n  - {name: s, axis: y, limits: {min: -1, max: "
-                  "1}}\n",
+    {"two roots",
+     "name: t\njoints:\n  - {name: r, axis: y, limits: {min: -1, "
+     "max: 1}}\n  - {name: s, axis: y, limits: {min: -1, max: "
+     "1}}\n",
      4, 12, "joint 's' has no parent, but 'r' (3:5) is already the root"},
-    {"duplicate joint", "name: t\njoints:\n  - {name: r, axis: y, limits: "
-                        "{min: -1, max: 1}}\n  - {name: r, parent: r, axis: y, "
-                        "limits: {min: -1, max: 1}}\n",
+    {"duplicate joint",
+     "name: t\njoints:\n  - {name: r, axis: y, limits: "
+     "{min: -1, max: 1}}\n  - {name: r, parent: r, axis: y, "
+     "limits: {min: -1, max: 1}}\n",
      4, 12, "duplicate joint name 'r' (first declared at 3:5)"},
-    {"fixed joint with limits", "name: t\njoints:\n  - name: a\n    type: "
-                                "fixed\n    limits: {min: -1, max: 1}\n",
+    {"fixed joint with limits",
+     "name: t\njoints:\n  - name: a\n    type: "
+     "fixed\n    limits: {min: -1, max: 1}\n",
      5, 5, "fixed joint 'a' takes no 'limits'"},
     /* devices */
-    {"unknown driver, near miss", "name: t\njoints:\n  - {name: a, axis: y, "
-                                  "limits: {min: -1, max: 1}}\ndevices:\n  - "
-                                  "{name: d, driver: dynamixle, uri: sim}\n",
+    {"unknown driver, near miss",
+     "name: t\njoints:\n  - {name: a, axis: y, "
+     "limits: {min: -1, max: 1}}\ndevices:\n  - "
+     "{name: d, driver: dynamixle, uri: sim}\n",
      5, 23, "unknown driver 'dynamixle'; did you mean 'dynamixel'?"},
-    {"unknown driver", "name: t\njoints:\n  - {name: a, axis: y, limits: {min: "
-                       "-1, max: 1}}\ndevices:\n  - {name: d, driver: "
-                       "hexapod, uri: sim}\n",
+    {"unknown driver",
+     "name: t\njoints:\n  - {name: a, axis: y, limits: {min: "
+     "-1, max: 1}}\ndevices:\n  - {name: d, driver: "
+     "hexapod, uri: sim}\n",
      5, 23, "unknown driver 'hexapod' (expected one of: maestro, dynamixel"},
     {"duplicate device", BASE "  - {name: dev, driver: ssc32, uri: sim}\n", 11,
      12, "duplicate device name 'dev' (first declared at 10:5)"},
-    {"uri: tcp without port", "name: t\njoints:\n  - {name: a, axis: y, "
-                              "limits: {min: -1, max: 1}}\ndevices:\n  - {name: "
-                              "d, driver: modbus, uri: 'tcp:10.0.0.5'}\n",
+    {"uri: tcp without port",
+     "name: t\njoints:\n  - {name: a, axis: y, "
+     "limits: {min: -1, max: 1}}\ndevices:\n  - {name: "
+     "d, driver: modbus, uri: 'tcp:10.0.0.5'}\n",
      5, 36, "expected tcp:HOST:PORT"},
-    {"uri: usb pid", "name: t\njoints:\n  - {name: a, axis: y, limits: {min: "
-                     "-1, max: 1}}\ndevices:\n  - {name: d, driver: maestro, "
-                     "uri: 'usb:1ffb:89'}\n",
+    {"uri: usb pid",
+     "name: t\njoints:\n  - {name: a, axis: y, limits: {min: "
+     "-1, max: 1}}\ndevices:\n  - {name: d, driver: maestro, "
+     "uri: 'usb:1ffb:89'}\n",
      5, 37, "4 hex digits"},
-    {"uri: baud", "name: t\njoints:\n  - {name: a, axis: y, limits: {min: -1, "
-                  "max: 1}}\ndevices:\n  - {name: d, driver: maestro, uri: "
-                  "'serial:/dev/ttyACM0?baud=fast'}\n",
+    {"uri: baud",
+     "name: t\njoints:\n  - {name: a, axis: y, limits: {min: -1, "
+     "max: 1}}\ndevices:\n  - {name: d, driver: maestro, uri: "
+     "'serial:/dev/ttyACM0?baud=fast'}\n",
      5, 37, "'baud' needs a positive whole number"},
-    {"uri: scheme", "name: t\njoints:\n  - {name: a, axis: y, limits: {min: -1, "
-                    "max: 1}}\ndevices:\n  - {name: d, driver: maestro, uri: "
-                    "'bluetooth:00:11'}\n",
+    {"uri: scheme",
+     "name: t\njoints:\n  - {name: a, axis: y, limits: {min: -1, "
+     "max: 1}}\ndevices:\n  - {name: d, driver: maestro, uri: "
+     "'bluetooth:00:11'}\n",
      5, 37, "unknown scheme 'bluetooth'"},
-    {"options not scalars", BASE "  - name: d2\n    driver: ssc32\n    uri: "
-                                 "sim\n    options: {a: [1, 2]}\n",
+    {"options not scalars",
+     BASE "  - name: d2\n    driver: ssc32\n    uri: "
+          "sim\n    options: {a: [1, 2]}\n",
      14, 18, "option 'a' must be a single value, not a sequence"},
-    {"driver option, near miss", BASE "  - name: d2\n    driver: dynamixel\n    "
-                                      "uri: sim\n    options: {protocl: 2}\n",
-     14, 15, "unknown option 'protocl' for driver dynamixel; did you mean "
-             "'protocol'?"},
+    {"driver option, near miss",
+     BASE "  - name: d2\n    driver: dynamixel\n    "
+          "uri: sim\n    options: {protocl: 2}\n",
+     14, 15,
+     "unknown option 'protocl' for driver dynamixel; did you mean "
+     "'protocol'?"},
     /* channels */
     {"channel: unknown joint", BASE "channels:\n  nekc: " CH_OK "\n", 12, 3,
      "unknown joint 'nekc'; did you mean 'neck'?"},
-    {"channel: unknown device", BASE "channels:\n  neck: {device: deb, "
-                                     "channel: 0, zero: 6000, units_per_deg: "
-                                     "40, min: 3968, max: 8000}\n",
+    {"channel: unknown device",
+     BASE "channels:\n  neck: {device: deb, "
+          "channel: 0, zero: 6000, units_per_deg: "
+          "40, min: 3968, max: 8000}\n",
      12, 18, "unknown device 'deb'; did you mean 'dev'?"},
     {"channel used twice",
      "name: t\njoints:\n  - {name: a, axis: y, limits: {min: -1, max: 1}}\n"
@@ -465,63 +506,80 @@ static const err_case cases[] = {
      "devices:\n  - {name: dev, driver: maestro, uri: sim}\n"
      "channels:\n  a: " CH_OK "\n  b: " CH_OK "\n",
      9, 29, "channel 0 of device 'dev' is already used by joint 'a' (8:3)"},
-    {"channel range without zero", BASE "channels:\n  neck: {device: dev, "
-                                        "channel: 0, zero: 3000, "
-                                        "units_per_deg: 40, min: 3968, max: "
-                                        "8000}\n",
+    {"channel range without zero",
+     BASE "channels:\n  neck: {device: dev, "
+          "channel: 0, zero: 3000, "
+          "units_per_deg: 40, min: 3968, max: "
+          "8000}\n",
      12, 41, "range [3968, 8000] does not contain zero 3000"},
-    {"channel min > max", BASE "channels:\n  neck: {device: dev, channel: 0, "
-                               "zero: 6000, units_per_deg: 40, min: 8000, max: "
-                               "3968}\n",
+    {"channel min > max",
+     BASE "channels:\n  neck: {device: dev, channel: 0, "
+          "zero: 6000, units_per_deg: 40, min: 8000, max: "
+          "3968}\n",
      12, 71, "min 8000 must be less than max 3968"},
-    {"channel zero units", BASE "channels:\n  neck: {device: dev, channel: 0, "
-                                "zero: 6000, units_per_deg: 0, min: 3968, max: "
-                                "8000}\n",
+    {"channel zero units",
+     BASE "channels:\n  neck: {device: dev, channel: 0, "
+          "zero: 6000, units_per_deg: 0, min: 3968, max: "
+          "8000}\n",
      12, 62, "'units_per_deg' must not be 0"},
     {"channel on fixed joint", BASE "channels:\n  base: " CH_OK "\n", 12, 3,
      "joint 'base' is fixed"},
     /* retarget */
-    {"retarget: unknown joint", BASE "retarget:\n  joints:\n    nekc: {bone: "
-                                     "head}\n",
+    {"retarget: unknown joint",
+     BASE "retarget:\n  joints:\n    nekc: {bone: "
+          "head}\n",
      13, 5, "unknown joint 'nekc'; did you mean 'neck'?"},
-    {"retarget: unknown bone, near miss", BASE "retarget:\n  joints:\n    "
-                                               "neck: {bone: l_forarm}\n",
+    {"retarget: unknown bone, near miss",
+     BASE "retarget:\n  joints:\n    "
+          "neck: {bone: l_forarm}\n",
      13, 18, "unknown source bone 'l_forarm'; did you mean 'l_forearm'?"},
-    {"retarget: unknown bone", BASE "retarget:\n  joints:\n    neck: {bone: "
-                                    "tail}\n",
+    {"retarget: unknown bone",
+     BASE "retarget:\n  joints:\n    neck: {bone: "
+          "tail}\n",
      13, 18, "unknown source bone 'tail' (canonical bones"},
-    {"retarget: bad component", BASE "retarget:\n  joints:\n    neck: {bone: "
-                                     "head, component: 'euler:YXW:0'}\n",
+    {"retarget: bad component",
+     BASE "retarget:\n  joints:\n    neck: {bone: "
+          "head, component: 'euler:YXW:0'}\n",
      13, 35, "bad component 'euler:YXW:0'"},
-    {"retarget: euler index", BASE "retarget:\n  joints:\n    neck: {bone: "
-                                   "head, component: 'euler:YXZ:3'}\n",
+    {"retarget: euler index",
+     BASE "retarget:\n  joints:\n    neck: {bone: "
+          "head, component: 'euler:YXZ:3'}\n",
      13, 35, "INDEX 0..2"},
-    {"retarget: key typo", BASE "retarget:\n  joints:\n    neck: {bone: head, "
-                                "gian: 2}\n",
-     13, 24, "unknown key 'gian' in retarget of joint 'neck'; did you mean "
-             "'gain'?"},
+    {"retarget: key typo",
+     BASE "retarget:\n  joints:\n    neck: {bone: head, "
+          "gian: 2}\n",
+     13, 24,
+     "unknown key 'gian' in retarget of joint 'neck'; did you mean "
+     "'gain'?"},
     {"retarget: section typo", BASE "retarget:\n  jionts: {}\n", 12, 3,
      "did you mean 'joints'?"},
-    {"retarget: relative to itself", BASE "retarget:\n  joints:\n    neck: "
-                                          "{bone: head, relative_to: head}\n",
+    {"retarget: relative to itself",
+     BASE "retarget:\n  joints:\n    neck: "
+          "{bone: head, relative_to: head}\n",
      13, 37, "also the source"},
-    {"retarget: weights count", BASE "retarget:\n  joints:\n    neck: {bone: "
-                                     "[spine, chest], weights: [1]}\n",
+    {"retarget: weights count",
+     BASE "retarget:\n  joints:\n    neck: {bone: "
+          "[spine, chest], weights: [1]}\n",
      13, 43, "'weights' must be a list of 2 numbers"},
-    {"retarget: fixed joint", BASE "retarget:\n  joints:\n    base: {bone: "
-                                   "head}\n",
+    {"retarget: fixed joint",
+     BASE "retarget:\n  joints:\n    base: {bone: "
+          "head}\n",
      13, 5, "joint 'base' is fixed and cannot be retargeted"},
-    {"ik: not a child", BASE "retarget:\n  ik:\n    - {chain: [neck, base], "
-                             "target: head, base: chest}\n",
+    {"ik: not a child",
+     BASE "retarget:\n  ik:\n    - {chain: [neck, base], "
+          "target: head, base: chest}\n",
      13, 22, "'base' is not a child of 'neck'"},
-    {"ik: weight", BASE "retarget:\n  ik:\n    - {chain: [neck], target: head, "
-                        "base: chest, weight: 2}\n",
+    {"ik: weight",
+     BASE "retarget:\n  ik:\n    - {chain: [neck], target: head, "
+          "base: chest, weight: 2}\n",
      13, 58, "'weight' must lie within 0..1"},
-    {"ik: missing target", BASE "retarget:\n  ik:\n    - {chain: [neck], base: "
-                                "chest}\n",
+    {"ik: missing target",
+     BASE "retarget:\n  ik:\n    - {chain: [neck], base: "
+          "chest}\n",
      13, 7, "IK group needs 'target'"},
-    {"ik: unknown target bone", BASE "retarget:\n  ik:\n    - {chain: [neck], "
-                                     "target: hed, base: chest}\n",
+    {"ik: unknown target bone",
+     BASE "retarget:\n  ik:\n    - {chain: [neck], "
+          "target: hed, base: chest}\n",
      13, 31, "unknown source bone 'hed'; did you mean 'head'?"},
     /* safety */
     {"safety: stop, near miss", BASE "safety:\n  stop: ramp_to_reset\n", 12, 9,
@@ -541,10 +599,12 @@ static void test_error_table(void **state) {
     tn_diag_init(&d);
     tn_rig *r = (tn_rig *)&d; /* must be reset to NULL on failure */
     int rc = load_text(c->text, &d, &r);
-    int ok = rc == TN_EPARSE && r == NULL && has_error(&d, c->line, c->col, c->frag);
+    int ok =
+        rc == TN_EPARSE && r == NULL && has_error(&d, c->line, c->col, c->frag);
     if (!ok) {
-      fprintf(stderr, "case '%s': rc %d, want error at %d:%d containing "
-                      "\"%s\"\n",
+      fprintf(stderr,
+              "case '%s': rc %d, want error at %d:%d containing "
+              "\"%s\"\n",
               c->name, rc, c->line, c->col, c->frag);
       dump(&d);
       failures++;
@@ -564,22 +624,22 @@ static void test_error_table(void **state) {
 static void test_all_errors_in_one_pass(void **state) {
   (void)state;
   const char *text =
-      "name: t\n"                                                   /* 1 */
-      "rate_hz: fast\n"                                             /* 2 */
-      "joints:\n"                                                   /* 3 */
-      "  - name: base\n"                                            /* 4 */
-      "    type: fixed\n"                                           /* 5 */
-      "  - name: neck\n"                                            /* 6 */
-      "    parnet: base\n"                                          /* 7 */
-      "    axis: y\n"                                               /* 8 */
-      "    limits: {min: 30, max: -30}\n"                           /* 9 */
-      "devices:\n"                                                  /* 10 */
-      "  - {name: dev, driver: maestor, uri: 'serial:'}\n"          /* 11 */
-      "channels:\n"                                                 /* 12 */
+      "name: t\n"                                          /* 1 */
+      "rate_hz: fast\n"                                    /* 2 */
+      "joints:\n"                                          /* 3 */
+      "  - name: base\n"                                   /* 4 */
+      "    type: fixed\n"                                  /* 5 */
+      "  - name: neck\n"                                   /* 6 */
+      "    parnet: base\n"                                 /* 7 */
+      "    axis: y\n"                                      /* 8 */
+      "    limits: {min: 30, max: -30}\n"                  /* 9 */
+      "devices:\n"                                         /* 10 */
+      "  - {name: dev, driver: maestor, uri: 'serial:'}\n" /* 11 */
+      "channels:\n"                                        /* 12 */
       "  jaw: {device: dev, channel: 0, zero: 0, units_per_deg: 1, "
-      "min: -1, max: 1}\n"                                          /* 13 */
-      "safety:\n"                                                   /* 14 */
-      "  stop: relaxx\n";                                           /* 15 */
+      "min: -1, max: 1}\n" /* 13 */
+      "safety:\n"          /* 14 */
+      "  stop: relaxx\n";  /* 15 */
   tn_diag d;
   tn_diag_init(&d);
   tn_rig *r = NULL;
@@ -590,7 +650,8 @@ static void test_all_errors_in_one_pass(void **state) {
     const char *frag;
   } want[] = {
       {2, 10, "'rate_hz' must be a number"},
-      {6, 11, "joint 'neck' has no parent, but 'base' (4:5) is already the root"},
+      {6, 11,
+       "joint 'neck' has no parent, but 'base' (4:5) is already the root"},
       {7, 5, "unknown key 'parnet' in joint 'neck'; did you mean 'parent'?"},
       {9, 19, "min 30 must be less than max -30"},
       {11, 25, "did you mean 'maestro'?"},
@@ -655,17 +716,36 @@ static void test_did_you_mean(void **state) {
 
 static void test_uri_check(void **state) {
   (void)state;
-  static const char *const good[] = {
-      "sim", "serial:/dev/ttyACM0", "serial:/dev/ttyUSB0?baud=1000000",
-      "tcp:127.0.0.1:502", "tcp:[::1]:8080", "tcp:robot.local:5000",
-      "can:can0", "can:vcan1", "slcan:/dev/ttyACM1?bitrate=1000000",
-      "usb:1ffb:0089", "hid:04D8:00dd"};
-  static const char *const bad[] = {
-      "", "simulator", "serial:", "serial:?baud=9600", "serial:/dev/x?baud=0",
-      "serial:/dev/x?speed=9600", "serial:/dev/x?baud", "tcp:host",
-      "tcp::502", "tcp:host:0", "tcp:host:65536", "tcp:host:80x", "can:",
-      "can:toolonginterfacename", "usb:1ffb", "usb:1ffb:89", "hid:xyzw:0001",
-      "ftp:host", "serial:/dev/tty ACM0"};
+  static const char *const good[] = {"sim",
+                                     "serial:/dev/ttyACM0",
+                                     "serial:/dev/ttyUSB0?baud=1000000",
+                                     "tcp:127.0.0.1:502",
+                                     "tcp:[::1]:8080",
+                                     "tcp:robot.local:5000",
+                                     "can:can0",
+                                     "can:vcan1",
+                                     "slcan:/dev/ttyACM1?bitrate=1000000",
+                                     "usb:1ffb:0089",
+                                     "hid:04D8:00dd"};
+  static const char *const bad[] = {"",
+                                    "simulator",
+                                    "serial:",
+                                    "serial:?baud=9600",
+                                    "serial:/dev/x?baud=0",
+                                    "serial:/dev/x?speed=9600",
+                                    "serial:/dev/x?baud",
+                                    "tcp:host",
+                                    "tcp::502",
+                                    "tcp:host:0",
+                                    "tcp:host:65536",
+                                    "tcp:host:80x",
+                                    "can:",
+                                    "can:toolonginterfacename",
+                                    "usb:1ffb",
+                                    "usb:1ffb:89",
+                                    "hid:xyzw:0001",
+                                    "ftp:host",
+                                    "serial:/dev/tty ACM0"};
   char why[200];
   for (size_t i = 0; i < sizeof good / sizeof *good; i++) {
     if (tn_rig_uri_check(good[i], why, sizeof why))
@@ -731,8 +811,9 @@ static void test_hostile_inputs(void **state) {
 
   /* Each level lists the previous one nine times: 9^8 joints if expanded. */
   char bomb[2048];
-  n = (size_t)snprintf(bomb, sizeof bomb, "a0: &a0 {name: x, axis: y, "
-                                          "limits: {min: -1, max: 1}}\n");
+  n = (size_t)snprintf(bomb, sizeof bomb,
+                       "a0: &a0 {name: x, axis: y, "
+                       "limits: {min: -1, max: 1}}\n");
   for (int i = 1; i <= 8; i++)
     n += (size_t)snprintf(bomb + n, sizeof bomb - n,
                           "a%d: &a%d [*a%d,*a%d,*a%d,*a%d,*a%d,*a%d,*a%d,*a%d,"
@@ -820,8 +901,8 @@ static void test_skelmap_errors(void **state) {
 
   const char *nohips = "name: x\nbones: {head: Head}\n";
   tn_diag_init(&d);
-  assert_int_equal(tn_skelmap_load_mem(nohips, strlen(nohips), "m.yaml", &d, &m),
-                   TN_EPARSE);
+  assert_int_equal(
+      tn_skelmap_load_mem(nohips, strlen(nohips), "m.yaml", &d, &m), TN_EPARSE);
   assert_true(has_error(&d, 2, 8, "must name the 'hips' joint"));
   tn_diag_free(&d);
 }
@@ -830,12 +911,11 @@ static void test_skelmap_prefix_and_ties(void **state) {
   (void)state;
   tn_skelmap_set *set = load_maps();
   /* A Mixamo export with its namespace prefix. */
-  const char *mix[] = {"mixamorig:Hips",        "mixamorig:Spine",
-                       "mixamorig:Spine1",      "mixamorig:Spine2",
-                       "mixamorig:Neck",        "mixamorig:Head",
-                       "mixamorig:LeftShoulder", "mixamorig:LeftArm",
-                       "mixamorig:LeftForeArm", "mixamorig:LeftHand",
-                       "mixamorig:LeftUpLeg",   "mixamorig:LeftLeg"};
+  const char *mix[] = {
+      "mixamorig:Hips",         "mixamorig:Spine",     "mixamorig:Spine1",
+      "mixamorig:Spine2",       "mixamorig:Neck",      "mixamorig:Head",
+      "mixamorig:LeftShoulder", "mixamorig:LeftArm",   "mixamorig:LeftForeArm",
+      "mixamorig:LeftHand",     "mixamorig:LeftUpLeg", "mixamorig:LeftLeg"};
   tn_skelmap_score sc;
   int i = tn_skelmap_detect(set, mix, 12, &sc);
   assert_true(i >= 0);
@@ -939,15 +1019,19 @@ static void test_detect_shared_bvh(void **state) {
     assert_int_equal(sc2.found, sc.found);
     assert_string_equal(sm.name, expect_maps[k].map);
     assert_true(sm.joint[TN_BONE_HIPS] >= 0);
-    assert_true(strcmp(clip->skel->joints[sm.joint[TN_BONE_HIPS]].name, "") != 0);
+    assert_true(strcmp(clip->skel->joints[sm.joint[TN_BONE_HIPS]].name, "") !=
+                0);
     tn_clip_free(clip);
     free(p);
   }
   /* Spot checks of what the 3ds-Max map means: LeftShoulder is the upper
    * arm there, the clavicle in MotionBuilder naming. */
-  int mx = tn_skelmap_set_find(set, "cmu_max"), mb = tn_skelmap_set_find(set, "cmu_mb");
-  assert_string_equal(set->maps[mx]->cand[TN_BONE_L_UPPER_ARM][0], "LeftShoulder");
-  assert_string_equal(set->maps[mb]->cand[TN_BONE_L_CLAVICLE][0], "LeftShoulder");
+  int mx = tn_skelmap_set_find(set, "cmu_max"),
+      mb = tn_skelmap_set_find(set, "cmu_mb");
+  assert_string_equal(set->maps[mx]->cand[TN_BONE_L_UPPER_ARM][0],
+                      "LeftShoulder");
+  assert_string_equal(set->maps[mb]->cand[TN_BONE_L_CLAVICLE][0],
+                      "LeftShoulder");
   tn_skelmap_set_free(set);
 }
 
