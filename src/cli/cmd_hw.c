@@ -233,30 +233,36 @@ static int cmd_ping(int argc, char **argv) {
     status = tn_cli_usage_error("hw", "unknown driver '%s'", driver);
     goto out;
   }
+  /* Bus servos: each ID is a servo, so it gets a channel and its position
+   * is shown. A controller (Maestro, SSC-32): IDs are device numbers on a
+   * chain, and the position shown without --ids is its channel 0. */
+  int bus = (ops->caps & TN_DEV_CAP_BUS_IDS) != 0;
+  int id_max = bus ? ops->max_id : 253;
   int lo = -1, hi = -1;
-  if (ids && parse_ids(ids, ops->max_id, &lo, &hi)) {
+  if (ids && parse_ids(ids, id_max, &lo, &hi)) {
     status = tn_cli_usage_error("hw", "--ids wants N or A-B within 0..%d, "
-                                "got '%s'", ops->max_id, ids);
+                                "got '%s'", id_max, ids);
     goto out;
   }
-  /* One channel per ID with an identity calibration, so positions print in
-   * the device's own units. Reads are never clamped; the wide limits only
-   * satisfy the channel check. */
+  /* Identity calibration, so positions print in the device's own units.
+   * Reads are never clamped; the wide limits only satisfy the channel
+   * check. */
   tn_dev_channel ch[256];
-  int n = ids ? hi - lo + 1 : 1;
-  for (int k = 0; k < n; k++)
-    ch[k] = (tn_dev_channel){.id = ids ? lo + k : 0, .zero = 0,
+  int n_ch = ids && bus ? hi - lo + 1 : 1;
+  for (int k = 0; k < n_ch; k++)
+    ch[k] = (tn_dev_channel){.id = ids && bus ? lo + k : 0, .zero = 0,
                              .units_per_rad = 1, .min = -1e9, .max = 1e9};
   tn_hw_device_config cfg = {.name = "", .driver = driver, .uri = uri,
                              .options = opts, .n_options = nopt};
   tn_dev *d = NULL;
   char msg[256];
-  if ((rc = tn_dev_open(&cfg, ch, n, &d, msg, sizeof msg)) < 0) {
+  if ((rc = tn_dev_open(&cfg, ch, n_ch, &d, msg, sizeof msg)) < 0) {
     status = tn_cli_fail("%s", msg[0] ? msg : tn_strerror(rc));
     goto out;
   }
   int found = 0, hard = 0;
-  for (int k = 0; k < n && !hard; k++) {
+  int n_ping = ids ? hi - lo + 1 : 1;
+  for (int k = 0; k < n_ping && !hard; k++) {
     tn_dev_info info;
     int id = ids ? lo + k : -1;
     rc = tn_dev_ping(d, id, &info);
@@ -266,7 +272,9 @@ static int cmd_ping(int argc, char **argv) {
       fprintf(stderr, "tendon: ping %s%s%d: %s\n", uri, ids ? " id " : "",
               ids ? id : 0, tn_dev_errmsg(d)[0] ? tn_dev_errmsg(d)
                                                 : tn_strerror(rc));
-      hard = rc == TN_EGONE || rc == TN_ENOTSUP || !ids;
+      hard = rc != TN_ETIMEOUT && rc != TN_ESHORT && rc != TN_ELONG &&
+             rc != TN_ECRC && rc != TN_EBADID && rc != TN_EPROTO;
+      hard |= !ids;
       continue;
     }
     found++;
@@ -277,12 +285,15 @@ static int cmd_ping(int argc, char **argv) {
       printf(" (model %u)", info.model_number);
     if (info.firmware[0])
       printf(", firmware %s", info.firmware);
+    int chan = bus && ids ? k : 0;
     double pos;
-    if (tn_dev_read_positions(d, &k, &pos, 1) == 0) {
+    if ((bus || !ids) && tn_dev_read_positions(d, &chan, &pos, 1) == 0) {
       if (isnan(pos))
-        printf(", channel %d off", ch[k].id);
-      else
+        printf(", channel %d off", ch[chan].id);
+      else if (bus)
         printf(", position %.0f", pos);
+      else
+        printf(", channel %d at %.0f", ch[chan].id, pos);
     }
     tn_dev_stats st;
     tn_dev_stats_get(d, &st);

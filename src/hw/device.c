@@ -365,7 +365,7 @@ int tn_dev_read_status(tn_dev *d, int ch, tn_dev_status *out) {
 }
 
 int tn_dev_ping(tn_dev *d, int id, tn_dev_info *out) {
-  if (!d || !out || id > d->ops->max_id)
+  if (!d || !out || id > 253)
     return TN_EINVAL;
   if (!d->ops->ping)
     return TN_ENOTSUP;

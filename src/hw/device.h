@@ -53,6 +53,10 @@ enum {
                                        goes silent */
   TN_DEV_CAP_PING = 1u << 7,        /* ping/identify answers */
   TN_DEV_CAP_MOVE_TIME = 1u << 8,   /* write_targets honours move_ns */
+  TN_DEV_CAP_BUS_IDS = 1u << 9,     /* channel ids are servos on a shared
+                                       bus, each answering ping for itself
+                                       (Dynamixel, Feetech, LX-16A); not set:
+                                       ids are outputs of one controller */
 };
 
 /* Identity from ping. */
@@ -199,7 +203,9 @@ struct tn_dev_ops {
   const char *(*error_bit_name)(int bit);
 
   /* Optional (TN_ENOTSUP). Ask device/bus ID id (controllers without IDs
-   * take id < 0 to mean "the device") who it is. TN_ETIMEOUT when nothing
+   * take id < 0 to mean "the device") who it is. id need not be a channel
+   * of the table (scanning); the wrapper passes -1..253, the driver rejects
+   * what its protocol cannot address (TN_EINVAL). TN_ETIMEOUT when nothing
    * answers: scanning uses that. */
   int (*ping)(tn_dev *d, int id, tn_dev_info *out);
 

@@ -526,8 +526,11 @@ static int maestro_ping(tn_dev *d, int id, tn_dev_info *out) {
     f.protocol = TN_MAESTRO_COMPACT;
   if (f.protocol == TN_MAESTRO_POLOLU && id >= 0) {
     if (id > 127)
-      return TN_EINVAL;
+      return tn_dev_fail(d, TN_EINVAL, "maestro: device numbers are 0..127");
     f.device = id;
+  } else if (id > 0) {
+    return tn_dev_fail(d, TN_EINVAL, "maestro: device numbers need "
+                       "protocol: pololu");
   }
   out->id = f.protocol == TN_MAESTRO_POLOLU ? f.device : 0;
   uint16_t bits;

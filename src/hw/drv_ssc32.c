@@ -172,6 +172,8 @@ static int ssc32_read_status(tn_dev *d, int ch, tn_dev_status *out) {
 }
 
 static int ssc32_ping(tn_dev *d, int id, tn_dev_info *out) {
+  if (id > 0)
+    return tn_dev_fail(d, TN_EINVAL, "ssc32: the board has no device IDs");
   char line[8];
   int len = tn_ssc32_version(line, sizeof line);
   int rc = tn_link_flush(tn_dev_link(d)); /* a late reply is not ours */

@@ -104,7 +104,7 @@ static void test_ping_maestro(void **state) {
   if (rc)
     fprintf(stderr, "%s", err);
   assert_int_equal(rc, 0);
-  assert_string_equal(out, "Pololu Maestro, position 6000, errors: serial "
+  assert_string_equal(out, "Pololu Maestro, channel 0 at 6000, errors: serial "
                            "protocol error\n");
   free(out);
   free(err);
