@@ -552,13 +552,17 @@ static void align_hinges(const tn_clip *src, const int *map, work *w,
                          tn_quat *C, tn_quat gz, const tn_quat *Rrest,
                          tn_quat *M) {
   static const struct {
-    int upper, lower, extra;
+    int upper, lower, extra, extra2;
     tn_vec3 hinge;
   } H[] = {
-      {TN_BONE_L_UPPER_ARM, TN_BONE_L_FOREARM, TN_BONE_L_HAND, {0, -1, 0}},
-      {TN_BONE_R_UPPER_ARM, TN_BONE_R_FOREARM, TN_BONE_R_HAND, {0, 1, 0}},
-      {TN_BONE_L_THIGH, TN_BONE_L_SHIN, TN_BONE_L_FOOT, {1, 0, 0}},
-      {TN_BONE_R_THIGH, TN_BONE_R_SHIN, TN_BONE_R_FOOT, {1, 0, 0}},
+      {TN_BONE_L_UPPER_ARM, TN_BONE_L_FOREARM, TN_BONE_L_HAND, TN_BONE_L_HAND,
+       {0, -1, 0}},
+      {TN_BONE_R_UPPER_ARM, TN_BONE_R_FOREARM, TN_BONE_R_HAND, TN_BONE_R_HAND,
+       {0, 1, 0}},
+      {TN_BONE_L_THIGH, TN_BONE_L_SHIN, TN_BONE_L_FOOT, TN_BONE_L_TOE,
+       {1, 0, 0}},
+      {TN_BONE_R_THIGH, TN_BONE_R_SHIN, TN_BONE_R_FOOT, TN_BONE_R_TOE,
+       {1, 0, 0}},
   };
   enum { NH = sizeof H / sizeof H[0] };
   double S[NH][3][3];
@@ -617,10 +621,10 @@ static void align_hinges(const tn_clip *src, const int *map, work *w,
     if (!decisive && fabs(ang) > TN_PI / 2)
       ang -= ang > 0 ? TN_PI : -TN_PI;
     tn_quat T = tn_q_axis_angle(c, ang);
-    int bones[3] = {u, H[h].lower, H[h].extra};
-    for (int i = 0; i < 3; i++) {
+    int bones[4] = {u, H[h].lower, H[h].extra, H[h].extra2};
+    for (int i = 0; i < 4; i++) {
       int b = bones[i];
-      if (map[b] < 0)
+      if (map[b] < 0 || (i == 3 && b == bones[2]))
         continue;
       C[b] = tn_q_mul(T, C[b]);
       M[b] = tn_q_conj(tn_q_normalize(tn_q_mul(tn_q_mul(C[b], gz), Rrest[b])));
@@ -634,7 +638,6 @@ static void source_setup(const tn_clip *src, const int *map,
                          const tn_retarget_opts *o, work *w, tn_quat *M,
                          tn_quat *G, tn_retarget_report *rep) {
   const tn_skeleton *s = src->skel;
-  int nj = s->n_joints;
   tn_fk_pose(s, w->rest_r, w->rest_p, w->wr, w->wp);
   tn_vec3 up_r, left_r;
   body_axes(map, w->wp, &up_r, &left_r);
@@ -734,7 +737,6 @@ static void source_setup(const tn_clip *src, const int *map,
     }
     rep->tpose_frame0 = ok;
   }
-  (void)nj;
 }
 
 int tn_retarget_run(const tn_clip *src, const tn_retarget_source_map *smap,
