@@ -66,7 +66,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     }
     if (rx.n > TN_BUS_RX_CAP)
       abort();
-    /* Every third chunk the line "goes quiet". */
+    /* Now and then the line pauses, or goes quiet. */
+    if ((pos / chunk) % 2 == 0)
+      check(tn_bus_rx_pause(&rx, frame, cap), cap);
     if ((pos / chunk) % 3 == 0)
       check(tn_bus_rx_gap(&rx, frame, cap), cap);
   }

@@ -68,6 +68,32 @@ int tn_bus_rx_next(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
   }
 }
 
+int tn_bus_rx_pause(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
+  size_t i = 1;
+  while (i < rx->n) {
+    size_t off, fl;
+    if (rx->find(rx->buf + i, rx->n - i, &off, &fl) != 1) {
+      /* Another incomplete header (or none): try past it too. */
+      i += off + 1;
+      continue;
+    }
+    i += off;
+    if (rx->valid && rx->valid(rx->buf + i, fl) < 0) {
+      i++;
+      continue;
+    }
+    consume(rx, i);
+    if (fl > cap) {
+      consume(rx, fl);
+      return TN_ELONG;
+    }
+    memcpy(frame, rx->buf, fl);
+    consume(rx, fl);
+    return (int)fl;
+  }
+  return 0;
+}
+
 int tn_bus_rx_gap(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
   int partial = rx->n > 0;
   while (rx->n) {
@@ -97,10 +123,16 @@ int tn_bus_rx_frame(tn_bus_rx *rx, tn_link *link, tn_ns deadline,
       if ((r = tn_bus_rx_next(rx, frame, cap)) != 0)
         return r;
     }
-    /* The line went quiet (or the deadline came) without a whole frame. */
-    if ((r = tn_bus_rx_gap(rx, frame, cap)) != 0)
+    if (k == TN_ETIMEOUT || tn_clock_now() >= deadline) {
+      r = tn_bus_rx_gap(rx, frame, cap);
+      return r != 0 ? r : TN_ETIMEOUT;
+    }
+    /* A pause: keep waiting for the rest unless a frame hides behind a
+     * false header, or all there was is a complete frame that failed its
+     * check (waiting cannot mend it). */
+    if ((r = tn_bus_rx_pause(rx, frame, cap)) != 0)
       return r;
-    if (k == TN_ETIMEOUT || tn_clock_now() >= deadline)
-      return TN_ETIMEOUT;
+    if (rx->n == 0 && rx->bad)
+      return rx->bad;
   }
 }

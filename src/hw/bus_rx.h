@@ -48,6 +48,13 @@ size_t tn_bus_rx_feed(tn_bus_rx *rx, const uint8_t *data, size_t n);
  * its length (> 0), 0 when none is complete yet, TN_ELONG when it is larger
  * than cap (it is dropped). Noise and rejected candidates are dropped. */
 int tn_bus_rx_next(tn_bus_rx *rx, uint8_t *frame, size_t cap);
+/* The line paused with a frame incomplete. A pause is no proof the rest
+ * will not come (a USB-serial adapter's latency timer splits replies), so
+ * nothing is dropped here; but if the incomplete "frame" is noise that
+ * looks like a header, a valid frame may lie inside the bytes it claims:
+ * that one is returned (length as tn_bus_rx_next, bytes before it dropped),
+ * else 0. */
+int tn_bus_rx_pause(tn_bus_rx *rx, uint8_t *frame, size_t cap);
 /* The line went quiet: no more bytes will complete what is buffered. Looks
  * past a false header that wanted more bytes for a valid frame inside them;
  * returns a frame length as tn_bus_rx_next, or TN_ESHORT (the start of a
@@ -58,10 +65,11 @@ int tn_bus_rx_gap(tn_bus_rx *rx, uint8_t *frame, size_t cap);
 /* The next valid frame, reading from link until deadline (absolute
  * CLOCK_MONOTONIC), each read ending at a gap of interbyte_ns; returns its
  * length. Errors: TN_ETIMEOUT (nothing, or only noise, arrived), TN_ESHORT
- * (the start of a frame, then silence), the validator's code (a candidate
- * failed it and nothing valid followed before a gap), TN_ELONG (a frame
- * larger than cap), link errors (TN_EGONE ...). Frames already buffered are
- * returned without reading. */
+ * (the start of a frame, not completed by the deadline), the validator's
+ * code (a complete candidate failed it and nothing followed it before a
+ * gap: waiting longer cannot repair it), TN_ELONG (a frame larger than
+ * cap), link errors (TN_EGONE ...). Frames already buffered are returned
+ * without reading. */
 int tn_bus_rx_frame(tn_bus_rx *rx, tn_link *link, tn_ns deadline,
                     tn_ns interbyte_ns, uint8_t *frame, size_t cap);
 

@@ -17,10 +17,19 @@
 #include <stdatomic.h>
 #include <stdio.h>
 #include <string.h>
+#include <time.h>
 
 #define SLACK_NS (1000 * TN_NS_PER_MS)
 
-enum fault { F_NONE, F_SILENT, F_BAD_CRC, F_WRONG_ID, F_SHORT, F_WRONG_CMD };
+enum fault {
+  F_NONE,
+  F_SILENT,
+  F_BAD_CRC,
+  F_WRONG_ID,
+  F_SHORT,
+  F_WRONG_CMD,
+  F_SPLIT /* the reply arrives in two parts 10 ms apart */
+};
 
 typedef struct servo {
   int present;
@@ -32,6 +41,7 @@ typedef struct servo {
 typedef struct bus {
   servo sv[8];
   atomic_int fault;
+  tn_hwtest_pty *pty;
 } bus;
 
 static bus B;
@@ -50,6 +60,15 @@ static void answer(bus *b, uint8_t id, uint8_t cmd, const uint8_t *data,
     out[k - 1] ^= 0x01;
   if (f == F_SHORT)
     k -= 2;
+  if (f == F_SPLIT) {
+    /* The device side's own timing (a USB adapter's latency timer), not a
+     * test waiting for an event: 10 ms is five times the inter-byte gap. */
+    tn_hwtest_master_write(b->pty, out, 3);
+    struct timespec ts = {0, 10 * 1000 * 1000};
+    nanosleep(&ts, NULL);
+    memmove(out, out + 3, (size_t)k - 3);
+    k -= 3;
+  }
   *tx_len += (size_t)k;
 }
 
@@ -127,6 +146,7 @@ static void fx_open(fx *f, const char *const *kv, int n_kv,
     B.sv[id] = (servo){1, 500, 500, 0, 7400};
   f->p = tn_hwtest_pty_open(115200);
   assert_non_null(f->p);
+  B.pty = f->p;
   assert_int_equal(tn_hwtest_responder_start(f->p, servo_bus, &B), 0);
   for (int i = 0; i < n_kv; i++)
     f->opts[i] = (tn_hw_option){kv[2 * i], kv[2 * i + 1]};
@@ -275,6 +295,22 @@ static void test_faults(void **state) {
   expect_fault(F_WRONG_CMD, TN_EPROTO, TN_DEV_ERR_PROTO);
 }
 
+static void test_split_reply(void **state) {
+  (void)state;
+  fx f;
+  fx_open(&f, NULL, 0, CH, 2, 0);
+  B.sv[2].pos = 123;
+  atomic_store(&B.fault, F_SPLIT);
+  double r[2];
+  /* A pause inside a reply is not its end while the deadline lasts. */
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), 0);
+  assert_true(fabs(r[1] - (123 - 500) / UPR) < 1e-9);
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  assert_int_equal(st.err[TN_DEV_ERR_SHORT], 0);
+  fx_close(&f);
+}
+
 static void test_unplug(void **state) {
   (void)state;
   fx f;
@@ -311,6 +347,7 @@ int main(void) {
       cmocka_unit_test(test_synced_moves),
       cmocka_unit_test(test_ping),
       cmocka_unit_test(test_faults),
+      cmocka_unit_test(test_split_reply),
       cmocka_unit_test(test_unplug),
       cmocka_unit_test(test_open_checks),
   };
