@@ -67,8 +67,14 @@ static void track(const double *x, int n, int s, int dir, double h, double lo,
       vlo = fmax(vlo, v - a);
       vhi = fmin(vhi, v + a);
     }
-    vlo = fmax(vlo, -vmax_stop(p - lo, a, h));
-    vhi = fmin(vhi, vmax_stop(hi - p, a, h));
+    /* The braking distance D(v) is at most v^2 / (2 amax), so a limit
+     * farther away than v h + v^2 / (2 amax) for the fastest allowed v
+     * cannot bind, and the square root is skipped (most steps); nor can
+     * it bind when the fastest allowed v already moves away from it. */
+    if (vhi > 0 && !(vhi * h + vhi * vhi / (2 * amax) <= hi - p))
+      vhi = fmin(vhi, vmax_stop(hi - p, a, h));
+    if (vlo < 0 && !(-vlo * h + vlo * vlo / (2 * amax) <= p - lo))
+      vlo = fmax(vlo, -vmax_stop(p - lo, a, h));
     double vn;
     if (vlo <= vhi) {
       vn = clampd(want, vlo, vhi);
