@@ -1155,6 +1155,20 @@ static void read_map(loader *L, struct fy_node *key, struct fy_node *spec) {
                         "ZYX, INDEX 0..2), as in euler:YXZ:0",
                         cs);
       bad = 1;
+    } else if (m.component == TN_RIG_EULER && j >= 0) {
+      /* An Euler angle about one axis driving a servo that turns about
+       * another is almost always a copy-paste slip in a chain. */
+      char want = cs[6 + m.euler_index];
+      const tn_vec3 a = r->joints[j].axis;
+      char have = fabs(a.x) == 1   ? 'X'
+                  : fabs(a.y) == 1 ? 'Y'
+                  : fabs(a.z) == 1 ? 'Z'
+                                   : 0;
+      if (have && have != want)
+        tn_rig_yaml_warning(y, v, kn,
+                            "joint '%s' turns about %c, but '%s' is the angle "
+                            "about %c",
+                            jn, have, cs, want);
     }
   }
   v = tn_rig_yaml_get(y, spec, "gain", &kn);

@@ -698,6 +698,24 @@ static void test_channel_range_warning(void **state) {
   tn_diag_free(&d);
 }
 
+static void test_euler_axis_warning(void **state) {
+  (void)state;
+  /* neck turns about y; angle 1 of YXZ is about X. */
+  const char *text = BASE "retarget:\n  joints:\n    neck: {bone: head, "
+                          "component: 'euler:YXZ:1'}\n";
+  tn_diag d;
+  tn_diag_init(&d);
+  tn_rig *r = NULL;
+  assert_int_equal(load_text(text, &d, &r), 0);
+  assert_int_equal(d.n_warnings, 1);
+  assert_int_equal(d.msgs[0].line, 13);
+  assert_int_equal(d.msgs[0].col, 35);
+  assert_non_null(strstr(d.msgs[0].text, "turns about Y, but 'euler:YXZ:1' is "
+                                         "the angle about X"));
+  tn_rig_free(r);
+  tn_diag_free(&d);
+}
+
 static void test_did_you_mean(void **state) {
   (void)state;
   static const char *const words[] = {"maestro", "dynamixel", "ssc32",
@@ -1073,6 +1091,7 @@ int main(void) {
       cmocka_unit_test(test_error_table),
       cmocka_unit_test(test_all_errors_in_one_pass),
       cmocka_unit_test(test_channel_range_warning),
+      cmocka_unit_test(test_euler_axis_warning),
       cmocka_unit_test(test_did_you_mean),
       cmocka_unit_test(test_uri_check),
       cmocka_unit_test(test_alloc_failures),
