@@ -155,6 +155,9 @@ int tn_line_from_uri(const tn_link_uri *u, tn_line_settings *s) {
 
 /* ---- errors --------------------------------------------------------------- */
 
+#if defined(__GNUC__)
+__attribute__((format(printf, 4, 0)))
+#endif
 static void err_vset(tn_link_err *e, int code, int os_errno, const char *fmt,
                      va_list ap) {
   e->code = code;
