@@ -2,7 +2,8 @@
  * /sys/class/tty/NAME links to its device; for a USB adapter the device is
  * a USB interface whose ancestor directory holds idVendor, idProduct,
  * manufacturer, product, serial; the legacy 8250 placeholders are the ones
- * bound to the platform driver "serial8250". */
+ * bound to the platform driver "serial8250" or, on newer kernels, the ones
+ * whose "type" attribute is 0 (no UART). */
 #define TN_LOG_TAG "link.list"
 #include "hw/link_list.h"
 
@@ -73,6 +74,13 @@ int tn_serial_ports_list(const char *sysfs_root, tn_port_info *out, int cap) {
         pi.driver[0] = '\0';
     }
     if (!strcmp(pi.driver, "serial8250"))
+      continue;
+    /* Serial-core ports report their UART type; 0 (PORT_UNKNOWN) is a
+     * ttyS slot with no UART behind it. */
+    char cdir[PATH_MAX], type[16];
+    if (snprintf(cdir, sizeof cdir, "%s/%s", cls, e->d_name) <
+            (int)sizeof cdir &&
+        read_line(cdir, "type", type, sizeof type) == 0 && !strcmp(type, "0"))
       continue;
     char ifnum[16];
     if (read_line(real, "bInterfaceNumber", ifnum, sizeof ifnum) == 0)

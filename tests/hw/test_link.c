@@ -9,14 +9,17 @@
 
 #include "core/err.h"
 #include "hw/link.h"
+#include "hw/link_list.h"
 #include "hw/link_serial_os.h"
 
 #include <arpa/inet.h>
 #include <errno.h>
 #include <netinet/in.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <termios.h>
 #include <unistd.h>
 
@@ -456,6 +459,89 @@ static void test_usb_uri(void **state) {
 #endif
 }
 
+/* ---- port listing over a fake sysfs tree --------------------------------- */
+
+static void mkdirs(const char *root, const char *rel) {
+  char p[1024];
+  snprintf(p, sizeof p, "%s/%s", root, rel);
+  for (char *s = p + strlen(root) + 1; *s; s++)
+    if (*s == '/') {
+      *s = '\0';
+      mkdir(p, 0755);
+      *s = '/';
+    }
+  mkdir(p, 0755);
+}
+
+static void put_file(const char *root, const char *rel, const char *text) {
+  char p[1024];
+  snprintf(p, sizeof p, "%s/%s", root, rel);
+  assert_int_equal(tn_test_write_file(p, text, strlen(text)), 0);
+}
+
+static void put_link(const char *root, const char *rel, const char *target) {
+  char p[1024], t[1024];
+  snprintf(p, sizeof p, "%s/%s", root, rel);
+  snprintf(t, sizeof t, "%s/%s", root, target);
+  assert_int_equal(symlink(t, p), 0);
+}
+
+static void test_port_list(void **state) {
+  (void)state;
+  char *root = tn_test_tmpdir();
+  assert_non_null(root);
+  /* a Maestro's command port: USB device 1-1, interface 1-1:1.0 */
+  mkdirs(root, "devices/usb1/1-1/1-1:1.0");
+  mkdirs(root, "bus/usb/drivers/cdc_acm");
+  put_file(root, "devices/usb1/1-1/idVendor", "1ffb\n");
+  put_file(root, "devices/usb1/1-1/idProduct", "008a\n");
+  put_file(root, "devices/usb1/1-1/manufacturer", "Pololu Corporation\n");
+  put_file(root, "devices/usb1/1-1/product", "Mini Maestro 12\n");
+  put_file(root, "devices/usb1/1-1/serial", "00123456\n");
+  put_file(root, "devices/usb1/1-1/1-1:1.0/bInterfaceNumber", "00\n");
+  put_link(root, "devices/usb1/1-1/1-1:1.0/driver", "bus/usb/drivers/cdc_acm");
+  mkdirs(root, "class/tty/ttyACM0");
+  put_link(root, "class/tty/ttyACM0/device", "devices/usb1/1-1/1-1:1.0");
+  /* a board UART, a ttyS slot without a UART, a legacy placeholder, and a
+   * virtual console without a device */
+  mkdirs(root, "devices/pnp0/00:01");
+  mkdirs(root, "devices/pnp0/00:02");
+  mkdirs(root, "devices/platform/serial8250");
+  mkdirs(root, "bus/platform/drivers/serial8250");
+  put_link(root, "devices/platform/serial8250/driver",
+           "bus/platform/drivers/serial8250");
+  mkdirs(root, "class/tty/ttyS0");
+  put_link(root, "class/tty/ttyS0/device", "devices/pnp0/00:01");
+  put_file(root, "class/tty/ttyS0/type", "4\n");
+  mkdirs(root, "class/tty/ttyS1");
+  put_link(root, "class/tty/ttyS1/device", "devices/pnp0/00:02");
+  put_file(root, "class/tty/ttyS1/type", "0\n");
+  mkdirs(root, "class/tty/ttyS2");
+  put_link(root, "class/tty/ttyS2/device", "devices/platform/serial8250");
+  mkdirs(root, "class/tty/tty1");
+  tn_port_info p[8];
+  int n = tn_serial_ports_list(root, p, 8);
+  assert_int_equal(n, 2);
+  assert_string_equal(p[0].path, "/dev/ttyACM0");
+  assert_int_equal(p[0].usb, 1);
+  assert_int_equal(p[0].vid, 0x1ffb);
+  assert_int_equal(p[0].pid, 0x008a);
+  assert_int_equal(p[0].interface, 0);
+  assert_string_equal(p[0].driver, "cdc_acm");
+  assert_string_equal(p[0].product, "Mini Maestro 12");
+  assert_string_equal(p[0].manufacturer, "Pololu Corporation");
+  assert_string_equal(p[0].serial, "00123456");
+  assert_string_equal(p[1].path, "/dev/ttyS0");
+  assert_int_equal(p[1].usb, 0);
+  /* cap smaller than the count: the count is still right */
+  assert_int_equal(tn_serial_ports_list(root, p, 1), 2);
+  char missing[1100];
+  snprintf(missing, sizeof missing, "%s/nothing", root);
+  assert_true(tn_serial_ports_list(missing, p, 8) < 0);
+  tn_test_rmdir(root);
+  free(root);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_byte_time),
@@ -472,6 +558,7 @@ int main(void) {
       cmocka_unit_test(test_wrapper_checks),
       cmocka_unit_test(test_tcp_link),
       cmocka_unit_test(test_usb_uri),
+      cmocka_unit_test(test_port_list),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
