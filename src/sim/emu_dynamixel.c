@@ -281,7 +281,8 @@ static tn_ns status(dxl *d, servo *s, tn_emu *e, tn_ns t, uint8_t err,
     body[1] = err;
     if (n > MAX_PKT)
       return t;
-    memcpy(body + 2, p, n);
+    if (n)
+      memcpy(body + 2, p, n);
     out[0] = 0xFF, out[1] = 0xFF, out[2] = 0xFD, out[3] = 0x00, out[4] = id;
     k = 7;
     for (size_t i = 0; i < n + 2; i++) {

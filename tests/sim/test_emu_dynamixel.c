@@ -79,7 +79,8 @@ static void status2(char *s, size_t cap, int id, int err, const uint8_t *p,
                     size_t n) {
   uint8_t q[64];
   q[0] = (uint8_t)err;
-  memcpy(q + 1, p, n);
+  if (n)
+    memcpy(q + 1, p, n);
   pkt2(s, cap, id, 0x55, q, n + 1);
 }
 
