@@ -56,8 +56,7 @@ configure_and_build
 case "$action" in
   run)
     clip="$build/clips/wave.bvh"
-    "$build/tendon" info "$clip"
-    "$build/tendon" fk "$clip" --frames 0:0
+    "$build/tendon" play "$clip" --rig config/rigs/bust.yaml --sim
     ;;
   test)
     ctest --test-dir "$build" --output-on-failure -j"$(nproc)"

@@ -799,6 +799,14 @@ int tn_stream_start(tn_stream *s) {
   if (s->started)
     return TN_ESTATE;
   start_poses(s);
+  /* Bus servos power up limp (Dynamixel torque off): switch them on after
+   * reading where they are, so they hold that pose until the soft start
+   * moves them. */
+  for (int k = 0; k < s->nd; k++) {
+    dev_state *d = &s->ds[k];
+    if (d->active && (tn_dev_caps(d->dev) & TN_DEV_CAP_TORQUE))
+      (void)tn_dev_set_torque(d->dev, -1, 1);
+  }
   tn_ns wd = (tn_ns)s->cfg.safety.watchdog_ms * TN_NS_PER_MS;
   for (int k = 0; k < s->nd; k++) {
     dev_state *d = &s->ds[k];

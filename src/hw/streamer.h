@@ -191,7 +191,8 @@ void tn_stream_free(tn_stream *s);
 /* Budget reports are available right after tn_stream_new. */
 const tn_budget_report *tn_stream_budget(const tn_stream *s, int device);
 
-/* Read start poses, arm the watchdogs and start the thread. 0, TN_ESTATE
+/* Read start poses, switch torque on where the device has torque control,
+ * arm the watchdogs and start the thread. 0, TN_ESTATE
  * (already started), TN_EIO (thread creation failed). */
 int tn_stream_start(tn_stream *s);
 /* Ask the thread to stop (stop behaviour follows). Any thread. */
