@@ -14,8 +14,7 @@
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
 static int valid2(const uint8_t *f, size_t n) {
-  return tn_dxl2_crc16(0, f, n - 2) == tn_dxl_get_u16(f + n - 2) ? 0
-                                                                 : TN_ECRC;
+  return tn_dxl2_crc16(0, f, n - 2) == tn_dxl_get_u16(f + n - 2) ? 0 : TN_ECRC;
 }
 static int valid1(const uint8_t *f, size_t n) {
   return tn_dxl1_checksum(f, n - 1) == f[n - 1] ? 0 : TN_ECRC;
@@ -45,10 +44,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
   if (size < 2)
     return 0;
   static const tn_bus_find_fn finds[4] = {tn_dxl2_frame_find,
-                                          tn_dxl1_frame_find,
-                                          tn_ft_frame_find, tn_lx_frame_find};
-  static const tn_bus_valid_fn valids[4] = {valid2, valid1, valid_ft,
-                                            valid_lx};
+                                          tn_dxl1_frame_find, tn_ft_frame_find,
+                                          tn_lx_frame_find};
+  static const tn_bus_valid_fn valids[4] = {valid2, valid1, valid_ft, valid_lx};
   tn_bus_rx_init(&rx, finds[data[0] & 3], valids[data[0] & 3]);
   /* A small cap now and then exercises TN_ELONG. */
   size_t cap = (data[0] & 4) ? 12 : sizeof frame;

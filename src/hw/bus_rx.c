@@ -9,8 +9,7 @@
 
 #include <string.h>
 
-void tn_bus_rx_init(tn_bus_rx *rx, tn_bus_find_fn find,
-                    tn_bus_valid_fn valid) {
+void tn_bus_rx_init(tn_bus_rx *rx, tn_bus_find_fn find, tn_bus_valid_fn valid) {
   rx->find = find;
   rx->valid = valid;
   rx->bad = 0;

@@ -11,6 +11,7 @@
  * refused write is only seen in read_status. Deliberately not here: changing
  * IDs or baud rates, operating modes (the servos are expected in position
  * mode), EEPROM writes other than the Return Delay Time option. */
+#include "hw/bus_opts.h"
 #include "hw/bus_rx.h"
 #include "hw/device.h"
 #include "hw/dxl_proto.h"
@@ -45,9 +46,9 @@
 enum read_mode { READ_SYNC, READ_BULK, READ_SINGLE };
 
 typedef struct dxl {
-  int proto;  /* 1 or 2 */
-  int mx;     /* Protocol 1.0 series: 1 MX, 0 AX */
-  int read;   /* enum read_mode */
+  int proto; /* 1 or 2 */
+  int mx;    /* Protocol 1.0 series: 1 MX, 0 AX */
+  int read;  /* enum read_mode */
   tn_bus_rx rx;
   uint8_t tx[TX_CAP];
   uint8_t frame[TN_DXL2_MAX_LEN + TN_DXL2_HEADER_LEN];
@@ -56,15 +57,15 @@ typedef struct dxl {
   tn_dxl_packet pk;
 } dxl;
 
-static const char *const options[] = {"protocol", "series", "read",
-                                      "return_delay_us", "reboot_on_error",
-                                      NULL};
+static const char *const options[] = {
+    "protocol",        "series", "read", "return_delay_us",
+    "reboot_on_error", "ids",    NULL};
 
-/* ---- frames on the wire ---------------------------------------------------- */
+/* ---- frames on the wire ----------------------------------------------------
+ */
 
 static int valid2(const uint8_t *f, size_t n) {
-  return tn_dxl2_crc16(0, f, n - 2) == tn_dxl_get_u16(f + n - 2) ? 0
-                                                                 : TN_ECRC;
+  return tn_dxl2_crc16(0, f, n - 2) == tn_dxl_get_u16(f + n - 2) ? 0 : TN_ECRC;
 }
 
 static int valid1(const uint8_t *f, size_t n) {
@@ -92,28 +93,29 @@ static int request(tn_dev *d, const uint8_t *tx, int n) {
 static int status(tn_dev *d, uint8_t id, int n_params) {
   dxl *s = tn_dev_priv(d);
   tn_link *l = tn_dev_link(d);
-  size_t expect = (s->proto == 2 ? TN_DXL2_MIN_STATUS_LEN
-                                 : TN_DXL1_MIN_STATUS_LEN) +
-                  (size_t)(n_params > 0 ? n_params : 0);
+  size_t expect =
+      (s->proto == 2 ? TN_DXL2_MIN_STATUS_LEN : TN_DXL1_MIN_STATUS_LEN) +
+      (size_t)(n_params > 0 ? n_params : 0);
   tn_ns deadline = tn_clock_now() + tn_dev_timeout_ns(d) +
                    tn_link_byte_time_ns(l) * (tn_ns)expect;
-  int r = tn_bus_rx_frame(&s->rx, l, deadline, tn_dev_interbyte_ns(d),
-                          s->frame, sizeof s->frame);
+  int r = tn_bus_rx_frame(&s->rx, l, deadline, tn_dev_interbyte_ns(d), s->frame,
+                          sizeof s->frame);
   if (r < 0) {
     if (r != TN_ETIMEOUT && r != TN_EGONE && r != TN_ECLOSED) {
       tn_link_flush(l);
       tn_bus_rx_reset(&s->rx);
     }
     if (r == TN_ETIMEOUT)
-      return tn_dev_fail(d, r, "dynamixel: id %u: no status packet within "
-                         "%lld ms", id,
-                         (long long)(tn_dev_timeout_ns(d) / TN_NS_PER_MS));
+      return tn_dev_fail(d, r,
+                         "dynamixel: id %u: no status packet within "
+                         "%lld ms",
+                         id, (long long)(tn_dev_timeout_ns(d) / TN_NS_PER_MS));
     return tn_dev_fail(d, r, "dynamixel: id %u: %s", id, tn_strerror(r));
   }
-  int rc = s->proto == 2
-               ? tn_dxl2_reply_decode(s->frame, (size_t)r, id, n_params, &s->pk)
-               : tn_dxl1_reply_decode(s->frame, (size_t)r, id, n_params,
-                                      &s->pk);
+  int rc =
+      s->proto == 2
+          ? tn_dxl2_reply_decode(s->frame, (size_t)r, id, n_params, &s->pk)
+          : tn_dxl1_reply_decode(s->frame, (size_t)r, id, n_params, &s->pk);
   if (rc == 0) {
     tn_dev_count_reply(d);
     return 0;
@@ -136,12 +138,12 @@ static int status(tn_dev *d, uint8_t id, int n_params) {
 /* One Sync Write of len bytes at addr to n servos (ids/data in s). */
 static int sync_write(tn_dev *d, uint16_t addr, uint16_t len, int n) {
   dxl *s = tn_dev_priv(d);
-  int k = s->proto == 2
-              ? tn_dxl2_sync_write_encode(s->tx, sizeof s->tx, addr, len,
-                                          s->ids, s->data, (size_t)n)
-              : tn_dxl1_sync_write_encode(s->tx, sizeof s->tx, (uint8_t)addr,
-                                          (uint8_t)len, s->ids, s->data,
-                                          (size_t)n);
+  int k =
+      s->proto == 2
+          ? tn_dxl2_sync_write_encode(s->tx, sizeof s->tx, addr, len, s->ids,
+                                      s->data, (size_t)n)
+          : tn_dxl1_sync_write_encode(s->tx, sizeof s->tx, (uint8_t)addr,
+                                      (uint8_t)len, s->ids, s->data, (size_t)n);
   return send(d, s->tx, k);
 }
 
@@ -177,26 +179,12 @@ static int write_each(tn_dev *d, int ch, uint16_t addr, uint16_t len,
   return 0;
 }
 
-/* ---- options and open ---------------------------------------------------------- */
+/* ---- options and open
+ * ---------------------------------------------------------- */
 
-static int string_option(tn_dev *d, const char *key, const char *const *names,
-                         int def, int *out) {
-  const char *v = tn_hw_config_option(tn_dev_config(d), key);
-  *out = def;
-  if (!v)
-    return 0;
-  for (int i = 0; names[i]; i++)
-    if (strcmp(v, names[i]) == 0) {
-      *out = i;
-      return 0;
-    }
-  return tn_dev_fail(d, TN_EINVAL, "dynamixel: option %s: '%s' is not one of "
-                     "%s%s%s%s%s", key, v, names[0], names[1] ? ", " : "",
-                     names[1] ? names[1] : "", names[2] ? ", " : "",
-                     names[2] ? names[2] : "");
+static long p1_max_position(const dxl *s) {
+  return s->mx ? 4095 : 1023;
 }
-
-static long p1_max_position(const dxl *s) { return s->mx ? 4095 : 1023; }
 
 static long lit(tn_dev *d, const tn_dev_channel *c, double v) {
   (void)d;
@@ -218,8 +206,8 @@ static int reboot_if_latched(tn_dev *d, uint8_t id) {
   uint8_t bits = s->pk.params[0];
   /* Reboot is answered before the servo goes quiet, but only at Status
    * Return Level 2; at 0 or 1 the wait below simply times out. */
-  if ((rc = request(d, s->tx, tn_dxl2_reboot_encode(s->tx, sizeof s->tx,
-                                                    id))) < 0)
+  if ((rc = request(d, s->tx, tn_dxl2_reboot_encode(s->tx, sizeof s->tx, id))) <
+      0)
     return rc;
   rc = status(d, id, 0);
   if (rc < 0 && rc != TN_ETIMEOUT)
@@ -231,14 +219,17 @@ static int reboot_if_latched(tn_dev *d, uint8_t id) {
       rc = status(d, id, 3);
   } while (rc == TN_ETIMEOUT && tn_clock_now() < end);
   if (rc < 0)
-    return tn_dev_fail(d, rc, "dynamixel: id %u did not come back after "
-                       "reboot: %s", id, tn_strerror(rc));
+    return tn_dev_fail(d, rc,
+                       "dynamixel: id %u did not come back after "
+                       "reboot: %s",
+                       id, tn_strerror(rc));
   if ((rc = read_one(d, id, TN_DXL_X_HARDWARE_ERROR_STATUS, 1)) < 0)
     return rc;
   if (s->pk.params[0])
-    return tn_dev_fail(d, TN_EDEVICE, "dynamixel: id %u: hardware error "
-                       "0x%02X persists after reboot (was 0x%02X)", id,
-                       s->pk.params[0], bits);
+    return tn_dev_fail(d, TN_EDEVICE,
+                       "dynamixel: id %u: hardware error "
+                       "0x%02X persists after reboot (was 0x%02X)",
+                       id, s->pk.params[0], bits);
   return 0;
 }
 
@@ -251,42 +242,35 @@ static int dxl_open(tn_dev *d) {
   s->proto = (int)proto;
   static const char *const series[] = {"ax", "mx", NULL};
   static const char *const reads[] = {"sync", "bulk", "single", NULL};
-  if ((rc = string_option(d, "series", series, 0, &s->mx)) < 0)
+  if ((rc = tn_bus_opt_choice(d, "series", series, 0, &s->mx)) < 0)
     return rc;
-  if ((rc = string_option(d, "read", reads, s->proto == 2 ? READ_SYNC
-                                                         : READ_SINGLE,
-                          &s->read)) < 0)
+  if ((rc = tn_bus_opt_choice(d, "read", reads,
+                              s->proto == 2 ? READ_SYNC : READ_SINGLE,
+                              &s->read)) < 0)
     return rc;
   if (s->proto == 1 && s->read == READ_SYNC)
-    return tn_dev_fail(d, TN_EINVAL, "dynamixel: Protocol 1.0 has no Sync "
+    return tn_dev_fail(d, TN_EINVAL,
+                       "dynamixel: Protocol 1.0 has no Sync "
                        "Read (use read: single, or bulk on MX)");
   if (s->proto == 1 && s->read == READ_BULK && !s->mx)
-    return tn_dev_fail(d, TN_EINVAL, "dynamixel: Bulk Read needs MX servos "
+    return tn_dev_fail(d, TN_EINVAL,
+                       "dynamixel: Bulk Read needs MX servos "
                        "(series: mx); AX answers only single reads");
-  if ((rc = tn_dev_option_int(d, "return_delay_us", 0, 508, -1, &delay_us)) <
-      0)
+  if ((rc = tn_dev_option_int(d, "return_delay_us", 0, 508, -1, &delay_us)) < 0)
     return rc;
   if ((rc = tn_dev_option_int(d, "reboot_on_error", 0, 1, 0, &reboot)) < 0)
     return rc;
   if (reboot && s->proto != 2)
-    return tn_dev_fail(d, TN_EINVAL, "dynamixel: reboot_on_error needs "
+    return tn_dev_fail(d, TN_EINVAL,
+                       "dynamixel: reboot_on_error needs "
                        "Protocol 2.0 (1.0 servos have no Reboot)");
+  double lo = s->proto == 2 ? -2147483648.0 : 0.0;
+  double hi = s->proto == 2 ? 2147483647.0 : (double)p1_max_position(s);
+  if ((rc = tn_bus_check_channels(d, lo, hi)) < 0)
+    return rc;
   int n = tn_dev_n_channels(d);
-  for (int i = 0; i < n; i++) {
-    const tn_dev_channel *c = tn_dev_channel_get(d, i);
-    for (int j = 0; j < i; j++)
-      if (tn_dev_channel_get(d, j)->id == c->id)
-        return tn_dev_fail(d, TN_EINVAL, "dynamixel: channels %d and %d "
-                           "both drive id %d", j, i, c->id);
-    double lo = s->proto == 2 ? -2147483648.0 : 0.0;
-    double hi = s->proto == 2 ? 2147483647.0 : (double)p1_max_position(s);
-    if (ceil(c->min) < lo || floor(c->max) > hi)
-      return tn_dev_fail(d, TN_EINVAL, "dynamixel: channel %d (id %d): limits "
-                         "%g..%g outside the servo's %g..%g", i, c->id,
-                         c->min, c->max, lo, hi);
-  }
-  tn_bus_rx_init(&s->rx, s->proto == 2 ? tn_dxl2_frame_find
-                                       : tn_dxl1_frame_find,
+  tn_bus_rx_init(&s->rx,
+                 s->proto == 2 ? tn_dxl2_frame_find : tn_dxl1_frame_find,
                  s->proto == 2 ? valid2 : valid1);
   unsigned caps = tn_dev_get_ops(d)->caps;
   if (s->proto == 1)
@@ -298,33 +282,35 @@ static int dxl_open(tn_dev *d) {
   if (delay_us >= 0) {
     /* Return Delay Time is EEPROM: the servo refuses it while torque is
      * on, so torque goes off first (the caller enables it afterwards). */
-    uint16_t torque = s->proto == 2 ? TN_DXL_X_TORQUE_ENABLE
-                                    : TN_DXL_AX_TORQUE_ENABLE;
+    uint16_t torque =
+        s->proto == 2 ? TN_DXL_X_TORQUE_ENABLE : TN_DXL_AX_TORQUE_ENABLE;
     if ((rc = write_each(d, -1, torque, 1, lit, 0)) < 0)
       return rc;
-    if ((rc = write_each(d, -1, s->proto == 2 ? TN_DXL_X_RETURN_DELAY_TIME
-                                        : TN_DXL_AX_RETURN_DELAY_TIME,
+    if ((rc = write_each(d, -1,
+                         s->proto == 2 ? TN_DXL_X_RETURN_DELAY_TIME
+                                       : TN_DXL_AX_RETURN_DELAY_TIME,
                          1, lit, (double)(delay_us / 2))) < 0)
       return rc;
   }
   return 0;
 }
 
-/* ---- commands ------------------------------------------------------------------- */
+/* ---- commands
+ * ------------------------------------------------------------------- */
 
 static int dxl_set_torque(tn_dev *d, int ch, int on) {
   dxl *s = tn_dev_priv(d);
-  return write_each(d, ch, s->proto == 2 ? TN_DXL_X_TORQUE_ENABLE
-                                         : TN_DXL_AX_TORQUE_ENABLE,
-                    1, lit, on ? 1 : 0);
+  return write_each(
+      d, ch, s->proto == 2 ? TN_DXL_X_TORQUE_ENABLE : TN_DXL_AX_TORQUE_ENABLE,
+      1, lit, on ? 1 : 0);
 }
 
 static int dxl_write_targets(tn_dev *d, const int *ch, const double *angle_rad,
                              int n, tn_ns move_ns) {
   dxl *s = tn_dev_priv(d);
   uint16_t len = s->proto == 2 ? 4 : 2;
-  uint16_t addr = s->proto == 2 ? TN_DXL_X_GOAL_POSITION
-                                : TN_DXL_AX_GOAL_POSITION;
+  uint16_t addr =
+      s->proto == 2 ? TN_DXL_X_GOAL_POSITION : TN_DXL_AX_GOAL_POSITION;
   (void)move_ns;
   for (int first = 0; first < n;) {
     int k = 0;
@@ -379,14 +365,14 @@ static int dxl_set_speed(tn_dev *d, int ch, double speed_rad_s) {
   if (s->proto == 2)
     return write_each(d, ch, TN_DXL_X_PROFILE_VELOCITY, 4, speed_value,
                       speed_rad_s);
-  return write_each(d, ch, TN_DXL_AX_MOVING_SPEED, 2, speed_value,
-                    speed_rad_s);
+  return write_each(d, ch, TN_DXL_AX_MOVING_SPEED, 2, speed_value, speed_rad_s);
 }
 
 static int dxl_set_accel(tn_dev *d, int ch, double accel_rad_s2) {
   dxl *s = tn_dev_priv(d);
   if (s->proto != 2)
-    return tn_dev_fail(d, TN_ENOTSUP, "dynamixel: Protocol 1.0 servos have "
+    return tn_dev_fail(d, TN_ENOTSUP,
+                       "dynamixel: Protocol 1.0 servos have "
                        "no profile acceleration");
   return write_each(d, ch, TN_DXL_X_PROFILE_ACCELERATION, 4, accel_value,
                     accel_rad_s2);
@@ -406,16 +392,17 @@ static int read_one(tn_dev *d, uint8_t id, uint16_t addr, uint16_t len) {
 static int dxl_read_positions(tn_dev *d, const int *ch, double *angle_rad,
                               int n) {
   dxl *s = tn_dev_priv(d);
-  uint16_t addr = s->proto == 2 ? TN_DXL_X_PRESENT_POSITION
-                                : TN_DXL_AX_PRESENT_POSITION;
+  uint16_t addr =
+      s->proto == 2 ? TN_DXL_X_PRESENT_POSITION : TN_DXL_AX_PRESENT_POSITION;
   uint16_t len = s->proto == 2 ? 4 : 2;
   for (int first = 0; first < n;) {
-    int k = s->read == READ_SINGLE ? 1 : (n - first < MAX_BATCH ? n - first
-                                                               : MAX_BATCH);
+    int k = s->read == READ_SINGLE
+                ? 1
+                : (n - first < MAX_BATCH ? n - first : MAX_BATCH);
     tn_dxl_bulk_item items[MAX_BATCH];
     for (int i = 0; i < k; i++) {
-      const tn_dev_channel *c = tn_dev_channel_get(d, ch ? ch[first + i]
-                                                         : first + i);
+      const tn_dev_channel *c =
+          tn_dev_channel_get(d, ch ? ch[first + i] : first + i);
       s->ids[i] = (uint8_t)c->id;
       items[i] = (tn_dxl_bulk_item){(uint8_t)c->id, addr, len, NULL};
     }
@@ -426,16 +413,14 @@ static int dxl_read_positions(tn_dev *d, const int *ch, double *angle_rad,
                                      (size_t)k);
       break;
     case READ_BULK:
-      enc = s->proto == 2
-                ? tn_dxl2_bulk_read_encode(s->tx, sizeof s->tx, items,
-                                           (size_t)k)
-                : tn_dxl1_bulk_read_encode(s->tx, sizeof s->tx, items,
-                                           (size_t)k);
+      enc =
+          s->proto == 2
+              ? tn_dxl2_bulk_read_encode(s->tx, sizeof s->tx, items, (size_t)k)
+              : tn_dxl1_bulk_read_encode(s->tx, sizeof s->tx, items, (size_t)k);
       break;
     default:
       enc = s->proto == 2
-                ? tn_dxl2_read_encode(s->tx, sizeof s->tx, s->ids[0], addr,
-                                      len)
+                ? tn_dxl2_read_encode(s->tx, sizeof s->tx, s->ids[0], addr, len)
                 : tn_dxl1_read_encode(s->tx, sizeof s->tx, s->ids[0],
                                       (uint8_t)addr, (uint8_t)len);
       break;
@@ -448,8 +433,8 @@ static int dxl_read_positions(tn_dev *d, const int *ch, double *angle_rad,
         return rc;
       double units = s->proto == 2 ? (double)tn_dxl_get_s32(s->pk.params)
                                    : (double)tn_dxl_get_u16(s->pk.params);
-      const tn_dev_channel *c = tn_dev_channel_get(d, ch ? ch[first + i]
-                                                         : first + i);
+      const tn_dev_channel *c =
+          tn_dev_channel_get(d, ch ? ch[first + i] : first + i);
       angle_rad[first + i] = tn_dev_channel_decode(c, units);
     }
     first += k;
@@ -547,15 +532,15 @@ static int dxl_ping(tn_dev *d, int id, tn_dev_info *out) {
   int rc;
   unsigned fw;
   if (s->proto == 2) {
-    rc = request(d, s->tx, tn_dxl2_ping_encode(s->tx, sizeof s->tx,
-                                               (uint8_t)id));
+    rc = request(d, s->tx,
+                 tn_dxl2_ping_encode(s->tx, sizeof s->tx, (uint8_t)id));
     if (rc < 0 || (rc = status(d, (uint8_t)id, 3)) < 0)
       return rc;
     out->model_number = tn_dxl_get_u16(s->pk.params);
     fw = s->pk.params[2];
   } else {
-    rc = request(d, s->tx, tn_dxl1_ping_encode(s->tx, sizeof s->tx,
-                                               (uint8_t)id));
+    rc = request(d, s->tx,
+                 tn_dxl1_ping_encode(s->tx, sizeof s->tx, (uint8_t)id));
     if (rc < 0 || (rc = status(d, (uint8_t)id, 0)) < 0)
       return rc;
     /* 1.0's ping says nothing; model (0, 2 bytes) and firmware (2). */
@@ -578,7 +563,8 @@ static int dxl_ping(tn_dev *d, int id, tn_dev_info *out) {
 static int dxl_arm_watchdog(tn_dev *d, tn_ns timeout_ns) {
   dxl *s = tn_dev_priv(d);
   if (s->proto != 2)
-    return tn_dev_fail(d, TN_ENOTSUP, "dynamixel: Protocol 1.0 servos have "
+    return tn_dev_fail(d, TN_ENOTSUP,
+                       "dynamixel: Protocol 1.0 servos have "
                        "no bus watchdog");
   /* Rounded up so the servo never trips earlier than asked. */
   tn_ns units = (timeout_ns + WATCHDOG_UNIT_NS - 1) / WATCHDOG_UNIT_NS;
@@ -630,7 +616,9 @@ const tn_dev_ops tn_drv_dynamixel = {
     .max_batch = MAX_BATCH,
     .max_frame = TX_CAP,
     /* X-series factory baud; AX ships at 1 Mbps and needs ?baud=1000000. */
-    .line_default = {.baud = 57600, .data_bits = 8, .stop_bits = 1,
+    .line_default = {.baud = 57600,
+                     .data_bits = 8,
+                     .stop_bits = 1,
                      .parity = TN_PARITY_NONE},
     .timeout_ms = 50,
     .options = options,

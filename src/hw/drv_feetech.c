@@ -9,6 +9,7 @@
  * Deliberately not here: EEPROM writes (IDs, limits, offsets need the lock
  * dance at address 55), wheel and PWM modes, and on SCS parts goal speed and
  * acceleration, whose units the sources do not pin down. */
+#include "hw/bus_opts.h"
 #include "hw/bus_rx.h"
 #include "hw/device.h"
 #include "hw/feetech_proto.h"
@@ -39,7 +40,7 @@ typedef struct ft {
   tn_ft_packet pk;
 } ft;
 
-static const char *const options[] = {"family", "read", NULL};
+static const char *const options[] = {"family", "read", "ids", NULL};
 
 static int valid(const uint8_t *f, size_t n) {
   return tn_ft_checksum(f, n - 1) == f[n - 1] ? 0 : TN_ECRC;
@@ -64,11 +65,11 @@ static int request(tn_dev *d, const uint8_t *tx, int n) {
 static int reply(tn_dev *d, uint8_t id, int n_params) {
   ft *s = tn_dev_priv(d);
   tn_link *l = tn_dev_link(d);
-  tn_ns deadline = tn_clock_now() + tn_dev_timeout_ns(d) +
-                   tn_link_byte_time_ns(l) *
-                       (tn_ns)(TN_FT_MIN_REPLY_LEN + n_params);
-  int r = tn_bus_rx_frame(&s->rx, l, deadline, tn_dev_interbyte_ns(d),
-                          s->frame, sizeof s->frame);
+  tn_ns deadline =
+      tn_clock_now() + tn_dev_timeout_ns(d) +
+      tn_link_byte_time_ns(l) * (tn_ns)(TN_FT_MIN_REPLY_LEN + n_params);
+  int r = tn_bus_rx_frame(&s->rx, l, deadline, tn_dev_interbyte_ns(d), s->frame,
+                          sizeof s->frame);
   if (r < 0) {
     if (r != TN_ETIMEOUT && r != TN_EGONE && r != TN_ECLOSED) {
       tn_link_flush(l);
@@ -100,8 +101,8 @@ static int reply(tn_dev *d, uint8_t id, int n_params) {
 typedef long (*value_fn)(const tn_dev_channel *c, double arg);
 
 /* A per-channel register value (fn) to channel ch, or all when ch < 0. */
-static int write_each(tn_dev *d, int ch, uint8_t addr, uint8_t len,
-                      value_fn fn, double arg) {
+static int write_each(tn_dev *d, int ch, uint8_t addr, uint8_t len, value_fn fn,
+                      double arg) {
   ft *s = tn_dev_priv(d);
   int first = ch < 0 ? 0 : ch, last = ch < 0 ? tn_dev_n_channels(d) : ch + 1;
   while (first < last) {
@@ -132,36 +133,19 @@ static long lit(const tn_dev_channel *c, double v) {
 
 static int ft_open(tn_dev *d) {
   ft *s = tn_dev_priv(d);
-  const char *fam = tn_hw_config_option(tn_dev_config(d), "family");
-  if (!fam || strcmp(fam, "sts") == 0)
-    s->fam = TN_FT_STS;
-  else if (strcmp(fam, "scs") == 0)
-    s->fam = TN_FT_SCS;
-  else
-    return tn_dev_fail(d, TN_EINVAL, "feetech: option family: '%s' is not "
-                       "sts or scs", fam);
-  const char *rd = tn_hw_config_option(tn_dev_config(d), "read");
-  if (!rd)
-    s->sync_read = s->fam == TN_FT_STS;
-  else if (strcmp(rd, "sync") == 0 || strcmp(rd, "single") == 0)
-    s->sync_read = rd[1] == 'y';
-  else
-    return tn_dev_fail(d, TN_EINVAL, "feetech: option read: '%s' is not "
-                       "sync or single", rd);
-  int n = tn_dev_n_channels(d);
-  double lo = s->fam == TN_FT_STS ? -STS_POS_MAX : 0;
-  double hi = s->fam == TN_FT_STS ? STS_POS_MAX : SCS_POS_MAX;
-  for (int i = 0; i < n; i++) {
-    const tn_dev_channel *c = tn_dev_channel_get(d, i);
-    for (int j = 0; j < i; j++)
-      if (tn_dev_channel_get(d, j)->id == c->id)
-        return tn_dev_fail(d, TN_EINVAL, "feetech: channels %d and %d both "
-                           "drive id %d", j, i, c->id);
-    if (ceil(c->min) < lo || floor(c->max) > hi)
-      return tn_dev_fail(d, TN_EINVAL, "feetech: channel %d (id %d): limits "
-                         "%g..%g outside the servo's %g..%g", i, c->id,
-                         c->min, c->max, lo, hi);
-  }
+  static const char *const families[] = {"sts", "scs", NULL};
+  static const char *const reads[] = {"sync", "single", NULL};
+  int fam, rd, rc;
+  if ((rc = tn_bus_opt_choice(d, "family", families, 0, &fam)) < 0)
+    return rc;
+  s->fam = fam ? TN_FT_SCS : TN_FT_STS;
+  /* SCS parts predate Sync Read in some firmware: single reads there. */
+  if ((rc = tn_bus_opt_choice(d, "read", reads, fam ? 1 : 0, &rd)) < 0)
+    return rc;
+  s->sync_read = rd == 0;
+  if ((rc = tn_bus_check_channels(d, fam ? 0 : -STS_POS_MAX,
+                                  fam ? SCS_POS_MAX : STS_POS_MAX)) < 0)
+    return rc;
   tn_bus_rx_init(&s->rx, tn_ft_frame_find, valid);
   if (s->fam == TN_FT_SCS)
     tn_dev_caps_set(d, tn_dev_get_ops(d)->caps &
@@ -243,8 +227,8 @@ static int ft_set_accel(tn_dev *d, int ch, double accel_rad_s2) {
 
 static int read_one(tn_dev *d, uint8_t id, uint8_t addr, uint8_t len) {
   ft *s = tn_dev_priv(d);
-  int rc = request(d, s->tx, tn_ft_read_encode(s->tx, sizeof s->tx, id, addr,
-                                               len));
+  int rc =
+      request(d, s->tx, tn_ft_read_encode(s->tx, sizeof s->tx, id, addr, len));
   return rc < 0 ? rc : reply(d, id, len);
 }
 
@@ -252,17 +236,15 @@ static int ft_read_positions(tn_dev *d, const int *ch, double *angle_rad,
                              int n) {
   ft *s = tn_dev_priv(d);
   for (int first = 0; first < n;) {
-    int k = !s->sync_read ? 1 : (n - first < MAX_BATCH ? n - first
-                                                       : MAX_BATCH);
+    int k = !s->sync_read ? 1 : (n - first < MAX_BATCH ? n - first : MAX_BATCH);
     for (int i = 0; i < k; i++)
       s->ids[i] =
           (uint8_t)tn_dev_channel_get(d, ch ? ch[first + i] : first + i)->id;
-    int enc = s->sync_read
-                  ? tn_ft_sync_read_encode(s->tx, sizeof s->tx,
-                                           TN_FT_STS_PRESENT_POSITION, 2,
-                                           s->ids, (size_t)k)
-                  : tn_ft_read_encode(s->tx, sizeof s->tx, s->ids[0],
-                                      TN_FT_STS_PRESENT_POSITION, 2);
+    int enc = s->sync_read ? tn_ft_sync_read_encode(s->tx, sizeof s->tx,
+                                                    TN_FT_STS_PRESENT_POSITION,
+                                                    2, s->ids, (size_t)k)
+                           : tn_ft_read_encode(s->tx, sizeof s->tx, s->ids[0],
+                                               TN_FT_STS_PRESENT_POSITION, 2);
     int rc = request(d, s->tx, enc);
     if (rc < 0)
       return rc;
@@ -273,9 +255,10 @@ static int ft_read_positions(tn_dev *d, const int *ch, double *angle_rad,
          * wait for it), so a later one's reply means this one is silent. */
         for (int j = i + 1; rc == TN_EBADID && j < k; j++)
           if (s->pk.id == s->ids[j])
-            return tn_dev_fail(d, TN_ETIMEOUT, "feetech: id %u: no reply "
-                               "(id %u answered in its place)", s->ids[i],
-                               s->pk.id);
+            return tn_dev_fail(d, TN_ETIMEOUT,
+                               "feetech: id %u: no reply "
+                               "(id %u answered in its place)",
+                               s->ids[i], s->pk.id);
         return rc;
       }
       const tn_dev_channel *c =
@@ -328,8 +311,8 @@ static int ft_ping(tn_dev *d, int id, tn_dev_info *out) {
   ft *s = tn_dev_priv(d);
   if (id < 0)
     return tn_dev_fail(d, TN_EINVAL, "feetech: ping needs a servo id");
-  int rc = request(d, s->tx, tn_ft_ping_encode(s->tx, sizeof s->tx,
-                                               (uint8_t)id));
+  int rc =
+      request(d, s->tx, tn_ft_ping_encode(s->tx, sizeof s->tx, (uint8_t)id));
   if (rc < 0 || (rc = reply(d, (uint8_t)id, 0)) < 0)
     return rc;
   /* Firmware major/minor (0, 1), END (2), model major/minor (3, 4). */
@@ -372,7 +355,9 @@ const tn_dev_ops tn_drv_feetech = {
     .max_batch = MAX_BATCH,
     .max_frame = TX_CAP,
     /* STS factory baud. */
-    .line_default = {.baud = 1000000, .data_bits = 8, .stop_bits = 1,
+    .line_default = {.baud = 1000000,
+                     .data_bits = 8,
+                     .stop_bits = 1,
                      .parity = TN_PARITY_NONE},
     .timeout_ms = 50,
     .options = options,

@@ -9,6 +9,7 @@
  * Deliberately not here: ID, offset and limit writes (they are saved in the
  * servo), motor (wheel) mode, and a status read: the servo has no error
  * register, only alarm settings. */
+#include "hw/bus_opts.h"
 #include "hw/bus_rx.h"
 #include "hw/device.h"
 #include "hw/lx16a_proto.h"
@@ -27,7 +28,7 @@ typedef struct lx {
   tn_lx_packet pk;
 } lx;
 
-static const char *const options[] = {"move", NULL};
+static const char *const options[] = {"move", "ids", NULL};
 
 static int valid(const uint8_t *f, size_t n) {
   return tn_lx_checksum(f, n - 1) == f[n - 1] ? 0 : TN_ECRC;
@@ -36,8 +37,7 @@ static int valid(const uint8_t *f, size_t n) {
 static int send(tn_dev *d, int n) {
   lx *s = tn_dev_priv(d);
   if (n < 0)
-    return tn_dev_fail(d, n, "lx16a: cannot encode frame: %s",
-                       tn_strerror(n));
+    return tn_dev_fail(d, n, "lx16a: cannot encode frame: %s", tn_strerror(n));
   return tn_dev_xfer(d, s->tx, (size_t)n, NULL, 0);
 }
 
@@ -52,8 +52,8 @@ static int query(tn_dev *d, uint8_t id, uint8_t cmd, int n_params) {
     return rc;
   tn_ns deadline = tn_clock_now() + tn_dev_timeout_ns(d) +
                    tn_link_byte_time_ns(l) * (tn_ns)(6 + 6 + n_params);
-  int r = tn_bus_rx_frame(&s->rx, l, deadline, tn_dev_interbyte_ns(d),
-                          s->frame, sizeof s->frame);
+  int r = tn_bus_rx_frame(&s->rx, l, deadline, tn_dev_interbyte_ns(d), s->frame,
+                          sizeof s->frame);
   if (r < 0) {
     if (r != TN_ETIMEOUT && r != TN_EGONE && r != TN_ECLOSED) {
       tn_link_flush(l);
@@ -72,36 +72,24 @@ static int query(tn_dev *d, uint8_t id, uint8_t cmd, int n_params) {
   tn_link_flush(l);
   tn_bus_rx_reset(&s->rx);
   if (rc == TN_EBADID)
-    return tn_dev_fail(d, rc, "lx16a: reply from id %u, expected %u",
-                       s->pk.id, id);
+    return tn_dev_fail(d, rc, "lx16a: reply from id %u, expected %u", s->pk.id,
+                       id);
   if (rc == TN_EPROTO && s->pk.cmd != cmd)
-    return tn_dev_fail(d, rc, "lx16a: id %u: reply to command %u, expected "
-                       "%u", id, s->pk.cmd, cmd);
+    return tn_dev_fail(d, rc,
+                       "lx16a: id %u: reply to command %u, expected "
+                       "%u",
+                       id, s->pk.cmd, cmd);
   return tn_dev_fail(d, rc, "lx16a: id %u: %s", id, tn_strerror(rc));
 }
 
 static int lx_open(tn_dev *d) {
   lx *s = tn_dev_priv(d);
-  const char *mv = tn_hw_config_option(tn_dev_config(d), "move");
-  if (!mv || strcmp(mv, "immediate") == 0)
-    s->synced = 0;
-  else if (strcmp(mv, "synced") == 0)
-    s->synced = 1;
-  else
-    return tn_dev_fail(d, TN_EINVAL, "lx16a: option move: '%s' is not "
-                       "immediate or synced", mv);
-  int n = tn_dev_n_channels(d);
-  for (int i = 0; i < n; i++) {
-    const tn_dev_channel *c = tn_dev_channel_get(d, i);
-    for (int j = 0; j < i; j++)
-      if (tn_dev_channel_get(d, j)->id == c->id)
-        return tn_dev_fail(d, TN_EINVAL, "lx16a: channels %d and %d both "
-                           "drive id %d", j, i, c->id);
-    if (ceil(c->min) < 0 || floor(c->max) > TN_LX_POS_MAX)
-      return tn_dev_fail(d, TN_EINVAL, "lx16a: channel %d (id %d): limits "
-                         "%g..%g outside the servo's 0..%d", i, c->id,
-                         c->min, c->max, TN_LX_POS_MAX);
-  }
+  static const char *const moves[] = {"immediate", "synced", NULL};
+  int rc = tn_bus_opt_choice(d, "move", moves, 0, &s->synced);
+  if (rc < 0)
+    return rc;
+  if ((rc = tn_bus_check_channels(d, 0, TN_LX_POS_MAX)) < 0)
+    return rc;
   tn_bus_rx_init(&s->rx, tn_lx_frame_find, valid);
   return 0;
 }
@@ -124,8 +112,8 @@ static int lx_write_targets(tn_dev *d, const int *ch, const double *angle_rad,
   /* Rounded to the nearest ms; longer than the servo allows means "as
    * slowly as it can", not an error. */
   tn_ns ms = (move_ns + TN_NS_PER_MS / 2) / TN_NS_PER_MS;
-  uint16_t time_ms = (uint16_t)(ms > TN_LX_TIME_MAX_MS ? TN_LX_TIME_MAX_MS
-                                                       : ms);
+  uint16_t time_ms =
+      (uint16_t)(ms > TN_LX_TIME_MAX_MS ? TN_LX_TIME_MAX_MS : ms);
   for (int i = 0; i < n; i++) {
     const tn_dev_channel *c = tn_dev_channel_get(d, ch ? ch[i] : i);
     long v;
@@ -134,18 +122,18 @@ static int lx_write_targets(tn_dev *d, const int *ch, const double *angle_rad,
       return rc;
     if (rc == 1)
       tn_dev_count_clamped(d);
-    int k = s->synced ? tn_lx_move_time_wait_write_encode(
-                            s->tx, sizeof s->tx, (uint8_t)c->id, (uint16_t)v,
-                            time_ms)
-                      : tn_lx_move_time_write_encode(s->tx, sizeof s->tx,
-                                                     (uint8_t)c->id,
-                                                     (uint16_t)v, time_ms);
+    int k =
+        s->synced
+            ? tn_lx_move_time_wait_write_encode(
+                  s->tx, sizeof s->tx, (uint8_t)c->id, (uint16_t)v, time_ms)
+            : tn_lx_move_time_write_encode(s->tx, sizeof s->tx, (uint8_t)c->id,
+                                           (uint16_t)v, time_ms);
     if ((rc = send(d, k)) < 0)
       return rc;
   }
   if (s->synced)
-    return send(d, tn_lx_move_start_encode(s->tx, sizeof s->tx,
-                                           TN_LX_BROADCAST_ID));
+    return send(
+        d, tn_lx_move_start_encode(s->tx, sizeof s->tx, TN_LX_BROADCAST_ID));
   return 0;
 }
 
@@ -208,7 +196,9 @@ const tn_dev_ops tn_drv_lx16a = {
     .max_id = TN_LX_MAX_ID,
     .max_batch = 1,
     .max_frame = TN_LX_MAX_FRAME,
-    .line_default = {.baud = 115200, .data_bits = 8, .stop_bits = 1,
+    .line_default = {.baud = 115200,
+                     .data_bits = 8,
+                     .stop_bits = 1,
                      .parity = TN_PARITY_NONE},
     .timeout_ms = 50,
     .options = options,

@@ -210,8 +210,8 @@ static int bulk2(uint8_t *out, size_t cap, uint8_t inst,
   if (!out || !items || n == 0)
     return TN_EINVAL;
   for (size_t i = 0; i < n; i++)
-    if (items[i].id > TN_DXL2_MAX_ID || (with_data && items[i].len &&
-                                         !items[i].data))
+    if (items[i].id > TN_DXL2_MAX_ID ||
+        (with_data && items[i].len && !items[i].data))
       return TN_EINVAL;
   writer w;
   begin2(&w, out, cap, TN_DXL_BROADCAST_ID, inst);
@@ -448,8 +448,8 @@ int tn_dxl1_write_encode(uint8_t *out, size_t cap, uint8_t id, uint8_t addr,
   return write_like1(out, cap, id, TN_DXL_INST_WRITE, addr, data, n);
 }
 
-int tn_dxl1_reg_write_encode(uint8_t *out, size_t cap, uint8_t id,
-                             uint8_t addr, const uint8_t *data, size_t n) {
+int tn_dxl1_reg_write_encode(uint8_t *out, size_t cap, uint8_t id, uint8_t addr,
+                             const uint8_t *data, size_t n) {
   return write_like1(out, cap, id, TN_DXL_INST_REG_WRITE, addr, data, n);
 }
 
@@ -503,8 +503,8 @@ int tn_dxl1_bulk_read_encode(uint8_t *out, size_t cap,
     p[k++] = items[i].id;
     p[k++] = (uint8_t)items[i].addr;
   }
-  return tn_dxl1_encode(out, cap, TN_DXL_BROADCAST_ID, TN_DXL_INST_BULK_READ,
-                        p, k);
+  return tn_dxl1_encode(out, cap, TN_DXL_BROADCAST_ID, TN_DXL_INST_BULK_READ, p,
+                        k);
 }
 
 int tn_dxl1_packet_decode(const uint8_t *buf, size_t len, tn_dxl_packet *p) {

@@ -95,11 +95,11 @@ enum tn_dxl_x_addr {
   TN_DXL_X_PROTOCOL_TYPE = 13,
   TN_DXL_X_HOMING_OFFSET = 20, /* 4 */
   TN_DXL_X_TEMPERATURE_LIMIT = 31,
-  TN_DXL_X_MAX_VOLTAGE_LIMIT = 32, /* 2 */
-  TN_DXL_X_MIN_VOLTAGE_LIMIT = 34, /* 2 */
-  TN_DXL_X_PWM_LIMIT = 36,         /* 2 */
-  TN_DXL_X_CURRENT_LIMIT = 38,     /* 2 */
-  TN_DXL_X_VELOCITY_LIMIT = 44,    /* 4 */
+  TN_DXL_X_MAX_VOLTAGE_LIMIT = 32,  /* 2 */
+  TN_DXL_X_MIN_VOLTAGE_LIMIT = 34,  /* 2 */
+  TN_DXL_X_PWM_LIMIT = 36,          /* 2 */
+  TN_DXL_X_CURRENT_LIMIT = 38,      /* 2 */
+  TN_DXL_X_VELOCITY_LIMIT = 44,     /* 4 */
   TN_DXL_X_MAX_POSITION_LIMIT = 48, /* 4 */
   TN_DXL_X_MIN_POSITION_LIMIT = 52, /* 4 */
   TN_DXL_X_SHUTDOWN = 63,
@@ -287,8 +287,8 @@ int tn_dxl1_read_encode(uint8_t *out, size_t cap, uint8_t id, uint8_t addr,
                         uint8_t len);
 int tn_dxl1_write_encode(uint8_t *out, size_t cap, uint8_t id, uint8_t addr,
                          const uint8_t *data, size_t n);
-int tn_dxl1_reg_write_encode(uint8_t *out, size_t cap, uint8_t id,
-                             uint8_t addr, const uint8_t *data, size_t n);
+int tn_dxl1_reg_write_encode(uint8_t *out, size_t cap, uint8_t id, uint8_t addr,
+                             const uint8_t *data, size_t n);
 int tn_dxl1_action_encode(uint8_t *out, size_t cap, uint8_t id);
 int tn_dxl1_factory_reset_encode(uint8_t *out, size_t cap, uint8_t id);
 /* Sync Write: data holds n_ids * len bytes. */

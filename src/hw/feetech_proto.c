@@ -134,9 +134,9 @@ int tn_ft_write_pos_ex_encode(uint8_t *out, size_t cap, tn_ft_family fam,
   return tn_ft_write_encode(out, cap, id, TN_FT_STS_ACCELERATION, p, 7);
 }
 
-int tn_ft_sync_write_encode(uint8_t *out, size_t cap, uint8_t addr,
-                            uint8_t len, const uint8_t *ids,
-                            const uint8_t *data, size_t n_ids) {
+int tn_ft_sync_write_encode(uint8_t *out, size_t cap, uint8_t addr, uint8_t len,
+                            const uint8_t *ids, const uint8_t *data,
+                            size_t n_ids) {
   uint8_t p[TN_FT_MAX_PARAMS];
   if (!ids || n_ids == 0 || (len && !data))
     return TN_EINVAL;
@@ -176,8 +176,8 @@ int tn_ft_sync_write_pos_encode(uint8_t *out, size_t cap, tn_ft_family fam,
                                  data, n);
 }
 
-int tn_ft_sync_read_encode(uint8_t *out, size_t cap, uint8_t addr,
-                           uint8_t len, const uint8_t *ids, size_t n_ids) {
+int tn_ft_sync_read_encode(uint8_t *out, size_t cap, uint8_t addr, uint8_t len,
+                           const uint8_t *ids, size_t n_ids) {
   uint8_t p[TN_FT_MAX_PARAMS];
   if (!ids || n_ids == 0)
     return TN_EINVAL;
@@ -219,8 +219,8 @@ int tn_ft_packet_decode(const uint8_t *buf, size_t len, tn_ft_packet *p) {
   return 0;
 }
 
-int tn_ft_reply_decode(const uint8_t *buf, size_t len, uint8_t id,
-                       int n_params, tn_ft_packet *p) {
+int tn_ft_reply_decode(const uint8_t *buf, size_t len, uint8_t id, int n_params,
+                       tn_ft_packet *p) {
   int rc = tn_ft_packet_decode(buf, len, p);
   if (rc)
     return rc;

@@ -69,7 +69,7 @@ enum tn_ft_sts_addr {
   TN_FT_STS_MAX_TORQUE = 16, /* 2 */
   TN_FT_STS_OPERATING_MODE = 33,
   TN_FT_STS_TORQUE_ENABLE = 40,
-  TN_FT_STS_ACCELERATION = 41, /* 100 steps/s^2 */
+  TN_FT_STS_ACCELERATION = 41,  /* 100 steps/s^2 */
   TN_FT_STS_GOAL_POSITION = 42, /* 2, steps */
   TN_FT_STS_GOAL_TIME = 44,     /* 2, ms */
   TN_FT_STS_GOAL_SPEED = 46,    /* 2, steps/s */
@@ -141,20 +141,20 @@ int tn_ft_write_pos_ex_encode(uint8_t *out, size_t cap, tn_ft_family fam,
                               uint8_t id, uint8_t acc, int32_t pos,
                               uint16_t time_ms, int32_t speed);
 /* Sync Write: data holds n_ids * len bytes. */
-int tn_ft_sync_write_encode(uint8_t *out, size_t cap, uint8_t addr,
-                            uint8_t len, const uint8_t *ids,
-                            const uint8_t *data, size_t n_ids);
+int tn_ft_sync_write_encode(uint8_t *out, size_t cap, uint8_t addr, uint8_t len,
+                            const uint8_t *ids, const uint8_t *data,
+                            size_t n_ids);
 /* Sync Write of position, time, speed (addr 42, L = 6) for n servos. */
 int tn_ft_sync_write_pos_encode(uint8_t *out, size_t cap, tn_ft_family fam,
                                 const tn_ft_pos *items, size_t n);
-int tn_ft_sync_read_encode(uint8_t *out, size_t cap, uint8_t addr,
-                           uint8_t len, const uint8_t *ids, size_t n_ids);
+int tn_ft_sync_read_encode(uint8_t *out, size_t cap, uint8_t addr, uint8_t len,
+                           const uint8_t *ids, size_t n_ids);
 
 /* Decode exactly one frame as an instruction (p->inst) or a reply
  * (p->status). */
 int tn_ft_packet_decode(const uint8_t *buf, size_t len, tn_ft_packet *p);
-int tn_ft_reply_decode(const uint8_t *buf, size_t len, uint8_t id,
-                       int n_params, tn_ft_packet *p);
+int tn_ft_reply_decode(const uint8_t *buf, size_t len, uint8_t id, int n_params,
+                       tn_ft_packet *p);
 /* Position from a 2-byte Present Position reply (sign-magnitude, bit 15). */
 int32_t tn_ft_position_get(tn_ft_family fam, const uint8_t *p);
 

@@ -36,8 +36,8 @@ int tn_lx_encode(uint8_t *out, size_t cap, uint8_t id, uint8_t cmd,
   return (int)total;
 }
 
-static int move(uint8_t *out, size_t cap, uint8_t id, uint8_t cmd,
-                uint16_t pos, uint16_t time_ms) {
+static int move(uint8_t *out, size_t cap, uint8_t id, uint8_t cmd, uint16_t pos,
+                uint16_t time_ms) {
   if (pos > TN_LX_POS_MAX || time_ms > TN_LX_TIME_MAX_MS)
     return TN_ERANGE;
   uint8_t p[4] = {(uint8_t)(pos & 0xFF), (uint8_t)(pos >> 8),
@@ -105,8 +105,8 @@ int tn_lx_packet_decode(const uint8_t *buf, size_t len, tn_lx_packet *p) {
   return 0;
 }
 
-int tn_lx_reply_decode(const uint8_t *buf, size_t len, uint8_t id,
-                       uint8_t cmd, int n_params, tn_lx_packet *p) {
+int tn_lx_reply_decode(const uint8_t *buf, size_t len, uint8_t id, uint8_t cmd,
+                       int n_params, tn_lx_packet *p) {
   int rc = tn_lx_packet_decode(buf, len, p);
   if (rc)
     return rc;

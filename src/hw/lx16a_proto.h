@@ -23,7 +23,7 @@
 #define TN_LX_MIN_LEN 3
 #define TN_LX_MAX_LEN 7
 #define TN_LX_MAX_FRAME (TN_LX_HEADER_LEN + TN_LX_MAX_LEN)
-#define TN_LX_POS_MAX 1000       /* 0..1000 = 0..240 deg */
+#define TN_LX_POS_MAX 1000 /* 0..1000 = 0..240 deg */
 #define TN_LX_TIME_MAX_MS 30000
 
 /* Command numbers; the PDF's typos (position "0~100", ANGLE_OFFSET_READ as
@@ -95,9 +95,10 @@ int tn_lx_read_encode(uint8_t *out, size_t cap, uint8_t id, uint8_t cmd);
 /* Decode exactly one frame. */
 int tn_lx_packet_decode(const uint8_t *buf, size_t len, tn_lx_packet *p);
 /* Decode the reply to command cmd from servo id (TN_LX_BROADCAST_ID accepts
- * any ID, for ID_READ), with exactly n_params data bytes (n_params < 0: any). */
-int tn_lx_reply_decode(const uint8_t *buf, size_t len, uint8_t id,
-                       uint8_t cmd, int n_params, tn_lx_packet *p);
+ * any ID, for ID_READ), with exactly n_params data bytes (n_params < 0: any).
+ */
+int tn_lx_reply_decode(const uint8_t *buf, size_t len, uint8_t id, uint8_t cmd,
+                       int n_params, tn_lx_packet *p);
 /* Little-endian two's complement helpers for reply data. */
 static inline int16_t tn_lx_get_s16(const uint8_t *p) {
   uint16_t u = (uint16_t)(p[0] | (p[1] << 8));

@@ -92,10 +92,10 @@ static void table_write(bus *b, uint8_t id, unsigned addr, const uint8_t *v,
     return;
   memcpy(b->table[id] + addr, v, n);
   /* The servo "arrives" at once: present position follows goal. */
-  unsigned goal = b->proto == 2 ? TN_DXL_X_GOAL_POSITION
-                                : TN_DXL_AX_GOAL_POSITION;
-  unsigned pres = b->proto == 2 ? TN_DXL_X_PRESENT_POSITION
-                                : TN_DXL_AX_PRESENT_POSITION;
+  unsigned goal =
+      b->proto == 2 ? TN_DXL_X_GOAL_POSITION : TN_DXL_AX_GOAL_POSITION;
+  unsigned pres =
+      b->proto == 2 ? TN_DXL_X_PRESENT_POSITION : TN_DXL_AX_PRESENT_POSITION;
   if (addr == goal)
     memcpy(b->table[id] + pres, v, n);
 }
@@ -205,6 +205,7 @@ typedef struct fx {
   tn_hw_device_config cfg;
   tn_hw_option opts[6];
   tn_dev *d;
+  char msg[256];
 } fx;
 
 static const double UPR2 = 4096.0 / (2.0 * M_PI);
@@ -250,10 +251,9 @@ static void fx_open(fx *f, int proto, const char *const *kv, int n_kv,
                                  .uri = f->p->uri,
                                  .options = f->opts,
                                  .n_options = n_kv};
-  char msg[256] = "";
-  int rc = tn_dev_open(&f->cfg, ch, n_ch, &f->d, msg, sizeof msg);
+  int rc = tn_dev_open(&f->cfg, ch, n_ch, &f->d, f->msg, sizeof f->msg);
   if (rc != want)
-    fprintf(stderr, "open: %s (%s)\n", tn_strerror(rc), msg);
+    fprintf(stderr, "open: %s (%s)\n", tn_strerror(rc), f->msg);
   assert_int_equal(rc, want);
 }
 
@@ -339,7 +339,8 @@ static void test_p2_commands_on_the_wire(void **state) {
   fx_open(&f, 2, NULL, 0, CH2, 3, 0);
   tn_hwtest_received_clear(f.p);
   assert_int_equal(tn_dev_set_torque(f.d, -1, 1), 0);
-  expect_wire(&f, "FF FF FD 00 FE 0D 00 83 40 00 01 00 01 01 02 01 03 01 97 D1");
+  expect_wire(&f,
+              "FF FF FD 00 FE 0D 00 83 40 00 01 00 01 01 02 01 03 01 97 D1");
   for (int id = 1; id <= 3; id++)
     assert_int_equal(B.table[id][TN_DXL_X_TORQUE_ENABLE], 1);
   /* Torque off on one channel: a Sync Write for id 2 only. */
@@ -351,7 +352,8 @@ static void test_p2_commands_on_the_wire(void **state) {
   /* 100 ms watchdog = 5 units of 20 ms. */
   tn_hwtest_received_clear(f.p);
   assert_int_equal(tn_dev_arm_watchdog(f.d, 100 * TN_NS_PER_MS), 0);
-  expect_wire(&f, "FF FF FD 00 FE 0D 00 83 62 00 01 00 01 05 02 05 03 05 BC 92");
+  expect_wire(&f,
+              "FF FF FD 00 FE 0D 00 83 62 00 01 00 01 05 02 05 03 05 BC 92");
   /* 30 ms rounds up to 2 units (never trips early). */
   assert_int_equal(tn_dev_arm_watchdog(f.d, 30 * TN_NS_PER_MS), 0);
   assert_int_equal(tn_dev_ping(f.d, 1, &info), 0);
@@ -361,8 +363,7 @@ static void test_p2_commands_on_the_wire(void **state) {
   assert_int_equal(tn_dev_set_speed(f.d, 0, 1.0), 0);
   assert_int_equal(tn_dev_set_accel(f.d, -1, 10.0), 0);
   assert_int_equal(tn_dev_ping(f.d, 1, &info), 0);
-  assert_int_equal(tn_dxl_get_u32(B.table[1] + TN_DXL_X_PROFILE_VELOCITY),
-                   42);
+  assert_int_equal(tn_dxl_get_u32(B.table[1] + TN_DXL_X_PROFILE_VELOCITY), 42);
   assert_int_equal(tn_dxl_get_u32(B.table[2] + TN_DXL_X_PROFILE_VELOCITY), 0);
   for (int id = 1; id <= 3; id++)
     assert_int_equal(
@@ -623,6 +624,18 @@ static void test_open_checks(void **state) {
   const tn_dev_channel dup[2] = {CH2[0], CH2[0]};
   fx_open(&f, 2, NULL, 0, dup, 2, TN_EINVAL);
   fx_close(&f);
+  /* `ids` names the bus (as the simulator takes it): channels must be on
+   * it, and the list must parse. */
+  static const char *const ids_ok[] = {"ids", "1-3,7"};
+  fx_open(&f, 2, ids_ok, 1, CH2, 3, 0);
+  fx_close(&f);
+  static const char *const ids_short[] = {"ids", "1-2"};
+  fx_open(&f, 2, ids_short, 1, CH2, 3, TN_EINVAL);
+  assert_non_null(strstr(f.msg, "id 3 is not on the bus"));
+  fx_close(&f);
+  static const char *const ids_bad[] = {"ids", "1-"};
+  fx_open(&f, 2, ids_bad, 1, CH2, 3, TN_EINVAL);
+  fx_close(&f);
   /* AX positions stop at 1023. */
   static const char *const p1[] = {"protocol", "1"};
   fx_open(&f, 1, p1, 1, CH2, 3, TN_EINVAL);
@@ -698,8 +711,8 @@ static void test_p1_round_trip(void **state) {
 
 static void test_p1_mx_bulk_read(void **state) {
   (void)state;
-  static const char *const kv[] = {"protocol", "1", "series", "mx", "read",
-                                   "bulk"};
+  static const char *const kv[] = {"protocol", "1",    "series",
+                                   "mx",       "read", "bulk"};
   const tn_dev_channel mx[2] = {{1, 2048, UPR2, 0, 4095},
                                 {2, 2048, UPR2, 0, 4095}};
   fx f;

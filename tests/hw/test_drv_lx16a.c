@@ -52,9 +52,9 @@ static void answer(bus *b, uint8_t id, uint8_t cmd, const uint8_t *data,
   if (f == F_SILENT)
     return;
   uint8_t *out = tx + *tx_len;
-  int k = tn_lx_encode(out, cap - *tx_len,
-                       f == F_WRONG_ID ? (uint8_t)(id + 1) : id,
-                       f == F_WRONG_CMD ? TN_LX_VIN_READ : cmd, data, n);
+  int k =
+      tn_lx_encode(out, cap - *tx_len, f == F_WRONG_ID ? (uint8_t)(id + 1) : id,
+                   f == F_WRONG_CMD ? TN_LX_VIN_READ : cmd, data, n);
   assert_true(k > 0);
   if (f == F_BAD_CRC)
     out[k - 1] ^= 0x01;
@@ -103,7 +103,8 @@ static size_t servo_bus(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
     break;
   case TN_LX_POS_READ:
     if (s) {
-      uint8_t p[2] = {(uint8_t)(s->pos & 0xFF), (uint8_t)((uint16_t)s->pos >> 8)};
+      uint8_t p[2] = {(uint8_t)(s->pos & 0xFF),
+                      (uint8_t)((uint16_t)s->pos >> 8)};
       answer(b, pk.id, pk.cmd, p, 2, tx, cap, tx_len);
     }
     break;
@@ -189,8 +190,8 @@ static void test_round_trip_and_clamp(void **state) {
   tn_hwtest_received_clear(f.p);
   /* 0.5 rad = 619.4 -> 619; 3 rad = 1216 -> channel 2's max 900; 500 ms. */
   const double a[2] = {0.5, 3.0};
-  assert_int_equal(
-      tn_dev_write_targets(f.d, NULL, a, 2, 500 * TN_NS_PER_MS), 0);
+  assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 2, 500 * TN_NS_PER_MS),
+                   0);
   tn_dev_stats st;
   tn_dev_stats_get(f.d, &st);
   assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);

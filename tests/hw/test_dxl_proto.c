@@ -76,9 +76,9 @@ static void dec2_status(const char *vec, uint8_t id, uint8_t err,
   uint8_t p2[520], out[520];
   p2[0] = err;
   memcpy(p2 + 1, pe, np);
-  assert_int_equal(tn_dxl2_encode(out, sizeof out, id, TN_DXL_INST_STATUS, p2,
-                                  np + 1),
-                   (int)n);
+  assert_int_equal(
+      tn_dxl2_encode(out, sizeof out, id, TN_DXL_INST_STATUS, p2, np + 1),
+      (int)n);
   assert_memory_equal(out, b, n);
 }
 
@@ -112,10 +112,12 @@ static void test_p2_encoders(void **state) {
   EXPECT_ENC(
       tn_dxl2_reg_write_encode(out, cap, 1, TN_DXL_X_GOAL_VELOCITY, d, 4),
       "FF FF FD 00 01 09 00 04 68 00 C8 00 00 00 AE 8E");
-  EXPECT_ENC(tn_dxl2_action_encode(out, cap, 1), "FF FF FD 00 01 03 00 05 02 CE");
+  EXPECT_ENC(tn_dxl2_action_encode(out, cap, 1),
+             "FF FF FD 00 01 03 00 05 02 CE");
   EXPECT_ENC(tn_dxl2_factory_reset_encode(out, cap, 1, TN_DXL_RESET_KEEP_ID),
              "FF FF FD 00 01 04 00 06 01 A1 E6");
-  EXPECT_ENC(tn_dxl2_reboot_encode(out, cap, 1), "FF FF FD 00 01 03 00 08 2F 4E");
+  EXPECT_ENC(tn_dxl2_reboot_encode(out, cap, 1),
+             "FF FF FD 00 01 03 00 08 2F 4E");
   EXPECT_ENC(tn_dxl2_clear_multiturn_encode(out, cap, 1),
              "FF FF FD 00 01 08 00 10 01 44 58 4C 22 B1 DC");
   const uint8_t ids12[] = {1, 2}, ids123[] = {1, 2, 3};
@@ -145,9 +147,8 @@ static void test_p2_encoders(void **state) {
   EXPECT_ENC(tn_dxl2_write_encode(out, cap, 1, TN_DXL_X_GOAL_POSITION, d, 4),
              "FF FF FD 00 01 09 00 03 74 00 00 08 00 00 42 89");
   tn_dxl_put_u32(d, 100);
-  EXPECT_ENC(
-      tn_dxl2_write_encode(out, cap, 1, TN_DXL_X_PROFILE_VELOCITY, d, 4),
-      "FF FF FD 00 01 09 00 03 70 00 64 00 00 00 F5 39");
+  EXPECT_ENC(tn_dxl2_write_encode(out, cap, 1, TN_DXL_X_PROFILE_VELOCITY, d, 4),
+             "FF FF FD 00 01 09 00 03 70 00 64 00 00 00 F5 39");
   tn_dxl_put_u32(d, 50);
   EXPECT_ENC(
       tn_dxl2_write_encode(out, cap, 1, TN_DXL_X_PROFILE_ACCELERATION, d, 4),
@@ -196,8 +197,8 @@ static void test_p2_decode_instructions(void **state) {
   dec2_inst("FF FF FD 00 FE 11 00 83 74 00 04 00 01 96 00 00 00 02 AA 00 00 "
             "00 82 87",
             0xFE, 0x83, "74 00 04 00 01 96 00 00 00 02 AA 00 00 00");
-  dec2_inst("FF FF FD 00 FE 0D 00 92 01 90 00 02 00 02 92 00 01 00 1A 05",
-            0xFE, 0x92, "01 90 00 02 00 02 92 00 01 00");
+  dec2_inst("FF FF FD 00 FE 0D 00 92 01 90 00 02 00 02 92 00 01 00 1A 05", 0xFE,
+            0x92, "01 90 00 02 00 02 92 00 01 00");
   dec2_inst("FF FF FD 00 FE 10 00 93 01 20 00 02 00 A0 00 02 1F 00 01 00 50 "
             "B7 68",
             0xFE, 0x93, "01 20 00 02 00 A0 00 02 1F 00 01 00 50");
@@ -226,12 +227,10 @@ static void test_p2_decode_instructions(void **state) {
 static void test_p2_decode_status(void **state) {
   (void)state;
   /* D2 / D4: ping replies, model 1030 and firmware 38. */
-  dec2_status("FF FF FD 00 01 07 00 55 00 06 04 26 65 5D", 1, 0, "06 04 26",
-              0);
+  dec2_status("FF FF FD 00 01 07 00 55 00 06 04 26 65 5D", 1, 0, "06 04 26", 0);
   assert_int_equal(tn_dxl_get_u16(pk.params), 1030);
   assert_int_equal(pk.params[2], 38);
-  dec2_status("FF FF FD 00 02 07 00 55 00 06 04 26 6F 6D", 2, 0, "06 04 26",
-              0);
+  dec2_status("FF FF FD 00 02 07 00 55 00 06 04 26 6F 6D", 2, 0, "06 04 26", 0);
   /* D6: Present Position 166. */
   dec2_status("FF FF FD 00 01 08 00 55 00 A6 00 00 00 8C C0", 1, 0,
               "A6 00 00 00", 0);
@@ -259,10 +258,14 @@ static void test_p2_decode_status(void **state) {
 
 static void test_p2_error_bits(void **state) {
   (void)state;
-  static const char *names[8] = {
-      "ok",          "result fail",       "instruction error",
-      "CRC error",   "data range error",  "data length error",
-      "data limit error", "access error"};
+  static const char *names[8] = {"ok",
+                                 "result fail",
+                                 "instruction error",
+                                 "CRC error",
+                                 "data range error",
+                                 "data length error",
+                                 "data limit error",
+                                 "access error"};
   for (int alert = 0; alert <= 1; alert++) {
     for (int code = 0; code <= 7; code++) {
       uint8_t err = (uint8_t)(code | (alert ? 0x80 : 0));
@@ -359,14 +362,13 @@ static void test_p2_small_buffers(void **state) {
   for (int cap = 0; cap < n; cap++) {
     uint8_t o[64];
     memset(o, 0x5A, sizeof o);
-    assert_int_equal(tn_dxl2_sync_write_encode(o, (size_t)cap, 116, 4, ids, sw,
-                                               2),
-                     TN_ELIMIT);
+    assert_int_equal(
+        tn_dxl2_sync_write_encode(o, (size_t)cap, 116, 4, ids, sw, 2),
+        TN_ELIMIT);
     for (int i = cap; i < 64; i++)
       assert_int_equal(o[i], 0x5A);
   }
-  assert_int_equal(tn_dxl2_factory_reset_encode(full, 64, 1, 0x05),
-                   TN_EINVAL);
+  assert_int_equal(tn_dxl2_factory_reset_encode(full, 64, 1, 0x05), TN_EINVAL);
   assert_int_equal(tn_dxl2_sync_read_encode(full, 64, 132, 4, ids, 0),
                    TN_EINVAL);
 }
@@ -402,7 +404,7 @@ static void test_p2_frame_finder(void **state) {
   (void)state;
   uint8_t s[128];
   size_t n = 0;
-  n += hex("00 FF 12 FF FF FD 07", s + n);                      /* garbage */
+  n += hex("00 FF 12 FF FF FD 07", s + n); /* garbage */
   size_t a = n;
   n += hex("FF FF FD 00 01 08 00 55 00 A6 00 00 00 8C C0", s + n); /* D6 */
   n += hex("FF FF", s + n);
@@ -491,9 +493,9 @@ static void test_p1_vectors(void **state) {
              "FF FF FE 04 03 03 01 F6");
   dec1("FF FF FE 04 03 03 01 F6", 0, 0xFE, 3, "03 01");
   const uint8_t g500[2] = {0xF4, 0x01};
-  EXPECT_ENC(tn_dxl1_reg_write_encode(out, cap, 1, TN_DXL_AX_GOAL_POSITION,
-                                      g500, 2),
-             "FF FF 01 05 04 1E F4 01 E2");
+  EXPECT_ENC(
+      tn_dxl1_reg_write_encode(out, cap, 1, TN_DXL_AX_GOAL_POSITION, g500, 2),
+      "FF FF 01 05 04 1E F4 01 E2");
   dec1("FF FF 01 05 04 1E F4 01 E2", 0, 1, 4, "1E F4 01");
   EXPECT_ENC(tn_dxl1_action_encode(out, cap, TN_DXL_BROADCAST_ID),
              "FF FF FE 02 05 FA");
@@ -506,8 +508,8 @@ static void test_p1_vectors(void **state) {
   EXPECT_ENC(tn_dxl1_sync_write_encode(out, cap, TN_DXL_AX_GOAL_POSITION, 4,
                                        ids, data, 2),
              "FF FF FE 0E 83 1E 04 00 10 00 50 01 01 20 02 60 03 67");
-  dec1("FF FF FE 0E 83 1E 04 00 10 00 50 01 01 20 02 60 03 67", 0, 0xFE,
-       0x83, "1E 04 00 10 00 50 01 01 20 02 60 03");
+  dec1("FF FF FE 0E 83 1E 04 00 10 00 50 01 01 20 02 60 03 67", 0, 0xFE, 0x83,
+       "1E 04 00 10 00 50 01 01 20 02 60 03");
   tn_dxl_bulk_item br[2] = {{1, 30, 2, NULL}, {2, 36, 2, NULL}};
   EXPECT_ENC(tn_dxl1_bulk_read_encode(out, cap, br, 2),
              "FF FF FE 09 92 00 02 01 1E 02 02 24 1D");
@@ -520,9 +522,9 @@ static void test_p1_vectors(void **state) {
   assert_true(pk.error & TN_DXL1_ERR_OVERLOAD);
   assert_true(pk.error & TN_DXL1_ERR_OVERHEATING);
   const uint8_t g512[2] = {0x00, 0x02};
-  EXPECT_ENC(tn_dxl1_write_encode(out, cap, 1, TN_DXL_AX_GOAL_POSITION, g512,
-                                  2),
-             "FF FF 01 05 03 1E 00 02 D6");
+  EXPECT_ENC(
+      tn_dxl1_write_encode(out, cap, 1, TN_DXL_AX_GOAL_POSITION, g512, 2),
+      "FF FF 01 05 03 1E 00 02 D6");
   dec1("FF FF 01 05 03 1E 00 02 D6", 0, 1, 3, "1E 00 02");
   /* Status encoder check: P11 via the generic encoder. */
   EXPECT_ENC(tn_dxl1_encode(out, cap, 1, 0x24, NULL, 0), "FF FF 01 02 24 D8");
@@ -531,8 +533,8 @@ static void test_p1_vectors(void **state) {
 static void test_p1_error_bits(void **state) {
   (void)state;
   static const uint8_t bits[7] = {
-      TN_DXL1_ERR_VOLTAGE,  TN_DXL1_ERR_ANGLE_LIMIT, TN_DXL1_ERR_OVERHEATING,
-      TN_DXL1_ERR_RANGE,    TN_DXL1_ERR_CHECKSUM,    TN_DXL1_ERR_OVERLOAD,
+      TN_DXL1_ERR_VOLTAGE,    TN_DXL1_ERR_ANGLE_LIMIT, TN_DXL1_ERR_OVERHEATING,
+      TN_DXL1_ERR_RANGE,      TN_DXL1_ERR_CHECKSUM,    TN_DXL1_ERR_OVERLOAD,
       TN_DXL1_ERR_INSTRUCTION};
   for (int i = 0; i < 7; i++) {
     assert_int_equal(bits[i], 1 << i);

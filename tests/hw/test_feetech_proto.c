@@ -112,9 +112,9 @@ static void test_vectors(void **state) {
            "29 32 00 08 00 00 60 09");
   /* F11 */
   const uint8_t ids[3] = {1, 2, 3};
-  EXPECT_ENC(tn_ft_sync_read_encode(out, cap, TN_FT_STS_PRESENT_POSITION, 2,
-                                    ids, 3),
-             "FF FF FE 07 82 38 02 01 02 03 38");
+  EXPECT_ENC(
+      tn_ft_sync_read_encode(out, cap, TN_FT_STS_PRESENT_POSITION, 2, ids, 3),
+      "FF FF FE 07 82 38 02 01 02 03 38");
   dec_inst("FF FF FE 07 82 38 02 01 02 03 38", 0xFE, TN_FT_INST_SYNC_READ,
            "38 02 01 02 03");
   /* F12 */
@@ -156,9 +156,9 @@ static void test_sign_magnitude(void **state) {
   assert_int_equal(o[6], 0x64);
   assert_int_equal(o[7], 0x80);
   assert_int_equal(tn_ft_position_get(TN_FT_STS, o + 6), -100);
-  assert_int_equal(tn_ft_write_pos_encode(o, sizeof o, TN_FT_STS, 1, 40000, 0,
-                                          0),
-                   TN_ERANGE);
+  assert_int_equal(
+      tn_ft_write_pos_encode(o, sizeof o, TN_FT_STS, 1, 40000, 0, 0),
+      TN_ERANGE);
 }
 
 static void test_status_bits(void **state) {

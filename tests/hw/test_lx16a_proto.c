@@ -58,12 +58,10 @@ static void test_vectors(void **state) {
   (void)state;
   EXPECT_ENC(tn_lx_move_time_write_encode(out, cap, 1, 500, 1000),
              "55 55 01 07 01 F4 01 E8 03 16"); /* L1 */
-  dec("55 55 01 07 01 F4 01 E8 03 16", 1, TN_LX_MOVE_TIME_WRITE,
-      "F4 01 E8 03");
+  dec("55 55 01 07 01 F4 01 E8 03 16", 1, TN_LX_MOVE_TIME_WRITE, "F4 01 E8 03");
   EXPECT_ENC(tn_lx_move_time_write_encode(out, cap, 1, 0, 0),
              "55 55 01 07 01 00 00 00 00 F6"); /* L2 */
-  dec("55 55 01 07 01 00 00 00 00 F6", 1, TN_LX_MOVE_TIME_WRITE,
-      "00 00 00 00");
+  dec("55 55 01 07 01 00 00 00 00 F6", 1, TN_LX_MOVE_TIME_WRITE, "00 00 00 00");
   EXPECT_ENC(tn_lx_read_encode(out, cap, 1, TN_LX_POS_READ),
              "55 55 01 03 1C DF"); /* L3 */
   dec("55 55 01 03 1C DF", 1, TN_LX_POS_READ, "");
@@ -155,9 +153,8 @@ static void test_malformed(void **state) {
   }
   assert_int_equal(tn_lx_reply_decode(b, n, 2, TN_LX_POS_READ, 2, &pk),
                    TN_EBADID);
-  assert_int_equal(tn_lx_reply_decode(b, n, TN_LX_BROADCAST_ID,
-                                      TN_LX_POS_READ, 2, &pk),
-                   0);
+  assert_int_equal(
+      tn_lx_reply_decode(b, n, TN_LX_BROADCAST_ID, TN_LX_POS_READ, 2, &pk), 0);
   assert_int_equal(tn_lx_reply_decode(b, n, 1, TN_LX_VIN_READ, 2, &pk),
                    TN_EPROTO);
   assert_int_equal(tn_lx_reply_decode(b, n, 1, TN_LX_POS_READ, 4, &pk),
@@ -187,9 +184,8 @@ static void test_frame_finder(void **state) {
                    0);
   size_t pos = off + fl;
   assert_int_equal(tn_lx_frame_find(s + pos, n - pos, &off, &fl), 1);
-  assert_int_equal(tn_lx_reply_decode(s + pos + off, fl, 1, TN_LX_POS_READ, 2,
-                                      &pk),
-                   0);
+  assert_int_equal(
+      tn_lx_reply_decode(s + pos + off, fl, 1, TN_LX_POS_READ, 2, &pk), 0);
   assert_int_equal(tn_lx_get_s16(pk.params), -10);
   for (size_t k = 0; k < 10; k++) {
     assert_int_equal(tn_lx_frame_find(s, k, &off, &fl), 0);
