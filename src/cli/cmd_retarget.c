@@ -116,6 +116,8 @@ static void print_report_text(FILE *f, const tn_retarget_rig *rig,
   if (rep->rest_frame >= 0 && rep->rest_auto_frame)
     fprintf(f, ", rest frame %d (the zero pose is no standing pose)",
             rep->rest_frame);
+  else if (rep->rest_frame >= 0 && rep->rest_from_clip)
+    fprintf(f, ", rest frame %d of the rest clip", rep->rest_frame);
   else if (rep->rest_frame >= 0)
     fprintf(f, ", rest frame %d", rep->rest_frame);
   else

@@ -814,7 +814,8 @@ int tn_retarget_run(const tn_clip *src, const tn_retarget_source_map *smap,
     report->n_joints = nr;
     report->source_map = smap->name;
     report->n_bones_mapped = n_mapped;
-    report->rest_frame = rest_src == src ? rest_frame : -1;
+    report->rest_frame = rest_src ? rest_frame : -1;
+    report->rest_from_clip = rest_src && rest_src != src;
   }
   if (!w.wr || !w.wp || !w.rest_r || !w.rest_p || !w.raw || !w.rev_of ||
       !w.plans || !w.names)

@@ -197,6 +197,7 @@ typedef struct tn_retarget_report {
   char up_axis[3];   /* nearest principal axis of up: "+Y", "+Z", "-X", ... */
   tn_vec3 rest_up;   /* body up of the rest pose in source coordinates */
   int rest_frame;    /* frame used as rest; -1 for the zero pose */
+  int rest_from_clip; /* 1 when rest_frame is a frame of opts->rest_clip */
   int rest_auto_frame; /* 1 when AUTO found the zero pose implausible (limbs
                           along the spine, say) and took rest_frame, the
                           frame nearest the canonical layout, instead */

@@ -351,6 +351,42 @@ static void test_limits_every_rig(void **state) {
   free(rigs);
 }
 
+/* --source-map as a file, --rest-clip, and BVH on stdout. */
+static void test_options(void **state) {
+  (void)state;
+  char rig[4096], map[4096];
+  snprintf(rig, sizeof rig, "%s/config/rigs/bust.yaml", tn_test_source_dir());
+  snprintf(map, sizeof map, "%s/config/skeletons/cmu_mb.yaml",
+           tn_test_source_dir());
+  char *out = NULL, *err = NULL;
+  assert_int_equal(tn_test_tendon(&out, &err, "retarget", TN_DEMO_CLIP, "--rig",
+                                  rig, "--source-map", map, "--rest-clip",
+                                  TN_DEMO_CLIP, "--rest-frame", "0",
+                                  "--format", "bvh", "--report", NULL),
+                   0);
+  assert_non_null(strstr(err, "source map cmu_mb"));
+  assert_non_null(strstr(err, "rest frame 0 of the rest clip"));
+  assert_true(strncmp(out, "HIERARCHY", 9) == 0);
+  assert_non_null(strstr(out, "ROOT base"));
+  assert_non_null(strstr(out, "JOINT r_shoulder_roll"));
+  free(out);
+  free(err);
+  /* A map by name, and no limits: the wanted range (the wave lifts the
+   * right arm past the bust's -80 degree shoulder roll limit). */
+  assert_int_equal(tn_test_tendon(&out, &err, "retarget", TN_DEMO_CLIP, "--rig",
+                                  rig, "--source-map", "cmu_mb", "--no-limits",
+                                  "--rate", "25", "--json", NULL),
+                   0);
+  assert_non_null(strstr(err, "\"rate_hz\": 25.0000"));
+  const char *p = strstr(err, "\"name\": \"r_shoulder_roll\"");
+  assert_non_null(p);
+  p = json_find(p, "\"min_deg\": ");
+  assert_non_null(p);
+  assert_true(strtod(p, NULL) < -82);
+  free(out);
+  free(err);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_help_and_usage),
@@ -358,6 +394,7 @@ int main(void) {
       cmocka_unit_test(test_every_clip_every_rig),
       cmocka_unit_test(test_tpose_frame0),
       cmocka_unit_test(test_limits_every_rig),
+      cmocka_unit_test(test_options),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
