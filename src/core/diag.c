@@ -25,6 +25,9 @@ void tn_diag_free(tn_diag *d) {
   d->max_msgs = max;
 }
 
+#if defined(__GNUC__)
+__attribute__((format(printf, 6, 0)))
+#endif
 static void diag_vadd(tn_diag *d, tn_diag_level level, const char *path,
                       int line, int col, const char *fmt, va_list ap) {
   if (!d)
