@@ -1,0 +1,241 @@
+/* Every hw driver against its sim emulator over a real pty: the driver
+ * written from the host side of the docs, the emulator from the device
+ * side, meeting only on the wire. Targets are written in radians, positions
+ * read back converge under the servo model, and faults injected in the
+ * emulator show up as the driver's errors. Lives in tests/cli because it
+ * links both hw/ and sim/. */
+#include "testutil.h"
+
+#include "core/err.h"
+#include "hw/device.h"
+#include "sim/emu.h"
+#include "sim/endpoint.h"
+#include "sim/fault.h"
+
+#include <math.h>
+#include <poll.h>
+#include <stdio.h>
+#include <string.h>
+#include <time.h>
+
+#define DEG (M_PI / 180.0)
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
+
+typedef struct rigdev {
+  tn_emu *emu;
+  tn_sim_endpoint *ep;
+  tn_dev *dev;
+  char uri[256];
+  tn_hw_device_config cfg;
+} rigdev;
+
+static tn_ns now_ns(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (tn_ns)ts.tv_sec * TN_NS_PER_S + ts.tv_nsec;
+}
+
+static void pause_ms(int ms) {
+  tn_ns end = now_ns() + ms * TN_NS_PER_MS;
+  while (now_ns() < end) {
+    struct pollfd none;
+    poll(&none, 0, 5);
+  }
+}
+
+/* Start the emulator (emu_opts) on a pty and open the driver on it. */
+static void up(rigdev *r, const char *driver, long baud,
+               const tn_hw_option *emu_opts, int n_emu,
+               const tn_hw_option *drv_opts, int n_drv,
+               const tn_dev_channel *ch, int n_ch, const char *fault) {
+  memset(r, 0, sizeof *r);
+  tn_hw_device_config ec = {.name = "dev", .driver = driver, .uri = "sim",
+                            .options = emu_opts, .n_options = n_emu};
+  assert_int_equal(tn_emu_new(&r->emu, &ec, now_ns()), 0);
+  if (fault) {
+    tn_sim_fault f;
+    assert_int_equal(tn_sim_fault_parse(fault, &f), 0);
+    tn_emu_add_fault(r->emu, &f);
+  }
+  assert_int_equal(tn_sim_endpoint_open_pty(&r->ep, r->emu, NULL, NULL), 0);
+  snprintf(r->uri, sizeof r->uri, "serial:%s?baud=%ld",
+           tn_sim_endpoint_path(r->ep), baud);
+  r->cfg = (tn_hw_device_config){.name = "dev", .driver = driver,
+                                 .uri = r->uri, .options = drv_opts,
+                                 .n_options = n_drv};
+  char msg[256] = "";
+  int rc = tn_dev_open(&r->cfg, ch, n_ch, &r->dev, msg, sizeof msg);
+  if (rc != 0)
+    fail_msg("open %s: %s (%s)", driver, tn_strerror(rc), msg);
+}
+
+static void down(rigdev *r) {
+  tn_dev_close(r->dev);
+  tn_sim_endpoint_close(r->ep);
+  tn_emu_free(r->emu);
+}
+
+/* Write angles, then read positions until all are within tol (deadline). */
+static void move_and_converge(rigdev *r, const double *ang, int n, double tol,
+                              int read_back) {
+  assert_int_equal(tn_dev_write_targets(r->dev, NULL, ang, n, 0), 0);
+  tn_ns deadline = now_ns() + 5 * TN_NS_PER_S;
+  double pos[8];
+  for (;;) {
+    int ok = 1;
+    if (read_back) {
+      int rc = tn_dev_read_positions(r->dev, NULL, pos, n);
+      if (rc != 0)
+        fail_msg("read_positions: %s (%s)", tn_strerror(rc),
+                 tn_dev_errmsg(r->dev));
+      for (int i = 0; i < n; i++)
+        ok &= fabs(pos[i] - ang[i]) <= tol;
+    }
+    /* The emulator's shaft, whatever the protocol can report. */
+    for (int i = 0; i < n; i++) {
+      const tn_dev_channel *c = tn_dev_channel_get(r->dev, i);
+      int k = 0;
+      while (k < tn_emu_n_channels(r->emu) &&
+             tn_emu_channel_id(r->emu, k) != c->id)
+        k++;
+      double shaft = tn_emu_channel_pos(r->emu, k, now_ns());
+      pos[i] = read_back ? pos[i] : (shaft - c->zero) / c->units_per_rad;
+      ok &= fabs((shaft - c->zero) / c->units_per_rad - ang[i]) <= tol;
+    }
+    if (ok)
+      return;
+    if (now_ns() > deadline)
+      fail_msg("no convergence: channel 0 at %g rad, want %g", pos[0],
+               ang[0]);
+    pause_ms(10);
+  }
+}
+
+static void test_dynamixel(void **state) {
+  (void)state;
+  tn_hw_option eo[] = {{"ids", "1,2"}, {"baud", "1000000"}};
+  tn_hw_option dop[] = {{"protocol", "2"}};
+  double upr = 4096 / (2 * M_PI);
+  tn_dev_channel ch[] = {{1, 2048, upr, 0, 4095}, {2, 2048, -upr, 0, 4095}};
+  rigdev r;
+  up(&r, "dynamixel", 1000000, eo, 2, dop, 1, ch, 2, NULL);
+  tn_dev_info info;
+  assert_int_equal(tn_dev_ping(r.dev, 1, &info), 0);
+  assert_int_equal(info.model_number, 1030);
+  assert_int_equal(tn_dev_set_torque(r.dev, -1, 1), 0);
+  double a[2] = {20 * DEG, -35 * DEG};
+  move_and_converge(&r, a, 2, 0.2 * DEG, 1);
+  tn_dev_status st;
+  assert_int_equal(tn_dev_read_status(r.dev, 0, &st), 0);
+  assert_int_equal(st.error_bits, 0);
+  down(&r);
+  /* An overload at once: the driver sees the hardware error bits. */
+  up(&r, "dynamixel", 1000000, eo, 2, dop, 1, ch, 2, "overload:2@0s");
+  pause_ms(20);
+  int rc = tn_dev_read_status(r.dev, 1, &st);
+  assert_true(rc == 0 || rc == TN_EDEVICE);
+  assert_true(st.error_bits & 0x20);
+  down(&r);
+  /* Every reply corrupted: CRC errors; every reply dropped: timeouts. */
+  tn_hw_option eo2[] = {{"ids", "1,2"}, {"baud", "1000000"}};
+  memset(&r, 0, sizeof r);
+  tn_hw_device_config ec = {.name = "dev", .driver = "dynamixel",
+                            .options = eo2, .n_options = 2};
+  for (int k = 0; k < 2; k++) {
+    assert_int_equal(tn_emu_new(&r.emu, &ec, now_ns()), 0);
+    assert_int_equal(tn_sim_endpoint_open_pty(&r.ep, r.emu, NULL, NULL), 0);
+    snprintf(r.uri, sizeof r.uri, "serial:%s?baud=1000000",
+             tn_sim_endpoint_path(r.ep));
+    r.cfg = (tn_hw_device_config){.name = "dev", .driver = "dynamixel",
+                                  .uri = r.uri, .options = dop,
+                                  .n_options = 1};
+    assert_int_equal(tn_dev_open(&r.cfg, ch, 2, &r.dev, NULL, 0), 0);
+    /* Faults added after open, so that open's own pings succeed. */
+    tn_sim_fault f;
+    tn_sim_fault_parse(k == 0 ? "corrupt:1" : "drop:1", &f);
+    tn_emu_add_fault(r.emu, &f);
+    /* A flipped bit lands anywhere (header, length, data), so the driver
+     * may call a reply short or malformed too; but every read fails, and
+     * a bit in the data shows as a CRC error. */
+    double pos[2];
+    for (int i = 0; i < 20; i++) {
+      rc = tn_dev_read_positions(r.dev, NULL, pos, 2);
+      assert_true(rc < 0);
+      if (k == 1)
+        assert_int_equal(rc, TN_ETIMEOUT);
+    }
+    tn_dev_stats s;
+    tn_dev_stats_get(r.dev, &s);
+    assert_true(s.err[k == 0 ? TN_DEV_ERR_CRC : TN_DEV_ERR_TIMEOUT] >= 1);
+    down(&r);
+  }
+}
+
+static void test_maestro(void **state) {
+  (void)state;
+  tn_hw_option eo[] = {{"channels", "6"}};
+  double upr = 30 / DEG; /* 30 qus per degree */
+  tn_dev_channel ch[] = {{0, 6000, upr, 3968, 8000},
+                         {1, 6000, -upr, 3968, 8000}};
+  rigdev r;
+  up(&r, "maestro", 115200, eo, 1, NULL, 0, ch, 2, NULL);
+  double a[2] = {30 * DEG, 15 * DEG};
+  move_and_converge(&r, a, 2, 0.1 * DEG, 1);
+  tn_dev_status st;
+  assert_int_equal(tn_dev_read_status(r.dev, -1, &st), 0);
+  assert_int_equal(st.error_bits, 0);
+  down(&r);
+}
+
+static void test_ssc32(void **state) {
+  (void)state;
+  double upr = 10 / DEG; /* 10 us per degree */
+  tn_dev_channel ch[] = {{0, 1500, upr, 700, 2300}, {5, 1500, upr, 700, 2300}};
+  rigdev r;
+  up(&r, "ssc32", 115200, NULL, 0, NULL, 0, ch, 2, NULL);
+  double a[2] = {-40 * DEG, 25 * DEG};
+  int rb = (tn_dev_caps(r.dev) & TN_DEV_CAP_READ_POS) != 0;
+  move_and_converge(&r, a, 2, 0.6 * DEG, rb);
+  down(&r);
+}
+
+static void test_feetech(void **state) {
+  (void)state;
+  tn_hw_option eo[] = {{"ids", "1,2"}};
+  double upr = 4096 / (2 * M_PI);
+  tn_dev_channel ch[] = {{1, 2048, upr, 0, 4095}, {2, 2048, upr, 0, 4095}};
+  rigdev r;
+  up(&r, "feetech", 1000000, eo, 1, NULL, 0, ch, 2, NULL);
+  tn_dev_info info;
+  assert_int_equal(tn_dev_ping(r.dev, 2, &info), 0);
+  assert_int_equal(tn_dev_set_torque(r.dev, -1, 1), 0);
+  double a[2] = {45 * DEG, -10 * DEG};
+  move_and_converge(&r, a, 2, 0.2 * DEG, 1);
+  down(&r);
+}
+
+static void test_lx16a(void **state) {
+  (void)state;
+  tn_hw_option eo[] = {{"ids", "1,2"}};
+  double upr = 1 / (0.24 * DEG);
+  tn_dev_channel ch[] = {{1, 500, upr, 0, 1000}, {2, 500, -upr, 0, 1000}};
+  rigdev r;
+  up(&r, "lx16a", 115200, eo, 1, NULL, 0, ch, 2, NULL);
+  tn_dev_info info;
+  assert_int_equal(tn_dev_ping(r.dev, 1, &info), 0);
+  assert_int_equal(tn_dev_set_torque(r.dev, -1, 1), 0);
+  double a[2] = {30 * DEG, -20 * DEG};
+  move_and_converge(&r, a, 2, 0.5 * DEG, 1);
+  down(&r);
+}
+
+int main(void) {
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_dynamixel), cmocka_unit_test(test_maestro),
+      cmocka_unit_test(test_ssc32),     cmocka_unit_test(test_feetech),
+      cmocka_unit_test(test_lx16a),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}
