@@ -122,8 +122,11 @@ static int init(tn_emu *e, const tn_hw_device_config *c) {
   maestro *m = tn_emu_priv(e);
   long n, dev, crc, off, det, per_ms;
   int rc = tn_emu_opt_long(c, "channels", 12, 1, MAX_CH, &n);
+  /* The hw driver calls it "device"; rig files may say either. */
   if (!rc)
-    rc = tn_emu_opt_long(c, "device_number", 12, 0, 127, &dev);
+    rc = tn_emu_opt_long(c, tn_hw_config_option(c, "device") ? "device"
+                                                             : "device_number",
+                         12, 0, 127, &dev);
   if (!rc)
     rc = tn_emu_opt_long(c, "crc", 0, 0, 1, &crc);
   if (!rc)
