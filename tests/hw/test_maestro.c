@@ -513,29 +513,36 @@ static void test_driver_batch_pololu_crc(void **state) {
 
 static void test_driver_budget_matches_guide(void **state) {
   (void)state;
-  /* maestro.md section 5: 6 servos, compact 9F = 15 bytes = 1.30 ms at
-   * 115200 8N1; 24 servos Pololu 9F = 53 bytes. */
-  const char *const kv[] = {"model", "mini24", NULL};
-  rigdev *r = rig_open(kv, 1);
-  tn_dev_wire w;
-  assert_int_equal(tn_dev_wire_get(r->dev, 6, 0, &w), 0);
-  assert_int_equal(w.tx_bytes, 15);
-  tn_ns t = tn_dev_wire_time_ns(r->dev, &w);
-  assert_true(t > 1295000 && t < 1305000);
-  assert_int_equal(tn_dev_wire_get(r->dev, 24, 0, &w), 0);
-  assert_int_equal(w.tx_bytes, 51);
-  rig_close(r);
-  const char *const kv2[] = {"model", "mini24", "protocol", "pololu", NULL};
-  r = rig_open(kv2, 1);
-  assert_int_equal(tn_dev_wire_get(r->dev, 24, 0, &w), 0);
-  assert_int_equal(w.tx_bytes, 53);
-  rig_close(r);
-  /* without batching: 24 individual compact Set Targets = 96 bytes */
-  r = rig_open(NULL, 1);
-  assert_int_equal(tn_dev_wire_get(r->dev, 24, 0, &w), 0);
-  assert_int_equal(w.tx_bytes, 96);
-  assert_int_equal(w.frames, 24);
-  rig_close(r);
+  /* maestro.md section 5, every cell: N servos as individual compact Set
+   * Targets, compact 9F and Pololu 9F, bytes and ms at 115200 8N1. */
+  static const struct {
+    int n;
+    size_t bytes[3];
+    double ms[3];
+  } table[] = {
+      {6, {24, 15, 17}, {2.08, 1.30, 1.48}},
+      {12, {48, 27, 29}, {4.17, 2.34, 2.52}},
+      {24, {96, 51, 53}, {8.33, 4.43, 4.60}},
+  };
+  const char *const individual[] = {NULL};
+  const char *const compact9f[] = {"model", "mini24", NULL};
+  const char *const pololu9f[] = {"model", "mini24", "protocol", "pololu",
+                                  NULL};
+  const char *const *cfgs[3] = {individual, compact9f, pololu9f};
+  for (int c = 0; c < 3; c++) {
+    rigdev *r = rig_open(cfgs[c][0] ? cfgs[c] : NULL, 1);
+    for (int row = 0; row < 3; row++) {
+      tn_dev_wire w;
+      assert_int_equal(tn_dev_wire_get(r->dev, table[row].n, 0, &w), 0);
+      if (w.tx_bytes != table[row].bytes[c])
+        fprintf(stderr, "N=%d column %d: %zu bytes\n", table[row].n, c,
+                w.tx_bytes);
+      assert_int_equal(w.tx_bytes, table[row].bytes[c]);
+      double ms = (double)tn_dev_wire_time_ns(r->dev, &w) / 1e6;
+      assert_true(fabs(ms - table[row].ms[c]) < 0.006);
+    }
+    rig_close(r);
+  }
 }
 
 static void test_driver_speed_accel_home_torque(void **state) {
