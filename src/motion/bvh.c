@@ -180,8 +180,9 @@ static double slow_scale(uint64_t m, int e) {
   return (double)(e < 0 ? v / p : v * p);
 }
 
-/* Parse a number at *pp; on success advance *pp and return 1. */
-static inline int parse_number(const char **pp, const char *end, double *out) {
+/* Parse a number at *pp; on success advance *pp and return 1. The general
+ * version: any number of digits, leading zeros not counted. */
+static int parse_number_slow(const char **pp, const char *end, double *out) {
   const char *p = *pp;
   int neg = 0;
   if (p < end && (*p == '-' || *p == '+')) {
@@ -260,6 +261,41 @@ static inline int parse_number(const char **pp, const char *end, double *out) {
  * positions, dot products with offsets, unit scaling) far from overflow, so
  * a clip that reads is finite and writes back readable. */
 #define MAX_VALUE 1e100
+
+/* The common case, without per-digit bookkeeping: at most 19 digits in all
+ * (leading zeros included), so the mantissa cannot wrap. Anything longer
+ * starts again in parse_number_slow. */
+static inline int parse_number(const char **pp, const char *end, double *out) {
+  const char *p = *pp;
+  int neg = 0;
+  if (p < end && (*p == '-' || *p == '+')) {
+    neg = *p == '-';
+    p++;
+  }
+  uint64_t m = 0;
+  const char *d0 = p;
+  while (p < end && is_digit((unsigned char)*p))
+    m = m * 10 + (unsigned)(*p++ - '0');
+  long nd = p - d0, nfrac = 0;
+  if (p < end && *p == '.') {
+    const char *f0 = ++p;
+    while (p < end && is_digit((unsigned char)*p))
+      m = m * 10 + (unsigned)(*p++ - '0');
+    nfrac = p - f0;
+    nd += nfrac;
+  }
+  if (nd > 19 || (p < end && (*p == 'e' || *p == 'E')))
+    return parse_number_slow(pp, end, out);
+  if (nd == 0 || (p < end && !is_space((unsigned char)*p)))
+    return 0;
+  /* nfrac <= 19 < 22 and m < 10^19: exact below 2^53, else one rounding of
+   * m and one of the division, as in the slow path's large-mantissa case. */
+  double v = m <= (UINT64_C(1) << 53) ? (double)m / exact_pow10[nfrac]
+                                      : slow_scale(m, (int)-nfrac);
+  *out = neg ? -v : v;
+  *pp = p;
+  return 1;
+}
 
 /* Next word as a number; the token is reported on failure. */
 static int read_number(parser *ps, double *out, const char *what) {
@@ -629,58 +665,24 @@ static inline tn_quat axis_q(int axis, double s, double c) {
   return q;
 }
 
-/* sin and cos of half an angle given in degrees. libm's sincos was a third
- * of the parse time on 94_01.bvh; this is about three times faster and as
- * accurate (within 2 ulp): the reduction happens in degrees, where
- * h - 90 k is exact for |h| < 2^52 (both are multiples of ulp(h) and the
- * difference is no larger than h), and only the remainder, within +-45
- * degrees, is turned into radians and fed to Taylor series whose truncation
- * error at pi/4 is below 1e-17. Angles beyond 1e9 degrees, which no real
- * file has, are first reduced with fmod, which is exact too. */
+/* sin and cos of half an angle given in degrees. The angle is first reduced
+ * by whole turns in degrees, where h - 360 k is exact for |h| < 2^52 (both
+ * are multiples of ulp(h) and the difference is no larger than h), so an
+ * angle of 548 or 1e6 degrees loses nothing before it becomes radians; a
+ * plain sin(h * pi / 180) would carry the rounding of the large product.
+ * Beyond 1e9 degrees (no real file) fmod, which is also exact, does the
+ * reduction. (A hand-written polynomial with branch-free quadrant selection
+ * measured slower than glibc's FMA sincos, which the compiler uses for the
+ * sin/cos pair.) */
 static inline void sincos_half_deg(double a_deg, double *s, double *c) {
   double h = 0.5 * a_deg;
-  if (!(fabs(h) < 1e9)) /* keeps k in a long; fmod is exact */
+  if (fabs(h) < 1e9)
+    h -= 360.0 * (double)(long)(h * (1.0 / 360.0));
+  else
     h = fmod(h, 360.0);
-  long k = (long)(h * (1.0 / 90.0) + (h >= 0 ? 0.5 : -0.5));
-  double x = (h - 90.0 * (double)k) * TN_DEG, x2 = x * x;
-  double sp =
-      x + x * x2 *
-              (-1.0 / 6 +
-               x2 * (1.0 / 120 +
-                     x2 * (-1.0 / 5040 +
-                           x2 * (1.0 / 362880 +
-                                 x2 * (-1.0 / 39916800 +
-                                       x2 * (1.0 / 6227020800.0 +
-                                             x2 * (-1.0 / 1307674368000.0 +
-                                                   x2 / 355687428096000.0)))))));
-  double cp =
-      1.0 +
-      x2 * (-0.5 +
-            x2 * (1.0 / 24 +
-                  x2 * (-1.0 / 720 +
-                        x2 * (1.0 / 40320 +
-                              x2 * (-1.0 / 3628800 +
-                                    x2 * (1.0 / 479001600 +
-                                          x2 * (-1.0 / 87178291200.0 +
-                                                x2 / 20922789888000.0)))))));
-  switch (k & 3) { /* two's complement: -1 & 3 == 3, a quarter turn back */
-  case 0:
-    *s = sp;
-    *c = cp;
-    break;
-  case 1:
-    *s = cp;
-    *c = -sp;
-    break;
-  case 2:
-    *s = -sp;
-    *c = -cp;
-    break;
-  default:
-    *s = -cp;
-    *c = sp;
-    break;
-  }
+  double x = h * TN_DEG;
+  *s = sin(x);
+  *c = cos(x);
 }
 
 static inline tn_quat euler_deg_quat(const double *v, const joint_map *m) {
