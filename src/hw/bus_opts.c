@@ -3,7 +3,6 @@
 
 #include "core/err.h"
 
-#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -57,7 +56,7 @@ static int parse_ids(const char *s, int max_id, unsigned char *set) {
   }
 }
 
-int tn_bus_check_channels(tn_dev *d, double lo, double hi) {
+int tn_bus_check_channels(tn_dev *d) {
   const char *drv = tn_dev_get_ops(d)->name;
   int max_id = tn_dev_get_ops(d)->max_id;
   const char *ids = tn_hw_config_option(tn_dev_config(d), "ids");
@@ -76,16 +75,28 @@ int tn_bus_check_channels(tn_dev *d, double lo, double hi) {
                            "%s: channels %d and %d both drive "
                            "id %d",
                            drv, j, i, c->id);
-    if (ceil(c->min) < lo || floor(c->max) > hi)
-      return tn_dev_fail(d, TN_EINVAL,
-                         "%s: channel %d (id %d): limits "
-                         "%g..%g outside the servo's %g..%g",
-                         drv, i, c->id, c->min, c->max, lo, hi);
     if (ids && !set[c->id])
       return tn_dev_fail(d, TN_EINVAL,
                          "%s: channel %d: id %d is not on the "
                          "bus (ids: %s)",
                          drv, i, c->id, ids);
   }
+  return 0;
+}
+
+int tn_bus_encode(tn_dev *d, const tn_dev_channel *c, double angle_rad, long lo,
+                  long hi, long *out) {
+  int rc = tn_dev_channel_encode(c, angle_rad, out);
+  if (rc < 0)
+    return rc;
+  if (*out < lo) {
+    *out = lo;
+    rc = 1;
+  } else if (*out > hi) {
+    *out = hi;
+    rc = 1;
+  }
+  if (rc == 1)
+    tn_dev_count_clamped(d);
   return 0;
 }

@@ -14,10 +14,17 @@
 int tn_bus_opt_choice(tn_dev *d, const char *key, const char *const *names,
                       int def, int *out);
 
-/* Check the channel table: IDs distinct; ceil(min) >= lo and floor(max) <=
- * hi (the servo's position range); and, when the device has an `ids`
+/* Check the channel table: IDs distinct and, when the device has an `ids`
  * option ("1-6,9": the IDs on this bus, as the simulator takes it), every
- * channel's ID in it. TN_EINVAL with a message naming the channel. */
-int tn_bus_check_channels(tn_dev *d, double lo, double hi);
+ * channel's ID in it. TN_EINVAL with a message naming the channel. Channel
+ * limits wider than the servo's range are not an error (a scan opens with
+ * "no limits"); tn_bus_encode clamps to both. */
+int tn_bus_check_channels(tn_dev *d);
+
+/* A target for channel c in device units: tn_dev_channel_encode (rounded,
+ * clamped to the channel's min/max), then clamped to the servo's own range
+ * lo..hi. Counts a clamp (tn_dev_count_clamped). Returns 0 or TN_EINVAL. */
+int tn_bus_encode(tn_dev *d, const tn_dev_channel *c, double angle_rad, long lo,
+                  long hi, long *out);
 
 #endif

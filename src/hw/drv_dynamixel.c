@@ -264,9 +264,7 @@ static int dxl_open(tn_dev *d) {
     return tn_dev_fail(d, TN_EINVAL,
                        "dynamixel: reboot_on_error needs "
                        "Protocol 2.0 (1.0 servos have no Reboot)");
-  double lo = s->proto == 2 ? -2147483648.0 : 0.0;
-  double hi = s->proto == 2 ? 2147483647.0 : (double)p1_max_position(s);
-  if ((rc = tn_bus_check_channels(d, lo, hi)) < 0)
+  if ((rc = tn_bus_check_channels(d)) < 0)
     return rc;
   int n = tn_dev_n_channels(d);
   tn_bus_rx_init(&s->rx,
@@ -318,11 +316,11 @@ static int dxl_write_targets(tn_dev *d, const int *ch, const double *angle_rad,
       int idx = ch ? ch[first + k] : first + k;
       const tn_dev_channel *c = tn_dev_channel_get(d, idx);
       long v;
-      int rc = tn_dev_channel_encode(c, angle_rad[first + k], &v);
+      int rc = tn_bus_encode(
+          d, c, angle_rad[first + k], s->proto == 2 ? INT32_MIN : 0,
+          s->proto == 2 ? INT32_MAX : p1_max_position(s), &v);
       if (rc < 0)
         return rc;
-      if (rc == 1)
-        tn_dev_count_clamped(d);
       s->ids[k] = (uint8_t)c->id;
       put_value(s->data + (size_t)k * len, len, v);
     }

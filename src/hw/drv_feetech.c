@@ -143,8 +143,7 @@ static int ft_open(tn_dev *d) {
   if ((rc = tn_bus_opt_choice(d, "read", reads, fam ? 1 : 0, &rd)) < 0)
     return rc;
   s->sync_read = rd == 0;
-  if ((rc = tn_bus_check_channels(d, fam ? 0 : -STS_POS_MAX,
-                                  fam ? SCS_POS_MAX : STS_POS_MAX)) < 0)
+  if ((rc = tn_bus_check_channels(d)) < 0)
     return rc;
   tn_bus_rx_init(&s->rx, tn_ft_frame_find, valid);
   if (s->fam == TN_FT_SCS)
@@ -167,15 +166,13 @@ static int ft_write_targets(tn_dev *d, const int *ch, const double *angle_rad,
       const tn_dev_channel *c =
           tn_dev_channel_get(d, ch ? ch[first + k] : first + k);
       long v;
-      int rc = tn_dev_channel_encode(c, angle_rad[first + k], &v);
+      int rc = tn_bus_encode(
+          d, c, angle_rad[first + k], s->fam == TN_FT_STS ? -STS_POS_MAX : 0,
+          s->fam == TN_FT_STS ? STS_POS_MAX : SCS_POS_MAX, &v);
       if (rc < 0)
         return rc;
-      if (rc == 1)
-        tn_dev_count_clamped(d);
       uint16_t raw;
-      /* In range by the check at open. */
-      if (tn_ft_sm_encode((int32_t)v, 15, &raw) < 0)
-        return tn_dev_fail(d, TN_ERANGE, "feetech: position %ld", v);
+      tn_ft_sm_encode((int32_t)v, 15, &raw); /* in range by the clamp */
       s->ids[k] = (uint8_t)c->id;
       tn_ft_put_u16(s->fam, s->data + 2 * k, raw);
     }

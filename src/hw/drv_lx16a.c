@@ -88,7 +88,7 @@ static int lx_open(tn_dev *d) {
   int rc = tn_bus_opt_choice(d, "move", moves, 0, &s->synced);
   if (rc < 0)
     return rc;
-  if ((rc = tn_bus_check_channels(d, 0, TN_LX_POS_MAX)) < 0)
+  if ((rc = tn_bus_check_channels(d)) < 0)
     return rc;
   tn_bus_rx_init(&s->rx, tn_lx_frame_find, valid);
   return 0;
@@ -117,11 +117,9 @@ static int lx_write_targets(tn_dev *d, const int *ch, const double *angle_rad,
   for (int i = 0; i < n; i++) {
     const tn_dev_channel *c = tn_dev_channel_get(d, ch ? ch[i] : i);
     long v;
-    int rc = tn_dev_channel_encode(c, angle_rad[i], &v);
+    int rc = tn_bus_encode(d, c, angle_rad[i], 0, TN_LX_POS_MAX, &v);
     if (rc < 0)
       return rc;
-    if (rc == 1)
-      tn_dev_count_clamped(d);
     int k =
         s->synced
             ? tn_lx_move_time_wait_write_encode(

@@ -636,9 +636,18 @@ static void test_open_checks(void **state) {
   static const char *const ids_bad[] = {"ids", "1-"};
   fx_open(&f, 2, ids_bad, 1, CH2, 3, TN_EINVAL);
   fx_close(&f);
-  /* AX positions stop at 1023. */
+  /* AX positions stop at 1023: channel limits wider than that (a scan
+   * opens with "no limits") are clamped to the servo's range as well. */
   static const char *const p1[] = {"protocol", "1"};
-  fx_open(&f, 1, p1, 1, CH2, 3, TN_EINVAL);
+  fx_open(&f, 1, p1, 1, CH2, 3, 0);
+  const double big[1] = {1.0}; /* 2700 inside the channel, not the servo */
+  assert_int_equal(tn_dev_write_targets(f.d, NULL, big, 1, 0), 0);
+  tn_dev_info info;
+  assert_int_equal(tn_dev_ping(f.d, 1, &info), 0);
+  assert_int_equal(tn_dxl_get_u16(B.table[1] + TN_DXL_AX_GOAL_POSITION), 1023);
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);
   fx_close(&f);
 }
 

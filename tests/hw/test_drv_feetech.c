@@ -351,8 +351,17 @@ static void test_open_checks(void **state) {
   static const char *const rd[] = {"read", "bulk"};
   fx_open(&f, rd, 1, CH, 3, TN_EINVAL);
   fx_close(&f);
+  /* Channel limits past SCS's 1023 are clamped to the servo's range. */
   static const char *const scs[] = {"family", "scs"};
-  fx_open(&f, scs, 1, CH, 3, TN_EINVAL); /* 4095 > SCS 1023 */
+  fx_open(&f, scs, 1, CH, 3, 0);
+  const double big[1] = {1.0}; /* 2700 */
+  assert_int_equal(tn_dev_write_targets(f.d, NULL, big, 1, 0), 0);
+  sync_point(&f);
+  assert_int_equal(
+      tn_ft_get_u16(TN_FT_SCS, B.table[1] + TN_FT_STS_GOAL_POSITION), 1023);
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);
   fx_close(&f);
   const tn_dev_channel dup[2] = {CH[0], CH[0]};
   fx_open(&f, NULL, 0, dup, 2, TN_EINVAL);

@@ -334,8 +334,17 @@ static void test_open_checks(void **state) {
   static const char *const mv[] = {"move", "later"};
   fx_open(&f, mv, 1, CH, 2, TN_EINVAL);
   fx_close(&f);
+  /* Channel limits past 1000 are clamped to the servo's range. */
   const tn_dev_channel wide[1] = {{1, 500, UPR, 0, 1023}};
-  fx_open(&f, NULL, 0, wide, 1, TN_EINVAL);
+  fx_open(&f, NULL, 0, wide, 1, 0);
+  const double big[1] = {3.0}; /* 1216 -> channel 1023 -> servo 1000 */
+  assert_int_equal(tn_dev_write_targets(f.d, NULL, big, 1, 0), 0);
+  double r[1];
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 1), 0);
+  assert_true(fabs(r[0] - 500 / UPR) < 1e-9);
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);
   fx_close(&f);
   const tn_dev_channel dup[2] = {CH[0], CH[0]};
   fx_open(&f, NULL, 0, dup, 2, TN_EINVAL);
