@@ -274,6 +274,30 @@ static void test_rig_and_json(void **state) {
   free(dir);
 }
 
+static void test_every_rig(void **state) {
+  (void)state;
+  /* `tendon sim` serves every rig in config/rigs: one NAME URI line per
+   * device, then ready, and a clean exit. */
+  char pattern[4096];
+  snprintf(pattern, sizeof pattern, "%s/config/rigs", tn_test_source_dir());
+  const char *rigs[] = {"bust", "head", "humanoid", "two_arm"};
+  for (size_t i = 0; i < sizeof rigs / sizeof rigs[0]; i++) {
+    char path[4200];
+    snprintf(path, sizeof path, "%s/%s.yaml", pattern, rigs[i]);
+    if (access(path, R_OK) != 0)
+      continue;
+    char *args[] = {"--rig", path, NULL};
+    child c;
+    if (start_sim(&c, args) != 0)
+      fail_msg("%s: no 'ready' (output: %s)", rigs[i], c.text);
+    int lines = 0;
+    for (const char *p = c.text; (p = strstr(p, " serial:/dev/pts/")); p++)
+      lines++;
+    assert_true(lines >= 1);
+    assert_int_equal(stop_sim(&c), 0);
+  }
+}
+
 static void test_usage_errors(void **state) {
   (void)state;
   char *err = NULL;
@@ -305,6 +329,7 @@ int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_bare_bus),
       cmocka_unit_test(test_rig_and_json),
+      cmocka_unit_test(test_every_rig),
       cmocka_unit_test(test_usage_errors),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);

@@ -301,6 +301,12 @@ static void test_stall_and_brownout(void **state) {
   double stuck = tn_emu_channel_pos(e, 0, t);
   assert_true(stuck > 1800 && stuck < 2048);
   assert_true(tn_emu_channel_pos(e, 0, SC_MS(1500)) == stuck);
+  /* The stall shows on the wire: the overload bit, with the Alert flag in
+   * the status (the default Shutdown mask then turned torque off). */
+  uint8_t ov = 0x20;
+  read_req(req, sizeof req, 1, 70, 1);
+  status2(want, sizeof want, 1, 0x80, &ov, 1);
+  SC_EXPECT(e, &t, req, want);
   /* After the brown-out at 2 s: torque off, profile velocity lost. */
   t = SC_MS(2100);
   uint8_t zero4[4] = {0};

@@ -3,6 +3,7 @@
 #include "simclient.h"
 
 #include "core/err.h"
+#include "sim/endpoint.h"
 #include "sim/record.h"
 #include "sim/sim.h"
 
@@ -112,6 +113,23 @@ static void test_sim_over_ptys(void **state) {
   free(dir);
 }
 
+static void test_socketpair_endpoint(void **state) {
+  (void)state;
+  /* The in-process pair: a socketpair(AF_UNIX, SOCK_STREAM) served by the
+   * same thread as a pty, wire-time model included. */
+  tn_emu *e = sc_emu("lx16a", "");
+  tn_sim_endpoint *ep;
+  int fd = -1;
+  assert_int_equal(tn_sim_endpoint_open_pair(&ep, e, NULL, &fd), 0);
+  assert_true(fd >= 0);
+  assert_null(tn_sim_endpoint_path(ep));
+  SC_PTY_EXPECT(fd, "55 55 01 03 1C DF", "55 55 01 05 1C F4 01 E8", 0);
+  SC_PTY_EXPECT(fd, "55 55 01 07 01 F4 01 E8 03 16", "", 30);
+  close(fd);
+  tn_sim_endpoint_close(ep);
+  tn_emu_free(e);
+}
+
 static void test_sim_errors(void **state) {
   (void)state;
   tn_hw_device_config dev = {.name = "bus", .driver = "dynamixel"};
@@ -139,6 +157,7 @@ int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_record_csv),
       cmocka_unit_test(test_sim_over_ptys),
+      cmocka_unit_test(test_socketpair_endpoint),
       cmocka_unit_test(test_sim_errors),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
