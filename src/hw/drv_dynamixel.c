@@ -40,6 +40,8 @@
 #define P1_SPEED_MAX 1023
 #define WATCHDOG_UNIT_NS (20 * TN_NS_PER_MS)
 #define WATCHDOG_MAX 127
+/* error_bits bit for a status packet's Alert flag (Protocol 2.0). */
+#define ALERT_BIT 0x80u
 /* How long a rebooting servo may stay silent (X series: well under 1 s). */
 #define REBOOT_WAIT_NS (2 * TN_NS_PER_S)
 
@@ -116,6 +118,12 @@ static int status(tn_dev *d, uint8_t id, int n_params) {
       s->proto == 2
           ? tn_dxl2_reply_decode(s->frame, (size_t)r, id, n_params, &s->pk)
           : tn_dxl1_reply_decode(s->frame, (size_t)r, id, n_params, &s->pk);
+  /* The Alert bit rides on every status packet of a servo with a latched
+   * hardware error: report it at once rather than at the next status
+   * read (bit 7, unused by Hardware Error Status). */
+  if (s->proto == 2 && (rc == 0 || rc == TN_EDEVICE) &&
+      (s->pk.error & TN_DXL2_ERR_ALERT))
+    tn_dev_set_error_bits(d, ALERT_BIT);
   if (rc == 0) {
     tn_dev_count_reply(d);
     return 0;
@@ -474,8 +482,9 @@ static int dxl_read_status(tn_dev *d, int ch, tn_dev_status *out) {
   return 0;
 }
 
-/* Bits 0..7: X-series Hardware Error Status; bits 8..14: the Protocol 1.0
- * status error byte (the two overlap in meaning but not in position). */
+/* Bits 0..5: X-series Hardware Error Status; bit 7: a status packet's
+ * Alert flag; bits 8..14: the Protocol 1.0 status error byte (the two
+ * overlap in meaning but not in position). */
 static const char *dxl_error_bit_name(int bit) {
   switch (bit) {
   case 0:
@@ -488,6 +497,8 @@ static const char *dxl_error_bit_name(int bit) {
     return "electrical shock";
   case 5:
     return "overload";
+  case 7:
+    return "alert";
   case 8:
     return "input voltage";
   case 9:

@@ -28,7 +28,8 @@ enum fault {
   F_WRONG_ID,
   F_SHORT,
   F_RESULT,
-  F_GARBAGE
+  F_GARBAGE,
+  F_ALERT
 };
 
 typedef struct bus {
@@ -68,6 +69,8 @@ static void reply(bus *b, uint8_t id, uint8_t err, const uint8_t *data,
   uint8_t rid = f == F_WRONG_ID ? (uint8_t)(id + 1) : id;
   if (f == F_RESULT)
     err = TN_DXL2_RESULT_DATA_LIMIT;
+  if (f == F_ALERT)
+    err |= TN_DXL2_ERR_ALERT;
   if (b->proto == 2) {
     p[0] = err;
     if (n)
@@ -550,6 +553,25 @@ static void test_p2_noise_resync(void **state) {
   fx_close(&f);
 }
 
+static void test_p2_alert_bit(void **state) {
+  (void)state;
+  fx f;
+  fx_open(&f, 2, NULL, 0, CH2, 3, 0);
+  atomic_store(&B.fault_id, 3);
+  atomic_store(&B.fault, F_ALERT);
+  double r[3];
+  /* Positions still read (Alert is not a failed instruction) but the
+   * device's error bits show it at once. */
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 3), 0);
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  assert_int_equal(st.last_error_bits, 0x80);
+  char text[32];
+  tn_dev_error_bits_describe(f.d, st.last_error_bits, text, sizeof text);
+  assert_string_equal(text, "alert");
+  fx_close(&f);
+}
+
 static void latch_error_on_2(void) {
   B.table[2][TN_DXL_X_HARDWARE_ERROR_STATUS] = TN_DXL_HWERR_OVERLOAD;
 }
@@ -804,6 +826,7 @@ int main(void) {
       cmocka_unit_test(test_p2_short),
       cmocka_unit_test(test_p2_device_error),
       cmocka_unit_test(test_p2_noise_resync),
+      cmocka_unit_test(test_p2_alert_bit),
       cmocka_unit_test(test_p2_reboot_on_error),
       cmocka_unit_test(test_p2_unplug),
       cmocka_unit_test(test_open_checks),
