@@ -160,25 +160,33 @@ double tn_stream_sample(const tn_traj *t, int j, double t_s, double *vel) {
 
 /* ---- lateness histogram ------------------------------------------------- */
 
+/* 1 us bins below 1024 us; above, each octave [2^k, 2^(k+1)) us split into
+ * 64 bins (1.6 % resolution) up to 2^20 us (about 1 s); one overflow bin. */
+#define HIST_LINEAR 1024
+#define HIST_SUB 64
+
 static int hist_bin(tn_ns late) {
   if (late < 0)
     late = 0;
-  tn_ns us = late / TN_NS_PER_US;
-  if (us < 2000)
+  uint64_t us = (uint64_t)(late / TN_NS_PER_US);
+  if (us < HIST_LINEAR)
     return (int)us;
-  tn_ns ms = late / TN_NS_PER_MS;
-  if (ms < 1000)
-    return 2000 + (int)(ms - 2);
-  return TN_STREAM_HIST_BINS - 1;
+  int k = 63 - __builtin_clzll(us); /* 10.. */
+  if (k >= 20)
+    return TN_STREAM_HIST_BINS - 1;
+  uint64_t sub = (us - ((uint64_t)1 << k)) >> (k - 6);
+  return HIST_LINEAR + (k - 10) * HIST_SUB + (int)sub;
 }
 
 /* Upper edge of a bin, ns: a percentile never reads better than it was. */
 static tn_ns hist_upper(int b) {
-  if (b < 2000)
+  if (b < HIST_LINEAR)
     return (tn_ns)(b + 1) * TN_NS_PER_US;
-  if (b < TN_STREAM_HIST_BINS - 1)
-    return (tn_ns)(b - 2000 + 3) * TN_NS_PER_MS;
-  return INT64_MAX;
+  if (b >= TN_STREAM_HIST_BINS - 1)
+    return INT64_MAX;
+  int k = 10 + (b - HIST_LINEAR) / HIST_SUB, sub = (b - HIST_LINEAR) % HIST_SUB;
+  uint64_t us = ((uint64_t)1 << k) + ((uint64_t)(sub + 1) << (k - 6));
+  return (tn_ns)us * TN_NS_PER_US;
 }
 
 static tn_ns hist_pct(const tn_stream *s, double q, tn_ns max) {
@@ -631,8 +639,10 @@ static void *stream_thread(void *arg) {
       first = s->ds[k].period_ns;
   if (first == INT64_MAX)
     first = TN_NS_PER_MS;
-  /* One period of lead so the first deadline is not already late. */
-  s->t0 = tn_clock_now() + first;
+  /* One period of lead so the first deadline is not already late, unless
+   * the caller chose the start (to run beside another clock). */
+  tn_ns now0 = tn_clock_now();
+  s->t0 = s->cfg.start_at_ns > now0 ? s->cfg.start_at_ns : now0 + first;
   s->play_t0 = s->t0 + (tn_ns)llround(s->soft_s * 1e9);
   s->ph = s->soft_s > 0 ? PH_SOFT : PH_PLAY;
   for (int k = 0; k < s->nd; k++)

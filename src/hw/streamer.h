@@ -111,6 +111,8 @@ typedef struct tn_stream_config {
                            mlockall; falls back with a message */
   int rt_priority;
   volatile sig_atomic_t *stop_flag; /* may be NULL; non-zero = stop */
+  tn_ns start_at_ns;    /* CLOCK_MONOTONIC time of the first tick; 0 (or a
+                           time already past) = one period after start */
   long log_capacity;    /* rows to preallocate for the tick log (0: none);
                            rows beyond it are counted, not kept */
   /* Optional, called on the streaming thread after every tick's writes:
@@ -134,8 +136,10 @@ typedef enum tn_stream_end {
   TN_STREAM_END_WATCHDOG, /* the host was later than watchdog_ms */
 } tn_stream_end;
 
-/* Lateness histogram: 1 us bins to 2 ms, 1 ms bins to 1 s, one overflow. */
-#define TN_STREAM_HIST_BINS (2000 + 998 + 1)
+/* Lateness histogram: 1 us bins to 1024 us, then 64 bins per octave (1.6 %
+ * resolution) to about 1 s, one overflow bin. Percentiles read the upper
+ * edge of their bin. */
+#define TN_STREAM_HIST_BINS (1024 + 10 * 64 + 1)
 
 typedef struct tn_stream_result {
   tn_stream_end end;
