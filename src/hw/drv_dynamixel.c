@@ -63,8 +63,7 @@ static const char *const options[] = {
     "protocol",        "series", "read", "return_delay_us",
     "reboot_on_error", "ids",    NULL};
 
-/* ---- frames on the wire ----------------------------------------------------
- */
+/* ---- frames on the wire ------------------------------------------------ */
 
 static int valid2(const uint8_t *f, size_t n) {
   return tn_dxl2_crc16(0, f, n - 2) == tn_dxl_get_u16(f + n - 2) ? 0 : TN_ECRC;
@@ -187,8 +186,7 @@ static int write_each(tn_dev *d, int ch, uint16_t addr, uint16_t len,
   return 0;
 }
 
-/* ---- options and open
- * ---------------------------------------------------------- */
+/* ---- options and open ---------------------------------------------------- */
 
 static long p1_max_position(const dxl *s) {
   return s->mx ? 4095 : 1023;
@@ -301,8 +299,7 @@ static int dxl_open(tn_dev *d) {
   return 0;
 }
 
-/* ---- commands
- * ------------------------------------------------------------------- */
+/* ---- commands ------------------------------------------------------------ */
 
 static int dxl_set_torque(tn_dev *d, int ch, int on) {
   dxl *s = tn_dev_priv(d);
