@@ -323,6 +323,7 @@ typedef struct frame_state {
   int has_offset;
   int has_channels;
   int end_sites; /* End Site name suffixes used under this joint */
+  int has_children;
 } frame_state;
 
 /* The joint name is the rest of the line (exporters write names with spaces),
@@ -500,7 +501,7 @@ static int parse_hierarchy(parser *ps, tn_skeleton *s, int max_joints) {
     return ji;
   if ((err = expect_brace(ps)))
     return err;
-  stack[depth++] = (frame_state){ji, 0, 0, 0};
+  stack[depth++] = (frame_state){ji, 0, 0, 0, 0};
   while (depth > 0) {
     frame_state *top = &stack[depth - 1];
     tn_joint *j = &s->joints[top->joint];
@@ -531,6 +532,12 @@ static int parse_hierarchy(parser *ps, tn_skeleton *s, int max_joints) {
       if (top->has_channels)
         return fail_at(ps, t.line, t.col, TN_EPARSE,
                        "second CHANNELS in joint '%s'", j->name);
+      /* Frame lines list a joint's values before its children's; channels
+       * declared after a child would not match that order. */
+      if (top->has_children)
+        return fail_at(ps, t.line, t.col, TN_EPARSE,
+                       "CHANNELS of joint '%s' must come before its children",
+                       j->name);
       if ((err = read_channels(ps, s, top->joint, &t)))
         return err;
       top->has_channels = 1;
@@ -555,6 +562,7 @@ static int parse_hierarchy(parser *ps, tn_skeleton *s, int max_joints) {
                      "hierarchy nested deeper than %d levels",
                      TN_SKEL_MAX_DEPTH);
     int parent = top->joint;
+    top->has_children = 1;
     if (is_joint) {
       if ((err = read_name(ps, "JOINT", name, &nt)))
         return err;
@@ -575,7 +583,7 @@ static int parse_hierarchy(parser *ps, tn_skeleton *s, int max_joints) {
     s->joints[ji].end_site = is_end;
     if ((err = expect_brace(ps)))
       return err;
-    stack[depth++] = (frame_state){ji, 0, 0, 0};
+    stack[depth++] = (frame_state){ji, 0, 0, 0, 0};
   }
   return 0;
 }

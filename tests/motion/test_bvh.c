@@ -1001,6 +1001,9 @@ static const bad_case bad[] = {
      0, TN_EPARSE, 5, 3, "second OFFSET in joint 'Hips'"},
     {"second CHANNELS", L1_5 "  CHANNELS 3 Xrotation Yrotation Zrotation\n",
      0, TN_EPARSE, 6, 3, "second CHANNELS in joint 'Hips'"},
+    {"CHANNELS after a child", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n" L6_9
+     L10_13 "  }\n  CHANNELS 3 Xrotation Yrotation Zrotation\n}\n",
+     0, TN_EPARSE, 14, 3, "CHANNELS of joint 'Hips' must come before its children"},
     {"joint without OFFSET", L1_5 "  JOINT Chest\n  {\n  }\n", 0, TN_EPARSE,
      8, 3, "expected 'OFFSET', found '}'"},
     {"duplicate joint name", L1_5 "  JOINT Hips\n", 0, TN_EPARSE, 6, 9,
