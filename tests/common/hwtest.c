@@ -85,8 +85,13 @@ static void *responder(void *arg) {
                      sizeof p->pending - p->n_pending);
     if (r <= 0)
       continue;
-    log_bytes(p, p->pending + p->n_pending, (size_t)r);
+    size_t first_new = p->n_pending;
     p->n_pending += (size_t)r;
+    /* Logged after the device has acted on them (below), so a test that
+     * waits for n bytes also sees their effect on the device's state; the
+     * mutex in log_bytes orders the two threads. */
+    uint8_t fresh[sizeof p->pending];
+    memcpy(fresh, p->pending + first_new, (size_t)r);
     for (;;) {
       uint8_t tx[1024];
       size_t tx_len = 0;
@@ -103,6 +108,7 @@ static void *responder(void *arg) {
     }
     if (p->n_pending == sizeof p->pending)
       p->n_pending = 0;
+    log_bytes(p, fresh, (size_t)r);
   }
   return NULL;
 }

@@ -43,8 +43,9 @@ tn_hwtest_pty *tn_hwtest_pty_open(unsigned baud);
 /* Start/stop the responder thread (stop is idempotent). 0 or -1. */
 int tn_hwtest_responder_start(tn_hwtest_pty *p, tn_hwtest_fn fn, void *user);
 void tn_hwtest_responder_stop(tn_hwtest_pty *p);
-/* Copy of the bytes the device side has received (up to cap); returns the
- * total count received (may exceed cap). */
+/* Copy of the bytes the device side has received and acted on (the
+ * responder has run on them; up to cap); returns the total count (may
+ * exceed cap). */
 size_t tn_hwtest_received(tn_hwtest_pty *p, uint8_t *buf, size_t cap);
 void tn_hwtest_received_clear(tn_hwtest_pty *p);
 /* Wait until the device side has received at least n bytes, or timeout_ms
