@@ -15,6 +15,7 @@
 #include <arpa/inet.h>
 #include <errno.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -542,6 +543,131 @@ static void test_port_list(void **state) {
   free(root);
 }
 
+/* ---- the contract every stream link keeps, run on serial and tcp --------- */
+
+typedef struct endpoint {
+  tn_link *l;
+  int peer;      /* the other end: pty master or accepted socket */
+  int hangup_code;
+  tn_hwtest_pty *pty;
+  int listener;
+} endpoint;
+
+static void ep_open(endpoint *e, int tcp) {
+  memset(e, 0, sizeof *e);
+  e->listener = -1;
+  if (!tcp) {
+    e->pty = tn_hwtest_pty_open(115200);
+    assert_non_null(e->pty);
+    e->l = open_ok(e->pty->uri);
+    e->peer = e->pty->master;
+    e->hangup_code = TN_EGONE;
+    return;
+  }
+  int port;
+  e->listener = listen_loopback(&port);
+  char uri[64];
+  snprintf(uri, sizeof uri, "tcp:127.0.0.1:%d", port);
+  e->l = open_ok(uri);
+  e->peer = accept(e->listener, NULL, NULL);
+  assert_true(e->peer >= 0);
+  e->hangup_code = TN_ECLOSED;
+}
+
+static void ep_hangup(endpoint *e) {
+  if (e->pty)
+    tn_hwtest_pty_hangup(e->pty);
+  else if (e->peer >= 0)
+    close(e->peer);
+  e->peer = -1;
+}
+
+static void ep_close(endpoint *e) {
+  tn_link_close(e->l);
+  if (e->pty)
+    tn_hwtest_pty_close(e->pty);
+  else if (e->peer >= 0)
+    close(e->peer);
+  if (e->listener >= 0)
+    close(e->listener);
+}
+
+static size_t peer_read(int fd, uint8_t *buf, size_t n) {
+  size_t got = 0;
+  tn_ns until = tn_clock_now() + TN_NS_PER_S;
+  while (got < n && tn_clock_now() < until) {
+    struct pollfd pf = {.fd = fd, .events = POLLIN};
+    if (poll(&pf, 1, 100) <= 0)
+      continue;
+    ssize_t r = read(fd, buf + got, n - got);
+    if (r > 0)
+      got += (size_t)r;
+  }
+  return got;
+}
+
+static void contract(int tcp) {
+  endpoint e;
+  ep_open(&e, tcp);
+  /* every byte value passes unchanged, both ways */
+  uint8_t all[256], got[256];
+  for (int i = 0; i < 256; i++)
+    all[i] = (uint8_t)i;
+  assert_int_equal(tn_link_write(e.l, all, 256, tn_clock_now() + TN_NS_PER_S),
+                   0);
+  assert_int_equal(peer_read(e.peer, got, 256), 256);
+  assert_memory_equal(got, all, 256);
+  assert_int_equal(write(e.peer, all, 256), 256);
+  assert_int_equal(tn_link_read(e.l, got, 256, tn_clock_now() + TN_NS_PER_S,
+                                50 * TN_NS_PER_MS),
+                   256);
+  assert_memory_equal(got, all, 256);
+  /* a silent peer: timeout by the deadline */
+  tn_ns t0 = tn_clock_now();
+  assert_int_equal(tn_link_read(e.l, got, 1, t0 + 30 * TN_NS_PER_MS, 0),
+                   TN_ETIMEOUT);
+  assert_true(tn_clock_now() - t0 >= 29 * TN_NS_PER_MS);
+  assert_true(tn_clock_now() - t0 < 30 * TN_NS_PER_MS + SLACK_NS);
+  /* a gap ends a partial reply */
+  assert_int_equal(write(e.peer, "\x01\x02", 2), 2);
+  assert_int_equal(tn_link_read(e.l, got, 8, tn_clock_now() + 5 * TN_NS_PER_S,
+                                15 * TN_NS_PER_MS),
+                   2);
+  /* flush drops what arrived unread */
+  /* (one write lands as one piece on a pty and on loopback TCP, so after
+   * the first byte is read the other two are waiting) */
+  assert_int_equal(write(e.peer, "\x03\x04\x05", 3), 3);
+  assert_int_equal(tn_link_read(e.l, got, 1, tn_clock_now() + TN_NS_PER_S, 0),
+                   1);
+  assert_int_equal(got[0], 0x03);
+  assert_int_equal(tn_link_flush(e.l), 0);
+  assert_int_equal(tn_link_read(e.l, got, 1,
+                                tn_clock_now() + 20 * TN_NS_PER_MS, 0),
+                   TN_ETIMEOUT);
+  /* the peer goes away: reported at once, never waited out */
+  ep_hangup(&e);
+  t0 = tn_clock_now();
+  assert_int_equal(tn_link_read(e.l, got, 1, t0 + 5 * TN_NS_PER_S, 0),
+                   e.hangup_code);
+  assert_true(tn_clock_now() - t0 < SLACK_NS);
+  tn_link_stats st;
+  tn_link_stats_get(e.l, &st);
+  assert_int_equal(st.bytes_tx, 256);
+  assert_int_equal(st.bytes_rx, 256 + 2 + 1);
+  assert_int_equal(st.timeouts, 2);
+  ep_close(&e);
+}
+
+static void test_contract_serial(void **state) {
+  (void)state;
+  contract(0);
+}
+
+static void test_contract_tcp(void **state) {
+  (void)state;
+  contract(1);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_byte_time),
@@ -559,6 +685,8 @@ int main(void) {
       cmocka_unit_test(test_tcp_link),
       cmocka_unit_test(test_usb_uri),
       cmocka_unit_test(test_port_list),
+      cmocka_unit_test(test_contract_serial),
+      cmocka_unit_test(test_contract_tcp),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
