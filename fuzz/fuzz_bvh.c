@@ -2,12 +2,14 @@
  * an error message or give a clip whose rotations are unit quaternions and
  * whose translations are finite; such a clip is written (to /dev/null, and to
  * memory) and the written text must read back with the same joints, channels
- * and frames. The options (root convention, rotation order on writing) are
- * taken from the input's length so that the corpus exercises them all. Not a
- * check of FK accuracy (test_bvh does that on real files). */
+ * and frames, and world positions equal to within 1e-6 of the clip's scale
+ * (the sum of every joint's largest translation: 9 printed digits lose far
+ * less). The options (root convention, rotation order on writing) are taken
+ * from the input's length so that the corpus exercises them all. */
 #include "core/diag.h"
 #include "core/err.h"
 #include "motion/bvh.h"
+#include "motion/fk.h"
 
 #include <math.h>
 #include <stdint.h>
@@ -18,6 +20,38 @@
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
 static FILE *devnull;
+
+/* Same world positions, to within 1e-6 of the clip's scale. */
+static void check_fk(const tn_clip *a, const tn_clip *b) {
+  int nj = a->skel->n_joints;
+  size_t n = (size_t)a->n_frames * (size_t)nj;
+  if (n == 0 || n > 1000000)
+    return;
+  tn_vec3 *wa = malloc(n * sizeof *wa), *wb = malloc(n * sizeof *wb);
+  if (!wa || !wb) {
+    free(wa);
+    free(wb);
+    return;
+  }
+  double scale = 0;
+  for (int j = 0; j < nj; j++) {
+    double mx = tn_v3_len(a->skel->joints[j].offset);
+    for (int f = 0; f < a->n_frames; f++)
+      mx = fmax(mx, tn_v3_len(tn_clip_pos(a, f)[j]));
+    scale += mx;
+  }
+  if (tn_fk_frames(a, 0, a->n_frames, NULL, wa) != 0 ||
+      tn_fk_frames(b, 0, b->n_frames, NULL, wb) != 0)
+    abort();
+  for (size_t i = 0; i < n; i++)
+    if (!(tn_v3_len(tn_v3_sub(wa[i], wb[i])) <= 1e-6 * scale + 1e-300)) {
+      fprintf(stderr, "fuzz_bvh: FK differs at entry %zu by %g (scale %g)\n",
+              i, tn_v3_len(tn_v3_sub(wa[i], wb[i])), scale);
+      abort();
+    }
+  free(wa);
+  free(wb);
+}
 
 static void check_clip(const tn_clip *c) {
   size_t n = (size_t)c->n_frames * (size_t)c->skel->n_joints;
@@ -86,6 +120,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
       if (strcmp(r->skel->joints[j].name, c->skel->joints[j].name) != 0)
         abort();
     check_clip(r);
+    check_fk(c, r);
     tn_clip_free(r);
     free(buf);
   }
