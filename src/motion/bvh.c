@@ -1205,9 +1205,30 @@ static void write_joint(FILE *f, const tn_skeleton *s, const wjoint *w, int j,
   fputs("}\n", f);
 }
 
+/* A name the reader gives back unchanged: it takes the rest of the line,
+ * trims blanks and stops at a blank followed by '{'. */
+static int name_writable(const char *n) {
+  size_t len = strlen(n);
+  if (len == 0 || len > TN_SKEL_MAX_NAME || is_blank((unsigned char)n[0]) ||
+      is_blank((unsigned char)n[len - 1]) || n[0] == '{')
+    return 0;
+  for (size_t i = 0; i < len; i++) {
+    unsigned char ch = (unsigned char)n[i];
+    if ((ch < 0x20 && ch != '\t') || ch == 0x7f)
+      return 0;
+    if (ch == '{' && is_blank((unsigned char)n[i - 1]))
+      return 0;
+  }
+  return 1;
+}
+
 int tn_bvh_write(const tn_clip *c, const tn_bvh_write_opts *opts, FILE *f) {
   if (!c || !c->skel || !f || c->skel->n_joints <= 0)
     return TN_EINVAL;
+  for (int j = 0; j < c->skel->n_joints; j++)
+    if (!c->skel->joints[j].name ||
+        (!c->skel->joints[j].end_site && !name_writable(c->skel->joints[j].name)))
+      return TN_EINVAL;
   tn_bvh_write_opts defaults;
   if (!opts) {
     tn_bvh_write_opts_init(&defaults);

@@ -67,7 +67,10 @@ typedef struct tn_bvh_write_opts {
 void tn_bvh_write_opts_init(tn_bvh_write_opts *o);
 /* Write c as BVH to f. Euler angles are unwrapped frame to frame (each frame's
  * angles are the equivalent triple closest to the previous frame's), so a
- * file read and written in its own orders reproduces its angles. 0 or TN_EIO. */
+ * file read and written in its own orders reproduces its angles. 0 or TN_EIO
+ * (the stream failed), TN_ENOMEM, or TN_EINVAL for a clip BVH cannot carry (a
+ * joint name that is empty, has a control byte or would read back
+ * differently: leading or trailing blanks, a blank followed by '{'). */
 int tn_bvh_write(const tn_clip *c, const tn_bvh_write_opts *opts, FILE *f);
 
 #endif

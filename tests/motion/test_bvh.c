@@ -794,6 +794,31 @@ static void test_write_adds_channels(void **state) {
   tn_clip_free(c);
 }
 
+/* Names BVH cannot carry are refused rather than written wrong. */
+static void test_write_refuses_bad_names(void **state) {
+  (void)state;
+  static const char *const bad_names[] = {"", " lead", "trail ", "a\nb",
+                                          "x {y", "{x", "a\x01"};
+  tn_clip *c = read_text(small_bvh, NULL, NULL, NULL);
+  FILE *f = fopen("/dev/null", "w");
+  assert_non_null(f);
+  for (size_t i = 0; i < sizeof bad_names / sizeof bad_names[0]; i++) {
+    char *keep = c->skel->joints[1].name;
+    c->skel->joints[1].name = (char *)bad_names[i];
+    assert_int_equal(tn_bvh_write(c, NULL, f), TN_EINVAL);
+    c->skel->joints[1].name = keep;
+  }
+  /* Spaces, tabs, dots, colons and braces not after a blank are fine. */
+  char *keep = c->skel->joints[1].name;
+  c->skel->joints[1].name = (char *)"mixamorig:Left Up\tLeg.001{x}";
+  tn_clip *r = round_trip(c, NULL, NULL);
+  assert_string_equal(r->skel->joints[1].name, "mixamorig:Left Up\tLeg.001{x}");
+  tn_clip_free(r);
+  c->skel->joints[1].name = keep;
+  fclose(f);
+  tn_clip_free(c);
+}
+
 /* ---- the number parser against strtod ------------------------------------- */
 
 static void test_numbers_vs_strtod(void **state) {
@@ -1361,6 +1386,7 @@ int main(void) {
       cmocka_unit_test(test_reorder_keeps_fk),
       cmocka_unit_test(test_write_units_and_precision),
       cmocka_unit_test(test_write_adds_channels),
+      cmocka_unit_test(test_write_refuses_bad_names),
       cmocka_unit_test(test_numbers_vs_strtod),
       cmocka_unit_test(test_angles_vs_libm),
       cmocka_unit_test(test_bad_input_table),
