@@ -77,12 +77,13 @@ static int build_rig_device(const tn_rig *r, int i, dev_build *b) {
   if (rc != 0)
     return rc;
   int n = b->cfg.n_options < MAX_OPTS ? b->cfg.n_options : MAX_OPTS;
-  memcpy(b->opts, b->cfg.options, (size_t)n * sizeof *b->opts);
+  if (n > 0)
+    memcpy(b->opts, b->cfg.options, (size_t)n * sizeof *b->opts);
   b->cfg.options = b->opts;
   b->cfg.n_options = n;
   char ids[4096] = "";
   size_t len = 0;
-  double lo = INFINITY, hi = -INFINITY;
+  double lo = HUGE_VAL, hi = -HUGE_VAL;
   long max_ch = -1;
   for (int c = 0; c < r->n_channels; c++) {
     const tn_rig_channel *ch = &r->channels[c];
