@@ -1,10 +1,11 @@
 /* `tendon retarget IN --rig FILE -o OUT.csv|OUT.bvh`: a mocap clip onto a
  * rig, as a joint trajectory (CSV, degrees) or as the puppet's own skeleton
  * (BVH, for a viewer), with a report of what the limits did. It finds the
- * source's naming convention among the config/skeletons maps unless told; it
- * does no IK and talks to no device. */
+ * source's naming convention among the config/skeletons maps unless told,
+ * runs the rig's IK groups unless --no-ik, and talks to no device. */
 #include "cli/cli.h"
 #include "cli/cli_bvh.h"
+#include "cli/cli_retarget.h"
 
 #include "core/err.h"
 #include "core/traj.h"
@@ -17,7 +18,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
 
 #define RAD2DEG (180.0 / TN_PI)
 
@@ -27,7 +27,8 @@ static void usage(FILE *f) {
       "usage: tendon retarget IN.bvh --rig RIG.yaml -o OUT.csv|OUT.bvh\n"
       "                       [--rest-frame N | --rest-clip REF.bvh]\n"
       "                       [--source-map FILE|NAME] [--skeletons DIR]\n"
-      "                       [--rate HZ] [--no-limits] [--report] [--json]\n"
+      "                       [--rate HZ] [--no-limits] [--no-ik] [--report]\n"
+      "                       [--json]\n"
       "Retarget a mocap clip onto a rig: every rig joint follows its mapped\n"
       "bones (rest poses normalised, so T-pose, A-pose, Z-up and Y-up sources\n"
       "all work), inside the rig's position, velocity and acceleration limits.\n"
@@ -51,53 +52,12 @@ static void usage(FILE *f) {
       "                        rig, else ./config/skeletons)\n"
       "  --rate HZ             output rate (default: the rig's rate_hz)\n"
       "  --no-limits           skip the position/velocity/acceleration limits\n"
+      "  --no-ik               skip the rig's IK groups (retarget.ik): no limb\n"
+      "                        reaching, no held foot contacts\n"
       "  --report              print per joint what the limits did (stderr)\n"
       "  --json                the report as JSON: on stdout when OUT is a\n"
       "                        file, else on stderr\n" TN_CLI_BVH_OPTS_HELP
       "  -h, --help            this text\n");
-}
-
-static int is_dir(const char *p) {
-  struct stat st;
-  return p && stat(p, &st) == 0 && S_ISDIR(st.st_mode);
-}
-
-static int is_file(const char *p) {
-  struct stat st;
-  return p && stat(p, &st) == 0 && S_ISREG(st.st_mode);
-}
-
-/* The skeleton-map folder: --skeletons, $TENDON_SKELETONS, the rig's
- * ../skeletons, ./config/skeletons. Writes into buf; NULL if none exists. */
-static const char *find_skeletons(const char *opt, const char *rig_path,
-                                  char *buf, size_t n) {
-  if (opt)
-    return opt;
-  const char *env = getenv("TENDON_SKELETONS");
-  if (env && *env)
-    return env;
-  const char *slash = strrchr(rig_path, '/');
-  int len = slash ? (int)(slash - rig_path) : 1;
-  snprintf(buf, n, "%.*s/../skeletons", len, slash ? rig_path : ".");
-  if (is_dir(buf))
-    return buf;
-  snprintf(buf, n, "config/skeletons");
-  return is_dir(buf) ? buf : NULL;
-}
-
-static int load_rig(const char *path, tn_rig **r) {
-  tn_diag d;
-  tn_diag_init(&d);
-  int rc = tn_rig_load_file(path, &d, r);
-  tn_cli_print_diag(&d);
-  int nerr = d.n_errors;
-  tn_diag_free(&d);
-  if (rc) {
-    if (nerr == 0)
-      fprintf(stderr, "tendon: %s: %s\n", path, tn_strerror(rc));
-    return -1;
-  }
-  return 0;
 }
 
 static void json_num(FILE *f, double v) {
@@ -144,6 +104,7 @@ static void print_report_text(FILE *f, const tn_retarget_rig *rig,
 }
 
 static void print_report_json(FILE *f, const tn_retarget_rig *rig,
+                              const tn_rig *r, const tn_cli_ik_result *ik,
                               const tn_retarget_report *rep, const char *in,
                               double rate, int n_frames) {
   fputs("{\"input\": ", f);
@@ -191,82 +152,16 @@ static void print_report_json(FILE *f, const tn_retarget_rig *rig,
     json_num(f, jr->max_correction * RAD2DEG);
     fputc('}', f);
   }
-  fputs("\n]}\n", f);
-}
-
-/* Fill srcmap for the clip: --source-map (a file, or a map name), the rig's
- * source_map, or detection. Keeps whatever owns the map's name alive in
- * *set / *single. 0, or TN_EXIT_FAIL / TN_EXIT_USAGE after printing. */
-static int pick_source_map(const char *cmd, const char *opt, const char *dir,
-                           const tn_rig *rig, const tn_clip *c,
-                           const char *in, tn_skelmap_set **set,
-                           tn_skelmap **single,
-                           tn_retarget_source_map *srcmap) {
-  if (opt && is_file(opt)) {
-    tn_diag d;
-    tn_diag_init(&d);
-    int rc = tn_skelmap_load_file(opt, &d, single);
-    tn_cli_print_diag(&d);
-    tn_diag_free(&d);
-    if (rc)
-      return TN_EXIT_FAIL;
-    int found = tn_skelmap_source_map(*single, c->skel, srcmap);
-    if (found <= 0) {
-      fprintf(stderr, "tendon: %s: the map %s finds none of its joints\n", in,
-              opt);
-      return TN_EXIT_FAIL;
-    }
-    return 0;
-  }
-  if (!dir) {
-    fprintf(stderr, "tendon: no skeleton-map folder found; give one with "
-                    "--skeletons DIR or set TENDON_SKELETONS\n");
-    return TN_EXIT_FAIL;
-  }
-  tn_diag d;
-  tn_diag_init(&d);
-  int n = tn_skelmap_set_load_dir(dir, &d, set);
-  tn_cli_print_diag(&d);
-  tn_diag_free(&d);
-  if (n < 0) {
-    fprintf(stderr, "tendon: %s: %s\n", dir, tn_strerror(n));
-    return TN_EXIT_FAIL;
-  }
-  const char *name = opt ? opt : rig->source_map;
-  if (name) {
-    int i = tn_skelmap_set_find(*set, name);
-    if (i < 0) {
-      if (opt)
-        return tn_cli_usage_error(cmd,
-                                  "--source-map: '%s' is neither a file nor "
-                                  "a map in %s",
-                                  opt, dir);
-      fprintf(stderr, "tendon: %s: source_map '%s' is not a map in %s\n",
-              rig->path, name, dir);
-      return TN_EXIT_FAIL;
-    }
-    if (tn_skelmap_source_map((*set)->maps[i], c->skel, srcmap) <= 0) {
-      fprintf(stderr, "tendon: %s: the map %s finds none of its joints\n", in,
-              name);
-      return TN_EXIT_FAIL;
-    }
-    return 0;
-  }
-  if (tn_skelmap_detect_source_map(*set, c->skel, srcmap, NULL) < 0) {
-    fprintf(stderr,
-            "tendon: %s: no skeleton map in %s matches its joint names; "
-            "name one with --source-map\n",
-            in, dir);
-    return TN_EXIT_FAIL;
-  }
-  return 0;
+  fputs("\n], \"ik\": ", f);
+  tn_cli_print_ik_json(f, r, ik);
+  fputs("}\n", f);
 }
 
 int tn_cmd_retarget(int argc, char **argv) {
   const char *in = NULL, *rig_path = NULL, *out_path = NULL, *format = NULL;
   const char *rest_frame_s = NULL, *rest_clip_path = NULL, *smap_opt = NULL;
   const char *skel_dir_opt = NULL, *rate_s = NULL;
-  int want_report = 0, want_json = 0, no_limits = 0;
+  int want_report = 0, want_json = 0, no_limits = 0, no_ik = 0;
   tn_bvh_read_opts bopts;
   tn_bvh_read_opts_init(&bopts);
   for (int i = 1; i < argc; i++) {
@@ -281,6 +176,8 @@ int tn_cmd_retarget(int argc, char **argv) {
       want_json = 1;
     } else if (!strcmp(a, "--no-limits")) {
       no_limits = 1;
+    } else if (!strcmp(a, "--no-ik")) {
+      no_ik = 1;
     } else if ((r = tn_cli_opt(argc, argv, &i, "--rig", &rig_path)) != 0 ||
                (r = tn_cli_opt(argc, argv, &i, "-o", &out_path)) != 0 ||
                (r = tn_cli_opt(argc, argv, &i, "--output", &out_path)) != 0 ||
@@ -352,7 +249,7 @@ int tn_cmd_retarget(int argc, char **argv) {
   tn_retarget_report rep;
   memset(&rep, 0, sizeof rep);
   FILE *f = NULL;
-  if (load_rig(rig_path, &rig) != 0)
+  if (tn_cli_load_rig(rig_path, &rig) != 0)
     goto done;
   if (tn_cli_bvh_load(in, &bopts, &c, NULL) != 0)
     goto done;
@@ -384,17 +281,19 @@ int tn_cmd_retarget(int argc, char **argv) {
     }
   }
   char dirbuf[4096];
-  const char *dir = find_skeletons(skel_dir_opt, rig_path, dirbuf, sizeof dirbuf);
+  const char *dir =
+      tn_cli_find_skeletons(skel_dir_opt, rig_path, dirbuf, sizeof dirbuf);
   tn_retarget_source_map srcmap;
   tn_retarget_source_map_init(&srcmap);
-  int pr = pick_source_map(argv[0], smap_opt, dir, rig, c, in, &set, &single,
-                           &srcmap);
+  int pr = tn_cli_pick_source_map(argv[0], smap_opt, dir, rig, c, in, &set,
+                                  &single, &srcmap);
   if (pr) {
     rc = pr;
     goto done;
   }
   const tn_retarget_rig *rt = tn_rig_retarget(rig);
-  int err = tn_retarget_run(c, &srcmap, rt, &ro, &t, &rep);
+  tn_cli_ik_result ik;
+  int err = tn_cli_retarget(c, &srcmap, rig, &ro, !no_ik, &t, &rep, &ik);
   if (err) {
     fprintf(stderr, "tendon: %s onto %s: %s\n", in, rig_path,
             tn_strerror(err));
@@ -435,10 +334,12 @@ int tn_cmd_retarget(int argc, char **argv) {
     goto done;
   int to_stdout = !out_path || !strcmp(out_path, "-");
   if (want_json)
-    print_report_json(to_stdout ? stderr : stdout, rt, &rep, in, rate,
-                      t->n_frames);
+    print_report_json(to_stdout ? stderr : stdout, rt, rig, &ik, &rep, in,
+                      rate, t->n_frames);
   else if (want_report)
     print_report_text(stderr, rt, &rep, in, rate, t->n_frames);
+  if (want_report && !want_json)
+    tn_cli_print_ik_report(stderr, rig, &ik);
   rc = TN_EXIT_OK;
 done:
   tn_retarget_report_free(&rep);
