@@ -51,9 +51,9 @@ static void check_profile(double D, double v, double a) {
     if (err > worst)
       worst = err;
   }
-  /* The discrete generator may lag the continuous one by about one step of
-   * motion at full speed (v * 1 ms) plus its arrival snap. */
-  double tol = v * 1e-3 * 1.5 + 0.5 * a * 1e-6 * 4;
+  /* The generator brakes onto the exact stopping curve at every 1 ms step;
+   * what remains is the corner at the end of each ramp, under a * dt^2. */
+  double tol = a * 1e-6;
   if (worst > tol)
     fail_msg("D=%g v=%g a=%g: worst error %g > %g", D, v, a, worst, tol);
   assert_true(fabs(s.pos - D) < 1e-9);
