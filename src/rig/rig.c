@@ -319,7 +319,7 @@ static const char *const type_names[] = {"revolute", "fixed", NULL};
 static void read_axis(loader *L, struct fy_node *v, struct fy_node *at,
                       tn_rig_joint *j) {
   tn_rig_yaml *y = &L->y;
-  const char *s = tn_rig_yaml_text(v);
+  const char *s = tn_rig_yaml_text(y, v);
   if (s && !tn_rig_yaml_is_null(v)) {
     static const char *const names[] = {"x", "y", "z", "-x", "-y", "-z", NULL};
     int k;
@@ -488,7 +488,7 @@ static void read_joint(loader *L, struct fy_node *item, int idx) {
       tn_rig_yaml_error(y, extra, NULL,
                         "fixed joint '%s' takes no '%s' (only revolute joints "
                         "move)",
-                        name, tn_rig_yaml_text(extra));
+                        name, tn_rig_yaml_text(y, extra));
     return;
   }
   if (!axn)
@@ -745,12 +745,12 @@ static void read_device(loader *L, struct fy_node *item, int idx) {
       tn_rig_yaml_error(y, k, NULL, "option '%s' has no value", ks);
       continue;
     }
-    if (!tn_rig_yaml_text(val)) {
+    if (!tn_rig_yaml_text(y, val)) {
       tn_rig_yaml_error(y, val, k, "option '%s' must be a single value, not %s",
                         ks, tn_rig_yaml_kind(val));
       continue;
     }
-    vs = tn_rig_yaml_text(val);
+    vs = tn_rig_yaml_text(y, val);
     /* Option names belong to the driver; when it is built in, check the
      * key here so the mistake gets a line number (values are checked when
      * the device opens). */
@@ -1277,7 +1277,7 @@ static void read_ik(loader *L, struct fy_node *item) {
   }
   v = tn_rig_yaml_get(y, item, "scale", &kn);
   if (kn) {
-    const char *s = tn_rig_yaml_text(v);
+    const char *s = tn_rig_yaml_text(y, v);
     if (s && !strcmp(s, "auto")) {
       g.scale_auto = 1;
     } else if (tn_rig_yaml_num(y, v, kn, "scale", &g.scale)) {

@@ -18,6 +18,11 @@
 #include <string.h>
 #include <strings.h>
 
+struct tn_rig_yaml_sq {
+  struct fy_node *node;
+  char *text;
+};
+
 /* A rig file has a few thousand nodes; aliases can make the walk revisit a
  * subtree many times, so the walk is capped rather than the file. */
 #define NODE_BUDGET 2000000L
@@ -170,6 +175,11 @@ void tn_rig_yaml_done(tn_rig_yaml *y) {
   if (y->doc)
     fy_document_destroy(y->doc);
   y->doc = NULL;
+  for (int i = 0; i < y->n_sq; i++)
+    tn_free(y->sq[i].text);
+  tn_free(y->sq);
+  y->sq = NULL;
+  y->n_sq = y->cap_sq = 0;
 }
 
 int tn_rig_yaml_read_file(const char *path, size_t max_bytes, tn_diag *d,
@@ -416,9 +426,99 @@ int tn_rig_yaml_is_seq(struct fy_node *n) {
   return n && fy_node_is_sequence(n);
 }
 
-const char *tn_rig_yaml_text(struct fy_node *n) {
+/* Unescape a single-quoted scalar from the source text: '' is a quote, a
+ * line break with the blanks around it folds to a space, and each empty line
+ * to a newline (YAML 1.2, 7.3.2). NULL on a NUL byte or no memory. */
+static char *unquote_single(const char *p, const char *end) {
+  char *out = tn_malloc((size_t)(end - p) + 1);
+  if (!out)
+    return NULL;
+  size_t n = 0;
+  while (p < end) {
+    char c = *p;
+    if (c == '\'' && p + 1 < end && p[1] == '\'') {
+      out[n++] = '\'';
+      p += 2;
+    } else if (c == '\n' || c == '\r') {
+      while (n > 0 && (out[n - 1] == ' ' || out[n - 1] == '\t'))
+        n--;
+      int breaks = 0;
+      while (p < end && (*p == '\n' || *p == '\r' || *p == ' ' || *p == '\t')) {
+        if (*p == '\n')
+          breaks++;
+        else if (*p == '\r' && (p + 1 >= end || p[1] != '\n'))
+          breaks++;
+        p++;
+      }
+      if (breaks <= 1)
+        out[n++] = ' ';
+      else
+        for (int k = 1; k < breaks; k++)
+          out[n++] = '\n';
+    } else if (c == '\0') {
+      tn_free(out);
+      return NULL;
+    } else {
+      out[n++] = c;
+      p++;
+    }
+  }
+  out[n] = '\0';
+  return out;
+}
+
+/* libfyaml 0.7.12 leaks its text buffer when it unescapes some runs of ''
+ * in a single-quoted scalar (fuzz_rig found it; 'a''b' is enough), so
+ * those scalars are unescaped here from the source text, once per node. */
+static const char *single_quoted(tn_rig_yaml *y, struct fy_node *n,
+                                 int *handled) {
+  *handled = 0;
+  struct fy_token *t = fy_node_get_scalar_token(n);
+  const struct fy_mark *s = t ? fy_token_start_mark(t) : NULL;
+  const struct fy_mark *e = t ? fy_token_end_mark(t) : NULL;
+  if (!s || !e || !y->buf || e->input_pos < s->input_pos ||
+      e->input_pos > y->len)
+    return NULL;
+  const char *p = y->buf + s->input_pos, *end = y->buf + e->input_pos;
+  const char *q = p;
+  while (q + 1 < end && !(q[0] == '\'' && q[1] == '\''))
+    q++;
+  if (q + 1 >= end)
+    return NULL; /* nothing to unescape: libfyaml's text is safe */
+  *handled = 1;
+  for (int i = 0; i < y->n_sq; i++)
+    if (y->sq[i].node == n)
+      return y->sq[i].text;
+  /* Each node is cached once, so this is bounded by the file's size. */
+  if (y->n_sq == y->cap_sq) {
+    int ncap = y->cap_sq ? y->cap_sq * 2 : 8;
+    struct tn_rig_yaml_sq *nq =
+        tn_reallocarray(y->sq, (size_t)ncap, sizeof *nq);
+    if (!nq) {
+      y->nomem = 1;
+      return NULL;
+    }
+    y->sq = nq;
+    y->cap_sq = ncap;
+  }
+  char *text = unquote_single(p, end);
+  if (!text)
+    return NULL;
+  y->sq[y->n_sq].node = n;
+  y->sq[y->n_sq].text = text;
+  y->n_sq++;
+  return text;
+}
+
+const char *tn_rig_yaml_text(tn_rig_yaml *y, struct fy_node *n) {
   if (!n || !fy_node_is_scalar(n) || fy_node_is_alias(n))
     return NULL;
+  if (fy_node_get_style(n) == FYNS_SINGLE_QUOTED) {
+    int handled;
+    const char *t = single_quoted(y, n, &handled);
+    if (handled)
+      return t;
+  }
   size_t len = 0;
   const char *raw = fy_node_get_scalar(n, &len);
   if (!raw || memchr(raw, '\0', len))
@@ -427,8 +527,9 @@ const char *tn_rig_yaml_text(struct fy_node *n) {
 }
 
 /* Short printable excerpt of a scalar for messages. */
-static const char *excerpt(struct fy_node *n, char *buf, size_t size) {
-  const char *s = tn_rig_yaml_text(n);
+static const char *excerpt(tn_rig_yaml *y, struct fy_node *n, char *buf,
+                           size_t size) {
+  const char *s = tn_rig_yaml_text(y, n);
   if (!s)
     return tn_rig_yaml_kind(n);
   size_t k = 0;
@@ -445,7 +546,7 @@ static const char *excerpt(struct fy_node *n, char *buf, size_t size) {
 
 int tn_rig_yaml_str(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
                     const char *what, const char **out) {
-  const char *s = tn_rig_yaml_text(n);
+  const char *s = tn_rig_yaml_text(y, n);
   if (!s || tn_rig_yaml_is_null(n)) {
     tn_rig_yaml_error(
         y, n, at, "'%s' must be a string, not %s", what,
@@ -461,7 +562,7 @@ int tn_rig_yaml_str(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
 int tn_rig_yaml_num(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
                     const char *what, double *out) {
   char ex[64];
-  const char *s = tn_rig_yaml_text(n);
+  const char *s = tn_rig_yaml_text(y, n);
   if (!s || tn_rig_yaml_is_null(n)) {
     tn_rig_yaml_error(y, n, at, "'%s' must be a number, not %s", what,
                       tn_rig_yaml_kind(tn_rig_yaml_is_null(n) ? NULL : n));
@@ -476,13 +577,13 @@ int tn_rig_yaml_num(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
     p++;
   if (!strncasecmp(p, "inf", 3) || !strncasecmp(p, "nan", 3)) {
     tn_rig_yaml_error(y, n, at, "'%s' must be a finite number, not '%s'", what,
-                      excerpt(n, ex, sizeof ex));
+                      excerpt(y, n, ex, sizeof ex));
     return -1;
   }
   /* Hex floats are not YAML numbers; refuse them rather than guess. */
   if ((p[0] == '0' && (p[1] == 'x' || p[1] == 'X')) || !*s) {
     tn_rig_yaml_error(y, n, at, "'%s' must be a number, not '%s'", what,
-                      excerpt(n, ex, sizeof ex));
+                      excerpt(y, n, ex, sizeof ex));
     return -1;
   }
   errno = 0;
@@ -490,12 +591,12 @@ int tn_rig_yaml_num(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
   double v = strtod(s, &end);
   if (end == s || *end != '\0') {
     tn_rig_yaml_error(y, n, at, "'%s' must be a number, not '%s'", what,
-                      excerpt(n, ex, sizeof ex));
+                      excerpt(y, n, ex, sizeof ex));
     return -1;
   }
   if ((errno == ERANGE && fabs(v) > 1.0) || !isfinite(v)) {
     tn_rig_yaml_error(y, n, at, "'%s' must be a finite number, not '%s'", what,
-                      excerpt(n, ex, sizeof ex));
+                      excerpt(y, n, ex, sizeof ex));
     return -1;
   }
   *out = v;
@@ -505,7 +606,7 @@ int tn_rig_yaml_num(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
 int tn_rig_yaml_int(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
                     const char *what, long lo, long hi, long *out) {
   char ex[64];
-  const char *s = tn_rig_yaml_text(n);
+  const char *s = tn_rig_yaml_text(y, n);
   if (!s || tn_rig_yaml_is_null(n)) {
     tn_rig_yaml_error(y, n, at, "'%s' must be an integer, not %s", what,
                       tn_rig_yaml_kind(tn_rig_yaml_is_null(n) ? NULL : n));
@@ -521,7 +622,7 @@ int tn_rig_yaml_int(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
     v = strtol(s, &end, 10);
   if (end == s || *end != '\0' || errno == ERANGE) {
     tn_rig_yaml_error(y, n, at, "'%s' must be an integer, not '%s'", what,
-                      excerpt(n, ex, sizeof ex));
+                      excerpt(y, n, ex, sizeof ex));
     return -1;
   }
   if (v < lo || v > hi) {
@@ -572,10 +673,10 @@ int tn_rig_yaml_word(tn_rig_yaml *y, struct fy_node *n, struct fy_node *at,
   const char *near = tn_rig_did_you_mean(s, words);
   if (near)
     tn_rig_yaml_error(y, n, at, "unknown %s '%s'; did you mean '%s'?", what,
-                      excerpt(n, ex, sizeof ex), near);
+                      excerpt(y, n, ex, sizeof ex), near);
   else
     tn_rig_yaml_error(y, n, at, "unknown %s '%s' (expected one of: %s)", what,
-                      excerpt(n, ex, sizeof ex), list);
+                      excerpt(y, n, ex, sizeof ex), list);
   return -1;
 }
 
@@ -585,7 +686,7 @@ void tn_rig_yaml_keys(tn_rig_yaml *y, struct fy_node *map, const char *what,
   struct fy_node_pair *p;
   while ((p = tn_rig_yaml_next_pair(y, map, &it)) != NULL) {
     struct fy_node *k = fy_node_pair_key(p);
-    const char *s = tn_rig_yaml_text(k);
+    const char *s = tn_rig_yaml_text(y, k);
     if (!s || tn_rig_yaml_is_null(k)) {
       tn_rig_yaml_error(y, k, fy_node_pair_value(p),
                         "keys in %s must be plain words, not %s", what,
@@ -602,7 +703,7 @@ void tn_rig_yaml_keys(tn_rig_yaml *y, struct fy_node *map, const char *what,
     if (near) {
       tn_rig_yaml_error(y, k, NULL,
                         "unknown key '%s' in %s; did you mean '%s'?",
-                        excerpt(k, ex, sizeof ex), what, near);
+                        excerpt(y, k, ex, sizeof ex), what, near);
     } else {
       char list[320];
       size_t n = 0;
@@ -611,7 +712,7 @@ void tn_rig_yaml_keys(tn_rig_yaml *y, struct fy_node *map, const char *what,
         n += (size_t)snprintf(list + n, sizeof list - n, "%s%s", i ? ", " : "",
                               allowed[i]);
       tn_rig_yaml_error(y, k, NULL, "unknown key '%s' in %s (expected: %s)",
-                        excerpt(k, ex, sizeof ex), what, list);
+                        excerpt(y, k, ex, sizeof ex), what, list);
     }
   }
 }
@@ -625,7 +726,7 @@ struct fy_node *tn_rig_yaml_get(tn_rig_yaml *y, struct fy_node *map,
   void *it = NULL;
   struct fy_node_pair *p;
   while ((p = tn_rig_yaml_next_pair(y, map, &it)) != NULL) {
-    const char *s = tn_rig_yaml_text(fy_node_pair_key(p));
+    const char *s = tn_rig_yaml_text(y, fy_node_pair_key(p));
     if (s && !strcmp(s, key)) {
       if (key_node)
         *key_node = fy_node_pair_key(p);

@@ -21,6 +21,10 @@ typedef struct tn_rig_yaml {
   struct fy_document *doc;
   const char *buf; /* the text being parsed, for positions */
   size_t len;
+  /* Single-quoted scalars with '' escapes, unescaped here (see
+   * tn_rig_yaml_text); owned, freed by tn_rig_yaml_done. */
+  struct tn_rig_yaml_sq *sq;
+  int n_sq, cap_sq;
 } tn_rig_yaml;
 
 /* Parse buf. 0 with y->doc set (maybe NULL root for an empty document), or
@@ -64,9 +68,9 @@ const char *tn_rig_yaml_kind(struct fy_node *n);
 int tn_rig_yaml_is_null(struct fy_node *n);
 int tn_rig_yaml_is_map(struct fy_node *n);
 int tn_rig_yaml_is_seq(struct fy_node *n);
-/* The scalar's text (NUL-terminated, owned by the document), or NULL when n
- * is not a scalar or its text contains a NUL byte. */
-const char *tn_rig_yaml_text(struct fy_node *n);
+/* The scalar's text (NUL-terminated, owned by the document or by y), or
+ * NULL when n is not a scalar or its text contains a NUL byte. */
+const char *tn_rig_yaml_text(tn_rig_yaml *y, struct fy_node *n);
 
 /* Typed reads of a value for key `what`; each reports its own error and
  * returns -1, or 0 with *out set. */

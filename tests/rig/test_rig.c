@@ -276,6 +276,41 @@ static void test_aliases(void **state) {
   tn_diag_free(&d);
 }
 
+/* Single-quoted text is unescaped by the loader itself (libfyaml 0.7.12
+ * leaks on runs of ''); check the YAML rules it implements. */
+static void test_single_quoted(void **state) {
+  (void)state;
+  const char *text = "name: 'quote''s'\n"
+                     "description: 'it''s a ''''''''bust''''''''\n"
+                     "  folded  \n"
+                     "\n"
+                     "  line'\n"
+                     "joints:\n"
+                     "  - {name: 'a''''''''b', axis: y, limits: {min: -1, "
+                     "max: 1}}\n";
+  tn_diag d;
+  tn_diag_init(&d);
+  tn_rig *r = NULL;
+  /* quote's is not a valid rig name, the rest loads */
+  assert_int_equal(load_text(text, &d, &r), TN_EPARSE);
+  assert_int_equal(d.n_errors, 2);
+  assert_true(has_error(&d, 1, 7, "rig name must be"));
+  assert_true(has_error(&d, 7, 12, "joint name must be"));
+  tn_diag_free(&d);
+  const char *ok = "name: t\n"
+                   "description: 'it''s a ''''''''bust''''''''\n"
+                   "  folded  \n"
+                   "\n"
+                   "  line'\n"
+                   "joints:\n"
+                   "  - {name: a, axis: y, limits: {min: -1, max: 1}}\n";
+  tn_diag_init(&d);
+  assert_int_equal(load_text(ok, &d, &r), 0);
+  assert_string_equal(r->description, "it's a ''''bust'''' folded\nline");
+  tn_rig_free(r);
+  tn_diag_free(&d);
+}
+
 /* ---- every error class, with its position ----------------------------------
  */
 
@@ -1088,6 +1123,7 @@ int main(void) {
       cmocka_unit_test(test_units_defaults_and_order),
       cmocka_unit_test(test_ik_parsed),
       cmocka_unit_test(test_aliases),
+      cmocka_unit_test(test_single_quoted),
       cmocka_unit_test(test_error_table),
       cmocka_unit_test(test_all_errors_in_one_pass),
       cmocka_unit_test(test_channel_range_warning),
