@@ -45,8 +45,8 @@ static void check_fk(const tn_clip *a, const tn_clip *b) {
     abort();
   for (size_t i = 0; i < n; i++)
     if (!(tn_v3_len(tn_v3_sub(wa[i], wb[i])) <= 1e-6 * scale + 1e-300)) {
-      fprintf(stderr, "fuzz_bvh: FK differs at entry %zu by %g (scale %g)\n",
-              i, tn_v3_len(tn_v3_sub(wa[i], wb[i])), scale);
+      fprintf(stderr, "fuzz_bvh: FK differs at entry %zu by %g (scale %g)\n", i,
+              tn_v3_len(tn_v3_sub(wa[i], wb[i])), scale);
       abort();
     }
   free(wa);
@@ -73,8 +73,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
   tn_diag_init(&d);
   tn_clip *c = NULL;
   tn_bvh_info info;
-  int rc = tn_bvh_read_mem((const char *)data, size, "fuzz", &ro, &c, &info,
-                           &d);
+  int rc =
+      tn_bvh_read_mem((const char *)data, size, "fuzz", &ro, &c, &info, &d);
   if (rc != 0) {
     /* A failure always says why, and leaves no clip. */
     if (c || d.n_errors != 1)

@@ -25,8 +25,12 @@
 static inline int is_blank(unsigned char c) {
   return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f';
 }
-static inline int is_space(unsigned char c) { return is_blank(c) || c == '\n'; }
-static inline int is_digit(unsigned char c) { return (unsigned)(c - '0') < 10; }
+static inline int is_space(unsigned char c) {
+  return is_blank(c) || c == '\n';
+}
+static inline int is_digit(unsigned char c) {
+  return (unsigned)(c - '0') < 10;
+}
 
 typedef struct parser {
   const char *p, *end;
@@ -50,8 +54,8 @@ static int col_of(const parser *ps, const char *at) {
 #if defined(__GNUC__)
 __attribute__((format(printf, 5, 6)))
 #endif
-static int fail_at(parser *ps, int line, int col, int code, const char *fmt,
-                   ...) {
+static int
+fail_at(parser *ps, int line, int col, int code, const char *fmt, ...) {
   if (ps->diag) {
     char buf[400];
     va_list ap;
@@ -316,7 +320,7 @@ static int read_number(parser *ps, double *out, const char *what) {
   return fail_tok(ps, &t, TN_EPARSE, exp);
 }
 
-/* ---- the hierarchy --------------------------------------------------------- */
+/* ---- the hierarchy ------------------------------------------------------- */
 
 typedef struct frame_state {
   int joint;
@@ -328,8 +332,8 @@ typedef struct frame_state {
 
 /* The joint name is the rest of the line (exporters write names with spaces),
  * ending before a " {" that some writers put on the same line. */
-static int read_name(parser *ps, const char *kw, char name[TN_SKEL_MAX_NAME + 1],
-                     tok *nt) {
+static int read_name(parser *ps, const char *kw,
+                     char name[TN_SKEL_MAX_NAME + 1], tok *nt) {
   skip_blank(ps);
   const char *s = ps->p, *e = s;
   while (e < ps->end && *e != '\n')
@@ -411,10 +415,9 @@ static int read_channels(parser *ps, tn_skeleton *s, int ji, const tok *kw) {
     if (t.n == 0 || t.line != kw->line) {
       if (t.n)
         ps->p = t.s;
-      return fail_at(ps, t.n ? kw->line : t.line, t.n ? kw->col : t.col,
-                     TN_EPARSE,
-                     "CHANNELS %d lists only %d channel name(s) on its line",
-                     count, k);
+      return fail_at(
+          ps, t.n ? kw->line : t.line, t.n ? kw->col : t.col, TN_EPARSE,
+          "CHANNELS %d lists only %d channel name(s) on its line", count, k);
     }
     int c = channel_from(&t);
     if (c < 0)
@@ -477,8 +480,8 @@ static int add_joint(parser *ps, tn_skeleton *s, const char *name, int parent,
   if (r == TN_ENOMEM)
     return fail_at(ps, at->line, at->col, TN_ENOMEM, "out of memory");
   if (r < 0)
-    return fail_at(ps, at->line, at->col, r, "cannot add joint '%s': %s",
-                   name, tn_strerror(r));
+    return fail_at(ps, at->line, at->col, r, "cannot add joint '%s': %s", name,
+                   tn_strerror(r));
   return r;
 }
 
@@ -635,7 +638,7 @@ static tn_pos_mode detect_mode(tn_vec3 mean, tn_vec3 off) {
   return tn_v3_dot(mean, off) > 0.5 * oo ? TN_POS_REPLACE : TN_POS_ADD;
 }
 
-/* ---- MOTION --------------------------------------------------------------- */
+/* ---- MOTION -------------------------------------------------------------- */
 
 /* Match a keyword that may be glued to its value ("Frames:123"). */
 static int match_kw(parser *ps, const char *kw) {
@@ -849,9 +852,10 @@ int tn_bvh_read_mem(const char *buf, size_t len, const char *path,
   int max_joints = opts->max_joints > 0 && opts->max_joints < TN_SKEL_MAX_JOINTS
                        ? opts->max_joints
                        : TN_SKEL_MAX_JOINTS;
-  long max_frames = opts->max_frames > 0 && opts->max_frames < TN_CLIP_MAX_FRAMES
-                        ? opts->max_frames
-                        : TN_CLIP_MAX_FRAMES;
+  long max_frames =
+      opts->max_frames > 0 && opts->max_frames < TN_CLIP_MAX_FRAMES
+          ? opts->max_frames
+          : TN_CLIP_MAX_FRAMES;
   parser ps = {buf, buf + len, buf, 1, path, diag};
   /* Line numbers are ints; a BVH file near 2 GB is not one anybody has. */
   if (len > (size_t)INT_MAX)
@@ -1047,8 +1051,8 @@ int tn_bvh_read_mem(const char *buf, size_t len, const char *path,
     } else if (j == 0 && opts->root_mode == TN_BVH_ROOT_REPLACE) {
       mode = TN_POS_REPLACE;
     } else {
-      tn_vec3 mean = n_frames > 0 ? tn_v3_scale(sums[j], 1.0 / n_frames)
-                                  : tn_v3(0, 0, 0);
+      tn_vec3 mean =
+          n_frames > 0 ? tn_v3_scale(sums[j], 1.0 / n_frames) : tn_v3(0, 0, 0);
       mode = detect_mode(mean, jt->offset);
       if (j == 0)
         root_detected = 1;
@@ -1152,16 +1156,16 @@ void tn_bvh_write_opts_init(tn_bvh_write_opts *o) {
 }
 
 typedef struct wjoint {
-  int rot;       /* writes rotation channels */
-  int pos;       /* writes position channels */
-  int replace;   /* position channels are absolute (else added to OFFSET) */
+  int rot;     /* writes rotation channels */
+  int pos;     /* writes position channels */
+  int replace; /* position channels are absolute (else added to OFFSET) */
   tn_euler_order order;
   int first_child, next_sibling;
 } wjoint;
 
-static const char *const channel_names[6] = {
-    "Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation",
-    "Zrotation"};
+static const char *const channel_names[6] = {"Xposition", "Yposition",
+                                             "Zposition", "Xrotation",
+                                             "Yrotation", "Zrotation"};
 
 static void put_indent(FILE *f, int depth) {
   for (int i = 0; i < depth; i++)
@@ -1183,8 +1187,8 @@ static void write_joint(FILE *f, const tn_skeleton *s, const wjoint *w, int j,
   put_indent(f, depth);
   fputs("{\n", f);
   put_indent(f, depth + 1);
-  fprintf(f, "OFFSET %.*g %.*g %.*g\n", prec, jt->offset.x * scale + 0.0,
-          prec, jt->offset.y * scale + 0.0, prec, jt->offset.z * scale + 0.0);
+  fprintf(f, "OFFSET %.*g %.*g %.*g\n", prec, jt->offset.x * scale + 0.0, prec,
+          jt->offset.y * scale + 0.0, prec, jt->offset.z * scale + 0.0);
   if (!(jt->end_site && w[j].first_child < 0)) {
     int n = (w[j].pos ? 3 : 0) + (w[j].rot ? 3 : 0);
     put_indent(f, depth + 1);
@@ -1226,8 +1230,8 @@ int tn_bvh_write(const tn_clip *c, const tn_bvh_write_opts *opts, FILE *f) {
   if (!c || !c->skel || !f || c->skel->n_joints <= 0)
     return TN_EINVAL;
   for (int j = 0; j < c->skel->n_joints; j++)
-    if (!c->skel->joints[j].name ||
-        (!c->skel->joints[j].end_site && !name_writable(c->skel->joints[j].name)))
+    if (!c->skel->joints[j].name || (!c->skel->joints[j].end_site &&
+                                     !name_writable(c->skel->joints[j].name)))
       return TN_EINVAL;
   tn_bvh_write_opts defaults;
   if (!opts) {
@@ -1236,11 +1240,11 @@ int tn_bvh_write(const tn_clip *c, const tn_bvh_write_opts *opts, FILE *f) {
   }
   const tn_skeleton *s = c->skel;
   const int nj = s->n_joints, nf = c->n_frames;
-  double unit = opts->unit_m > 0 ? opts->unit_m
-                                 : (s->unit_m > 0 ? s->unit_m : 1.0);
+  double unit =
+      opts->unit_m > 0 ? opts->unit_m : (s->unit_m > 0 ? s->unit_m : 1.0);
   double scale = 1.0 / unit;
-  int prec = opts->precision > 0 ? (opts->precision > 17 ? 17 : opts->precision)
-                                 : 9;
+  int prec =
+      opts->precision > 0 ? (opts->precision > 17 ? 17 : opts->precision) : 9;
   wjoint *w = tn_calloc((size_t)nj, sizeof *w);
   int *order = tn_calloc((size_t)nj, sizeof *order);
   double *prev = tn_calloc((size_t)nj * 3, sizeof *prev);
@@ -1273,8 +1277,8 @@ int tn_bvh_write(const tn_clip *c, const tn_bvh_write_opts *opts, FILE *f) {
       tn_vec3 p = tn_clip_pos(c, fr)[j];
       if (!rot && (q.x != 0 || q.y != 0 || q.z != 0))
         rot = 1;
-      if (!pos && (p.x != jt->offset.x || p.y != jt->offset.y ||
-                   p.z != jt->offset.z))
+      if (!pos &&
+          (p.x != jt->offset.x || p.y != jt->offset.y || p.z != jt->offset.z))
         pos = 1;
       dot += tn_v3_dot(p, jt->offset);
     }

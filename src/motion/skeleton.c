@@ -184,9 +184,8 @@ double tn_skeleton_height(const tn_skeleton *s) {
   tn_vec3 lo = tn_v3(0, 0, 0), hi = lo;
   for (int i = 0; i < n; i++) {
     const tn_joint *j = &s->joints[i];
-    p[i] = j->parent >= 0 && j->parent < i
-               ? tn_v3_add(p[j->parent], j->offset)
-               : j->offset;
+    p[i] = j->parent >= 0 && j->parent < i ? tn_v3_add(p[j->parent], j->offset)
+                                           : j->offset;
     if (i == 0) {
       lo = hi = p[0];
       continue;

@@ -134,8 +134,8 @@ static double fk_diff(const tn_clip *a, const tn_clip *b) {
   double worst = 0;
   for (int f = 0; f < a->n_frames; f++)
     for (int j = 0; j < nj; j++) {
-      double e = tn_v3_len(tn_v3_sub(wa[(size_t)f * nj + j],
-                                     wb[(size_t)f * nj + map[j]]));
+      double e = tn_v3_len(
+          tn_v3_sub(wa[(size_t)f * nj + j], wb[(size_t)f * nj + map[j]]));
       if (e > worst)
         worst = e;
     }
@@ -146,7 +146,7 @@ static double fk_diff(const tn_clip *a, const tn_clip *b) {
   return worst / (h > 0 ? h : 1);
 }
 
-/* ---- every shared file ---------------------------------------------------- */
+/* ---- every shared file --------------------------------------------------- */
 
 typedef struct shared_file {
   const char *rel;
@@ -169,8 +169,8 @@ static const shared_file shared[] = {
      TN_EULER_XYZ, TN_BVH_ROOT_ADD, 0.0254},
     {"animated-drawings/fair1/jumping.bvh", 27, 7, 84, 654, 0.008342, "Hips",
      TN_EULER_XYZ, TN_BVH_ROOT_ADD, 0.0254},
-    {"animated-drawings/fair1/wave_hello.bvh", 27, 7, 84, 839, 0.008342,
-     "Hips", TN_EULER_XYZ, TN_BVH_ROOT_ADD, 0.0254},
+    {"animated-drawings/fair1/wave_hello.bvh", 27, 7, 84, 839, 0.008342, "Hips",
+     TN_EULER_XYZ, TN_BVH_ROOT_ADD, 0.0254},
     {"animated-drawings/fair1/zombie.bvh", 27, 7, 84, 779, 0.0333333, "Hips",
      TN_EULER_XYZ, TN_BVH_ROOT_ADD, 0.0254},
     {"animated-drawings/rokoko/jesse_dance.bvh", 60, 13, 183, 1007, 0.01,
@@ -222,8 +222,9 @@ static void test_shared_files_load(void **state) {
     tn_bvh_info info;
     tn_clip *c = read_shared(e->rel, NULL, &info, &d);
     const tn_skeleton *s = c->skel;
-    fprintf(stderr, "  %-42s %2d joints %2d end sites %3d channels %4d frames "
-                    "unit %.4g %s\n",
+    fprintf(stderr,
+            "  %-42s %2d joints %2d end sites %3d channels %4d frames "
+            "unit %.4g %s\n",
             e->rel, tn_skeleton_count_joints(s),
             s->n_joints - tn_skeleton_count_joints(s), s->n_channels,
             c->n_frames, info.unit_m,
@@ -352,7 +353,7 @@ static void test_values_01_01(void **state) {
   free(path);
 }
 
-/* ---- a small file worked out by hand ---------------------------------------- */
+/* ---- a small file worked out by hand ------------------------------------- */
 
 static const char small_bvh[] =
     "HIERARCHY\n"
@@ -414,8 +415,7 @@ static void test_small_by_hand(void **state) {
   assert_near(info.unit_m, CMU_UNIT, 1e-15);
   assert_vec_near(tn_clip_pos(c, 1)[0], tn_v3_scale(tn_v3(4, 5, 6), CMU_UNIT),
                   1e-15);
-  assert_vec_near(c->skel->joints[1].offset, tn_v3(0, 10 * CMU_UNIT, 0),
-                  1e-15);
+  assert_vec_near(c->skel->joints[1].offset, tn_v3(0, 10 * CMU_UNIT, 0), 1e-15);
   tn_clip_free(c);
   tn_diag_free(&d);
 }
@@ -468,13 +468,12 @@ static void test_layout_quirks(void **state) {
  * already holds the first choice. */
 static void test_end_site_names(void **state) {
   (void)state;
-  static const char text[] =
-      "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\n"
-      "CHANNELS 3 Xrotation Yrotation Zrotation\n"
-      "JOINT Hips_end2\n{\nOFFSET 0 1 0\n}\n"
-      "End Site\n{\nOFFSET 0 2 0\n}\n"
-      "End Site\n{\nOFFSET 0 3 0\n}\n"
-      "}\nMOTION\nFrames: 1\nFrame Time: 1\n0 0 0\n";
+  static const char text[] = "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\n"
+                             "CHANNELS 3 Xrotation Yrotation Zrotation\n"
+                             "JOINT Hips_end2\n{\nOFFSET 0 1 0\n}\n"
+                             "End Site\n{\nOFFSET 0 2 0\n}\n"
+                             "End Site\n{\nOFFSET 0 3 0\n}\n"
+                             "}\nMOTION\nFrames: 1\nFrame Time: 1\n0 0 0\n";
   tn_clip *c = read_text(text, NULL, NULL, NULL);
   assert_int_equal(c->skel->n_joints, 4);
   assert_string_equal(c->skel->joints[1].name, "Hips_end2");
@@ -488,7 +487,7 @@ static void test_end_site_names(void **state) {
   tn_clip_free(c);
 }
 
-/* ---- the position-channel conventions --------------------------------------- */
+/* ---- the position-channel conventions ------------------------------------ */
 
 static void test_root_modes(void **state) {
   (void)state;
@@ -540,14 +539,13 @@ static void test_root_modes_shared(void **state) {
   tn_clip *c = read_shared("animated-drawings/rokoko/jesse_dance.bvh", NULL,
                            &info, NULL);
   assert_int_equal(info.root_mode, TN_BVH_ROOT_REPLACE);
-  assert_vec_near(tn_clip_pos(c, 0)[0],
-                  tn_v3(-0.062023, 0.877332, -1.616986), 1e-15);
+  assert_vec_near(tn_clip_pos(c, 0)[0], tn_v3(-0.062023, 0.877332, -1.616986),
+                  1e-15);
   tn_clip_free(c);
   tn_bvh_read_opts o;
   tn_bvh_read_opts_init(&o);
   o.root_mode = TN_BVH_ROOT_ADD;
-  c = read_shared("animated-drawings/rokoko/jesse_dance.bvh", &o, &info,
-                  NULL);
+  c = read_shared("animated-drawings/rokoko/jesse_dance.bvh", &o, &info, NULL);
   assert_vec_near(tn_clip_pos(c, 0)[0],
                   tn_v3(-0.062023, 0.94 + 0.877332, -1.616986), 1e-15);
   tn_clip_free(c);
@@ -566,7 +564,7 @@ static void test_root_modes_shared(void **state) {
   tn_clip_free(c);
 }
 
-/* ---- FK invariants and cross-file checks -------------------------------- */
+/* ---- FK invariants and cross-file checks --------------------------------- */
 
 static void test_bone_lengths_constant(void **state) {
   (void)state;
@@ -581,8 +579,8 @@ static void test_bone_lengths_constant(void **state) {
       for (int j = 1; j < nj; j++) {
         if (s->joints[j].has_pos)
           continue;
-        double len = tn_v3_len(tn_v3_sub(w[(size_t)f * nj + j],
-                                         w[(size_t)f * nj + s->joints[j].parent]));
+        double len = tn_v3_len(tn_v3_sub(
+            w[(size_t)f * nj + j], w[(size_t)f * nj + s->joints[j].parent]));
         double e = fabs(len - tn_v3_len(s->joints[j].offset));
         if (e > worst)
           worst = e;
@@ -597,8 +595,7 @@ static void test_05_20_pair(void **state) {
   (void)state;
   TN_REQUIRE_MOCAP();
   tn_clip *mb = read_shared("creativeinquiry/05_20-mb.bvh", NULL, NULL, NULL);
-  tn_clip *daz =
-      read_shared("creativeinquiry/05_20-daz.bvh", NULL, NULL, NULL);
+  tn_clip *daz = read_shared("creativeinquiry/05_20-daz.bvh", NULL, NULL, NULL);
   assert_int_equal(mb->n_frames, daz->n_frames);
   double worst = 0;
   for (int f = 0; f < mb->n_frames; f++) {
@@ -608,13 +605,12 @@ static void test_05_20_pair(void **state) {
   }
   assert_true(worst < 1e-9);
   /* Not trivially equal: the root does turn during the clip. */
-  assert_true(quat_dist(tn_clip_rot(mb, 0)[0], tn_clip_rot(mb, 600)[0]) >
-              0.1);
+  assert_true(quat_dist(tn_clip_rot(mb, 0)[0], tn_clip_rot(mb, 600)[0]) > 0.1);
   tn_clip_free(mb);
   tn_clip_free(daz);
 }
 
-/* ---- the writer ------------------------------------------------------------- */
+/* ---- the writer ---------------------------------------------------------- */
 
 static void test_round_trip_all(void **state) {
   (void)state;
@@ -691,7 +687,8 @@ static void test_write_reproduces_angles(void **state) {
     for (int i = 0; i < 3; i++)
       turns[i] = round((src[k0 + i] - out[k0 + i]) / 360) * 360;
     for (int f = 0; f < nf; f++) {
-      const double *s = &src[(size_t)f * nch + k0], *o = &out[(size_t)f * nch + k0];
+      const double *s = &src[(size_t)f * nch + k0],
+                   *o = &out[(size_t)f * nch + k0];
       int eq = 1;
       for (int i = 0; i < 3; i++)
         eq &= fabs(s[i] - o[i] - turns[i]) < 1e-5;
@@ -707,8 +704,9 @@ static void test_write_reproduces_angles(void **state) {
       assert_true(dw <= ds + 1e-6);
     }
   }
-  fprintf(stderr, "  131_03 rewritten: %ld of %ld rotation triples as in the "
-                  "source\n",
+  fprintf(stderr,
+          "  131_03 rewritten: %ld of %ld rotation triples as in the "
+          "source\n",
           same, total);
   assert_true(same >= total * 95 / 100);
   free(src);
@@ -797,8 +795,8 @@ static void test_write_adds_channels(void **state) {
 /* Names BVH cannot carry are refused rather than written wrong. */
 static void test_write_refuses_bad_names(void **state) {
   (void)state;
-  static const char *const bad_names[] = {"", " lead", "trail ", "a\nb",
-                                          "x {y", "{x", "a\x01"};
+  static const char *const bad_names[] = {"",     " lead", "trail ", "a\nb",
+                                          "x {y", "{x",    "a\x01"};
   tn_clip *c = read_text(small_bvh, NULL, NULL, NULL);
   FILE *f = fopen("/dev/null", "w");
   assert_non_null(f);
@@ -819,7 +817,7 @@ static void test_write_refuses_bad_names(void **state) {
   tn_clip_free(c);
 }
 
-/* ---- the number parser against strtod ------------------------------------- */
+/* ---- the number parser against strtod ------------------------------------ */
 
 static void test_numbers_vs_strtod(void **state) {
   (void)state;
@@ -861,10 +859,22 @@ static void test_numbers_vs_strtod(void **state) {
                     (int)((r >> 13) % 80) - 40);
     s[o] = 0;
     static const char *const fixed[] = {
-        ".0083333", "-5.48723e-09", "+.5", "5.", "-0", "0.0E+0",
-        "0.000000000000000000000000000001234", "1e-320", "2.2250738585072014e-308",
-        "123456789012345678901234567890", "9007199254740993", "0.1", "1e22",
-        "1e23", "8.98846567431158e99", "-999999999999999999999.5e-3",
+        ".0083333",
+        "-5.48723e-09",
+        "+.5",
+        "5.",
+        "-0",
+        "0.0E+0",
+        "0.000000000000000000000000000001234",
+        "1e-320",
+        "2.2250738585072014e-308",
+        "123456789012345678901234567890",
+        "9007199254740993",
+        "0.1",
+        "1e22",
+        "1e23",
+        "8.98846567431158e99",
+        "-999999999999999999999.5e-3",
         "3.14159265358979323846264338327950288"};
     if (i < (int)(sizeof fixed / sizeof fixed[0]))
       snprintf(s, 64, "%s", fixed[i]);
@@ -894,8 +904,9 @@ static void test_numbers_vs_strtod(void **state) {
     if (rel > 1e-15)
       fprintf(stderr, "%s: got %.17g want %.17g\n", strs[i], got, want);
   }
-  fprintf(stderr, "  %d of %d numbers equal to strtod's, worst relative "
-                  "error %.2g\n",
+  fprintf(stderr,
+          "  %d of %d numbers equal to strtod's, worst relative "
+          "error %.2g\n",
           exact, N, worst);
   assert_true(worst <= 1e-15);
   assert_true(exact > N * 9 / 10);
@@ -909,11 +920,30 @@ static void test_numbers_vs_strtod(void **state) {
  * large and tiny angles. */
 static void test_angles_vs_libm(void **state) {
   (void)state;
-  static const double deg[] = {
-      0,     90,   180,  270,   360,         -90,         -180,     45,
-      44.99999999, 45.00000001, 89.999999999, 135, 225, 315, 548, -720,
-      573.2, 1e-10, -3e-300, 1000000.123, 123456789.5, -987654321.25,
-      2.5e9, 12345.678901234};
+  static const double deg[] = {0,
+                               90,
+                               180,
+                               270,
+                               360,
+                               -90,
+                               -180,
+                               45,
+                               44.99999999,
+                               45.00000001,
+                               89.999999999,
+                               135,
+                               225,
+                               315,
+                               548,
+                               -720,
+                               573.2,
+                               1e-10,
+                               -3e-300,
+                               1000000.123,
+                               123456789.5,
+                               -987654321.25,
+                               2.5e9,
+                               12345.678901234};
   int n = (int)(sizeof deg / sizeof deg[0]);
   char text[4096];
   int len = snprintf(text, sizeof text,
@@ -922,8 +952,8 @@ static void test_angles_vs_libm(void **state) {
                      "%d\nFrame Time: 1\n",
                      n);
   for (int i = 0; i < n; i++)
-    len += snprintf(text + len, sizeof text - (size_t)len, "%.17g 0 0\n",
-                    deg[i]);
+    len +=
+        snprintf(text + len, sizeof text - (size_t)len, "%.17g 0 0\n", deg[i]);
   tn_clip *c = read_text(text, NULL, NULL, NULL);
   for (int i = 0; i < n; i++) {
     double h = fmod(deg[i] / 2, 360.0); /* deg/2 is exact */
@@ -931,8 +961,8 @@ static void test_angles_vs_libm(void **state) {
     tn_quat got = tn_clip_rot(c, i)[0];
     double e = fmax(fabs(got.w - want.w), fabs(got.x - want.x));
     if (e > 1e-15)
-      fprintf(stderr, "%.17g deg: (%.17g %.17g) want (%.17g %.17g)\n",
-              deg[i], got.w, got.x, want.w, want.x);
+      fprintf(stderr, "%.17g deg: (%.17g %.17g) want (%.17g %.17g)\n", deg[i],
+              got.w, got.x, want.w, want.x);
     assert_true(e <= 1e-15);
     assert_true(got.y == 0 && got.z == 0);
   }
@@ -942,10 +972,10 @@ static void test_angles_vs_libm(void **state) {
 /* ---- malformed input ----------------------------------------------------- */
 
 #define L1_5                                                                   \
-  "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition "          \
+  "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition "           \
   "Yposition Zposition Zrotation Xrotation Yrotation\n"
 #define L6_9                                                                   \
-  "  JOINT Chest\n  {\n    OFFSET 0 10 0\n    CHANNELS 3 Zrotation "          \
+  "  JOINT Chest\n  {\n    OFFSET 0 10 0\n    CHANNELS 3 Zrotation "           \
   "Xrotation Yrotation\n"
 #define L10_13 "    End Site\n    {\n      OFFSET 0 5 0\n    }\n"
 #define L14_15 "  }\n}\n"
@@ -966,8 +996,10 @@ static const bad_case bad[] = {
     {"empty file", "", 0, TN_EPARSE, 1, 1,
      "unexpected end of file: expected 'HIERARCHY'"},
     {"only blanks", " \n\n  ", 0, TN_EPARSE, 3, 3, "expected 'HIERARCHY'"},
-    {"binary junk", "\x7f" "ELF\x02\x01\x01", 0, TN_EPARSE, 1, 1,
-     "found '\\x7fELF\\x02\\x01\\x01'"},
+    {"binary junk",
+     "\x7f"
+     "ELF\x02\x01\x01",
+     0, TN_EPARSE, 1, 1, "found '\\x7fELF\\x02\\x01\\x01'"},
     {"NUL bytes", "\0\0\0\0", 4, TN_EPARSE, 1, 1, "found '\\x00\\x00"},
     {"truncated after HIERARCHY", "HIERARCHY\n", 0, TN_EPARSE, 2, 1,
      "expected 'ROOT'"},
@@ -977,13 +1009,14 @@ static const bad_case bad[] = {
      "expected '{'"},
     {"truncated after {", "HIERARCHY\nROOT Hips\n{\n", 0, TN_EPARSE, 4, 1,
      "unexpected end of file in HIERARCHY: expected '}' to close 'Hips'"},
-    {"OFFSET short", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n  CHANNELS 3 "
-                     "Xrotation Yrotation Zrotation\n}\n",
+    {"OFFSET short",
+     "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n  CHANNELS 3 "
+     "Xrotation Yrotation Zrotation\n}\n",
      0, TN_EPARSE, 5, 3, "expected a number after 'OFFSET', found 'CHANNELS'"},
-    {"OFFSET word", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 abc 0\n", 0,
-     TN_EPARSE, 4, 12, "found 'abc'"},
-    {"OFFSET nan", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 nan 0\n", 0,
-     TN_EPARSE, 4, 12, "found 'nan'"},
+    {"OFFSET word", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 abc 0\n", 0, TN_EPARSE,
+     4, 12, "found 'abc'"},
+    {"OFFSET nan", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 nan 0\n", 0, TN_EPARSE,
+     4, 12, "found 'nan'"},
     {"OFFSET -inf", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 -inf 0\n", 0,
      TN_EPARSE, 4, 12, "found '-inf'"},
     {"OFFSET overflow", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 1e999 0\n", 0,
@@ -994,43 +1027,54 @@ static const bad_case bad[] = {
      TN_EPARSE, 4, 12, "found '1.2.3'"},
     {"OFFSET decimal comma", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 1,5 0\n", 0,
      TN_EPARSE, 4, 12, "found '1,5'"},
-    {"CHANNELS 4", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 4 "
-                   "Xposition Yposition Zposition Zrotation\n",
+    {"CHANNELS 4",
+     "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 4 "
+     "Xposition Yposition Zposition Zrotation\n",
      0, TN_EPARSE, 5, 12, "CHANNELS count must be 3 or 6"},
-    {"CHANNELS 7", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 7\n",
-     0, TN_EPARSE, 5, 12, "CHANNELS count must be 3 or 6"},
-    {"CHANNELS huge", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS "
-                      "99999999999\n",
+    {"CHANNELS 7", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 7\n", 0,
+     TN_EPARSE, 5, 12, "CHANNELS count must be 3 or 6"},
+    {"CHANNELS huge",
+     "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS "
+     "99999999999\n",
      0, TN_EPARSE, 5, 12, "expected a channel count"},
-    {"CHANNELS not a count", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  "
-                             "CHANNELS x\n",
+    {"CHANNELS not a count",
+     "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  "
+     "CHANNELS x\n",
      0, TN_EPARSE, 5, 12, "expected a channel count after 'CHANNELS'"},
-    {"CHANNELS names short", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  "
-                             "CHANNELS 6 Xposition Yposition Zposition "
-                             "Zrotation Xrotation\n" L6_9,
+    {"CHANNELS names short",
+     "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  "
+     "CHANNELS 6 Xposition Yposition Zposition "
+     "Zrotation Xrotation\n" L6_9,
      0, TN_EPARSE, 5, 3, "CHANNELS 6 lists only 5 channel name(s)"},
-    {"CHANNELS duplicate", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  "
-                           "CHANNELS 3 Xrotation Xrotation Yrotation\n",
+    {"CHANNELS duplicate",
+     "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  "
+     "CHANNELS 3 Xrotation Xrotation Yrotation\n",
      0, TN_EPARSE, 5, 24, "duplicate channel 'Xrotation' in joint 'Hips'"},
-    {"CHANNELS mixed", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  "
-                       "CHANNELS 3 Xposition Yrotation Zrotation\n",
+    {"CHANNELS mixed",
+     "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  "
+     "CHANNELS 3 Xposition Yrotation Zrotation\n",
      0, TN_EPARSE, 5, 3, "has 2 rotation and 1 position channels"},
-    {"CHANNELS unknown name", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  "
-                              "CHANNELS 3 Wrotation Yrotation Zrotation\n",
+    {"CHANNELS unknown name",
+     "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  "
+     "CHANNELS 3 Wrotation Yrotation Zrotation\n",
      0, TN_EPARSE, 5, 14, "expected a channel name"},
-    {"missing OFFSET", "HIERARCHY\nROOT Hips\n{\n  CHANNELS 3 Xrotation "
-                       "Yrotation Zrotation\n",
+    {"missing OFFSET",
+     "HIERARCHY\nROOT Hips\n{\n  CHANNELS 3 Xrotation "
+     "Yrotation Zrotation\n",
      0, TN_EPARSE, 4, 3, "expected 'OFFSET', found 'CHANNELS'"},
-    {"second OFFSET", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  OFFSET 1 "
-                      "1 1\n",
+    {"second OFFSET",
+     "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  OFFSET 1 "
+     "1 1\n",
      0, TN_EPARSE, 5, 3, "second OFFSET in joint 'Hips'"},
-    {"second CHANNELS", L1_5 "  CHANNELS 3 Xrotation Yrotation Zrotation\n",
-     0, TN_EPARSE, 6, 3, "second CHANNELS in joint 'Hips'"},
-    {"CHANNELS after a child", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n" L6_9
-     L10_13 "  }\n  CHANNELS 3 Xrotation Yrotation Zrotation\n}\n",
-     0, TN_EPARSE, 14, 3, "CHANNELS of joint 'Hips' must come before its children"},
-    {"joint without OFFSET", L1_5 "  JOINT Chest\n  {\n  }\n", 0, TN_EPARSE,
-     8, 3, "expected 'OFFSET', found '}'"},
+    {"second CHANNELS", L1_5 "  CHANNELS 3 Xrotation Yrotation Zrotation\n", 0,
+     TN_EPARSE, 6, 3, "second CHANNELS in joint 'Hips'"},
+    {"CHANNELS after a child",
+     "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n" L6_9 L10_13
+     "  }\n  CHANNELS 3 Xrotation Yrotation Zrotation\n}\n",
+     0, TN_EPARSE, 14, 3,
+     "CHANNELS of joint 'Hips' must come before its children"},
+    {"joint without OFFSET", L1_5 "  JOINT Chest\n  {\n  }\n", 0, TN_EPARSE, 8,
+     3, "expected 'OFFSET', found '}'"},
     {"duplicate joint name", L1_5 "  JOINT Hips\n", 0, TN_EPARSE, 6, 9,
      "duplicate joint name 'Hips'"},
     {"unexpected word in joint", L1_5 "  BONE Chest\n", 0, TN_EPARSE, 6, 3,
@@ -1052,14 +1096,15 @@ static const bad_case bad[] = {
      TN_EPARSE, 15, 1, "expected 'JOINT', 'End Site' or '}', found 'MOTION'"},
     {"unbalanced: extra }", HIER "}\n" L16_18 L19 L20, 0, TN_EPARSE, 16, 1,
      "expected 'MOTION', found '}'"},
-    {"truncated in HIERARCHY", L1_5 L6_9 "    End Site\n", 0, TN_EPARSE, 11,
-     1, "unexpected end of file: expected '{'"},
+    {"truncated in HIERARCHY", L1_5 L6_9 "    End Site\n", 0, TN_EPARSE, 11, 1,
+     "unexpected end of file: expected '{'"},
     {"second ROOT", HIER "ROOT Other\n", 0, TN_EPARSE, 16, 1,
      "several ROOT hierarchies are not supported"},
     {"control byte in name", "HIERARCHY\nROOT Hi\x01ps\n", 0, TN_EPARSE, 2, 8,
      "invalid byte 0x01 in joint name"},
-    {"no channels at all", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n}\n"
-                           "MOTION\nFrames: 1\nFrame Time: 0.1\n\n",
+    {"no channels at all",
+     "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n}\n"
+     "MOTION\nFrames: 1\nFrame Time: 0.1\n\n",
      0, TN_EPARSE, 5, 2, "the hierarchy declares no CHANNELS"},
     {"missing MOTION", HIER "Frames: 2\n", 0, TN_EPARSE, 16, 1,
      "expected 'MOTION', found 'Frames:'"},
@@ -1078,8 +1123,8 @@ static const bad_case bad[] = {
     {"Frames: more than the file holds",
      HIER "MOTION\nFrames: 10000000\nFrame Time: 0.1\n" L19, 0, TN_EPARSE, 17,
      9, "Frames: says 10000000 frames of 9 values, but the 19 bytes left"},
-    {"missing Frame Time", HIER "MOTION\nFrames: 2\n" L19 L20, 0, TN_EPARSE,
-     18, 1, "expected 'Frame Time:', found '1'"},
+    {"missing Frame Time", HIER "MOTION\nFrames: 2\n" L19 L20, 0, TN_EPARSE, 18,
+     1, "expected 'Frame Time:', found '1'"},
     {"Frame without Time", HIER "MOTION\nFrames: 2\nFrame Rate: 30\n", 0,
      TN_EPARSE, 18, 7, "expected 'Time:' after 'Frame', found 'Rate:'"},
     {"Frame Time: zero", HIER "MOTION\nFrames: 2\nFrame Time: 0\n" L19 L20, 0,
@@ -1104,12 +1149,12 @@ static const bad_case bad[] = {
      "expected 9 values on line 19, found 3"},
     {"long data line", HIER L16_18 "1 2 3 0 0 0 0 0 0 7\n" L20, 0, TN_EPARSE,
      19, 19, "expected 9 values on line 19, found 10"},
-    {"word in data", HIER L16_18 "1 2 x 0 0 0 0 0 0\n" L20, 0, TN_EPARSE, 19,
-     5, "expected a number (value 3 of 9 on line 19), found 'x'"},
+    {"word in data", HIER L16_18 "1 2 x 0 0 0 0 0 0\n" L20, 0, TN_EPARSE, 19, 5,
+     "expected a number (value 3 of 9 on line 19), found 'x'"},
     {"nan in data", HIER L16_18 "1 2 3 nan 0 0 0 0 0\n" L20, 0, TN_EPARSE, 19,
      7, "found 'nan'"},
-    {"inf in data", HIER L16_18 L19 "4 5 6 90 0 inf 0 90 0\n", 0, TN_EPARSE,
-     20, 12, "found 'inf'"},
+    {"inf in data", HIER L16_18 L19 "4 5 6 90 0 inf 0 90 0\n", 0, TN_EPARSE, 20,
+     12, "found 'inf'"},
     {"overflow in data", HIER L16_18 L19 "4 5 6 90 0 0 0 90 1e400\n", 0,
      TN_EPARSE, 20, 19, "found '1e400'"},
     {"huge value in data", HIER L16_18 L19 "4 5 6 90 0 0 0 90 -2e100\n", 0,
@@ -1154,8 +1199,8 @@ static void test_bad_input_table(void **state) {
   assert_true(n >= 30);
   for (int i = 0; i < n; i++) {
     const bad_case *b = &bad[i];
-    check_bad(b->name, b->text, b->len ? b->len : strlen(b->text), NULL,
-              b->err, b->line, b->col, b->msg);
+    check_bad(b->name, b->text, b->len ? b->len : strlen(b->text), NULL, b->err,
+              b->line, b->col, b->msg);
   }
   /* Every prefix of a good file either fails with a message or, for the
    * prefixes that end after the last value, succeeds. */
@@ -1183,16 +1228,18 @@ static void test_limits(void **state) {
   size_t cap = 1 << 20, len;
   char *t = malloc(cap);
   /* 300 levels of nesting: the 256th JOINT (line 3*256+3) is one too deep. */
-  len = (size_t)snprintf(t, cap, "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n"
-                                 "CHANNELS 3 Xrotation Yrotation Zrotation\n");
+  len = (size_t)snprintf(t, cap,
+                         "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n"
+                         "CHANNELS 3 Xrotation Yrotation Zrotation\n");
   for (int i = 1; i <= 300; i++)
-    len += (size_t)snprintf(t + len, cap - len, "JOINT j%d\n{\nOFFSET 0 1 0\n",
-                            i);
+    len +=
+        (size_t)snprintf(t + len, cap - len, "JOINT j%d\n{\nOFFSET 0 1 0\n", i);
   check_bad("too deep", t, len, NULL, TN_ELIMIT, 3 * 256 + 3, 1,
             "hierarchy nested deeper than 256 levels");
   /* 1100 sibling joints: the 1024th (line 4*1024+2) exceeds the limit. */
-  len = (size_t)snprintf(t, cap, "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n"
-                                 "CHANNELS 3 Xrotation Yrotation Zrotation\n");
+  len = (size_t)snprintf(t, cap,
+                         "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n"
+                         "CHANNELS 3 Xrotation Yrotation Zrotation\n");
   for (int i = 1; i <= 1100; i++)
     len += (size_t)snprintf(t + len, cap - len,
                             "JOINT j%d\n{\nOFFSET 0 1 0\n}\n", i);
@@ -1259,8 +1306,8 @@ static void test_hostile_sizes_do_not_allocate(void **state) {
   for (size_t i = 0; i < sizeof texts / sizeof texts[0]; i++) {
     biggest = 0;
     tn_clip *c = NULL;
-    int r = tn_bvh_read_mem(texts[i], strlen(texts[i]), "h", NULL, &c, NULL,
-                            NULL);
+    int r =
+        tn_bvh_read_mem(texts[i], strlen(texts[i]), "h", NULL, &c, NULL, NULL);
     assert_true(r == TN_ELIMIT || r == TN_EPARSE);
     assert_null(c);
     assert_true(biggest < 4096);
@@ -1276,8 +1323,8 @@ static void test_alloc_failures(void **state) {
     tn_diag_init(&d);
     tn_clip *c = NULL;
     tn_alloc_fail_after(k);
-    int r = tn_bvh_read_mem(small_bvh, strlen(small_bvh), "a", NULL, &c, NULL,
-                            &d);
+    int r =
+        tn_bvh_read_mem(small_bvh, strlen(small_bvh), "a", NULL, &c, NULL, &d);
     tn_alloc_fail_after(-1);
     if (r == 0) {
       done = 1;

@@ -23,13 +23,12 @@ static void assert_near(double a, double b, double eps) {
 
 static void assert_quat_near(tn_quat a, tn_quat b, double eps) {
   /* q and -q are the same rotation. */
-  double d = fmin(fabs(a.w - b.w) + fabs(a.x - b.x) + fabs(a.y - b.y) +
-                      fabs(a.z - b.z),
-                  fabs(a.w + b.w) + fabs(a.x + b.x) + fabs(a.y + b.y) +
-                      fabs(a.z + b.z));
+  double d = fmin(
+      fabs(a.w - b.w) + fabs(a.x - b.x) + fabs(a.y - b.y) + fabs(a.z - b.z),
+      fabs(a.w + b.w) + fabs(a.x + b.x) + fabs(a.y + b.y) + fabs(a.z + b.z));
   if (d > eps) {
-    fprintf(stderr, "quat (%g %g %g %g) != (%g %g %g %g)\n", a.w, a.x, a.y,
-            a.z, b.w, b.x, b.y, b.z);
+    fprintf(stderr, "quat (%g %g %g %g) != (%g %g %g %g)\n", a.w, a.x, a.y, a.z,
+            b.w, b.x, b.y, b.z);
     fail();
   }
 }
@@ -73,8 +72,7 @@ static void test_skeleton_build(void **state) {
   char longname[TN_SKEL_MAX_NAME + 2];
   memset(longname, 'a', sizeof longname - 1);
   longname[sizeof longname - 1] = 0;
-  assert_int_equal(tn_skeleton_add(s, longname, 0, tn_v3(0, 0, 0)),
-                   TN_ELIMIT);
+  assert_int_equal(tn_skeleton_add(s, longname, 0, tn_v3(0, 0, 0)), TN_ELIMIT);
   /* Enough joints to grow the array several times. */
   char name[32];
   for (int i = 1; i < 40; i++) {
@@ -83,12 +81,12 @@ static void test_skeleton_build(void **state) {
   }
   s->joints[0].n_channels = 6;
   memcpy(s->joints[0].channels,
-         (uint8_t[]){TN_CH_XPOS, TN_CH_YPOS, TN_CH_ZPOS, TN_CH_ZROT,
-                     TN_CH_XROT, TN_CH_YROT},
+         (uint8_t[]){TN_CH_XPOS, TN_CH_YPOS, TN_CH_ZPOS, TN_CH_ZROT, TN_CH_XROT,
+                     TN_CH_YROT},
          6);
   s->joints[1].n_channels = 3;
-  memcpy(s->joints[1].channels,
-         (uint8_t[]){TN_CH_YROT, TN_CH_XROT, TN_CH_ZROT}, 3);
+  memcpy(s->joints[1].channels, (uint8_t[]){TN_CH_YROT, TN_CH_XROT, TN_CH_ZROT},
+         3);
   s->joints[39].end_site = 1;
   assert_int_equal(tn_skeleton_finish(s), 0);
   assert_int_equal(s->n_channels, 9);
@@ -174,8 +172,7 @@ static void test_clip_new_and_copy(void **state) {
   assert_int_equal(tn_clip_new(&c, NULL, 3, 0.1), TN_EINVAL);
   assert_int_equal(tn_skeleton_new(&s), 0);
   assert_int_equal(tn_skeleton_add(s, "r", -1, tn_v3(0, 0, 0)), 0);
-  assert_int_equal(tn_clip_new(&c, s, TN_CLIP_MAX_FRAMES + 1, 0.1),
-                   TN_EINVAL);
+  assert_int_equal(tn_clip_new(&c, s, TN_CLIP_MAX_FRAMES + 1, 0.1), TN_EINVAL);
   assert_int_equal(tn_skeleton_new(&s), 0);
   assert_int_equal(tn_skeleton_add(s, "r", -1, tn_v3(0, 0, 0)), 0);
   assert_int_equal(tn_clip_new(&c, s, 1, (double)NAN), TN_EINVAL);
