@@ -65,6 +65,9 @@ static void usage(FILE *f) {
       "  --readback            read positions back every tick where the\n"
       "                        device can (costs bus time; budgeted)\n"
       "  --rt                  SCHED_FIFO and mlockall when permitted\n"
+      "  --watchdog MS         override the rig's safety.watchdog_ms (a tick\n"
+      "                        this late stops the rig; also armed in devices\n"
+      "                        with a watchdog; 0 = off)\n"
       "  --fault SPEC          with --sim: inject a fault (see tendon sim)\n"
       "  --source-map M        a skeleton map file or name (default: the\n"
       "                        rig's, else detected)\n"
@@ -481,13 +484,13 @@ typedef struct play_opts {
   int n_faults;
   int sim, json, hold_end, lower_rate, readback, rt;
   double speed, from, to, rate;
-  long loops;
+  long loops, watchdog_ms;
   tn_bvh_read_opts bopts;
 } play_opts;
 
 static int parse_args(int argc, char **argv, play_opts *o) {
   const char *speed_s = NULL, *loop_s = NULL, *from_s = NULL, *to_s = NULL,
-             *rate_s = NULL;
+             *rate_s = NULL, *wd_s = NULL;
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i], *v = NULL;
     int r;
@@ -537,6 +540,7 @@ static int parse_args(int argc, char **argv, play_opts *o) {
                (r = tn_cli_opt(argc, argv, &i, "--from", &from_s)) != 0 ||
                (r = tn_cli_opt(argc, argv, &i, "--to", &to_s)) != 0 ||
                (r = tn_cli_opt(argc, argv, &i, "--rate", &rate_s)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--watchdog", &wd_s)) != 0 ||
                (r = tn_cli_opt(argc, argv, &i, "--source-map", &o->smap)) !=
                    0 ||
                (r = tn_cli_opt(argc, argv, &i, "--skeletons", &o->skel_dir)) !=
@@ -587,6 +591,12 @@ static int parse_args(int argc, char **argv, play_opts *o) {
   }
   if (from_s && to_s && o->to < o->from) {
     tn_cli_usage_error(argv[0], "--to %g is before --from %g", o->to, o->from);
+    return -1;
+  }
+  o->watchdog_ms = -1;
+  if (wd_s && tn_cli_parse_int(wd_s, 0, 600000, &o->watchdog_ms) != 0) {
+    tn_cli_usage_error(argv[0], "--watchdog wants milliseconds >= 0, not "
+                                "'%s'", wd_s);
     return -1;
   }
   if (rate_s && (tn_cli_parse_double(rate_s, &o->rate) != 0 ||
@@ -789,7 +799,7 @@ int tn_cmd_play(int argc, char **argv) {
       }
     }
   }
-  sdev = calloc((size_t)npd, sizeof *sdev);
+  sdev = calloc((size_t)(npd > 0 ? npd : 1), sizeof *sdev);
   if (!sdev) {
     fprintf(stderr, "tendon: out of memory\n");
     goto done;
@@ -809,9 +819,9 @@ int tn_cmd_play(int argc, char **argv) {
   /* With --sim, the emulators' shafts are the actual positions. */
   if (sim) {
     obs.n = nj;
-    obs.emu = calloc((size_t)nj, sizeof *obs.emu);
-    obs.emu_ch = calloc((size_t)nj, sizeof *obs.emu_ch);
-    obs.cal = calloc((size_t)nj, sizeof *obs.cal);
+    obs.emu = calloc((size_t)(nj > 0 ? nj : 1), sizeof *obs.emu);
+    obs.emu_ch = calloc((size_t)(nj > 0 ? nj : 1), sizeof *obs.emu_ch);
+    obs.cal = calloc((size_t)(nj > 0 ? nj : 1), sizeof *obs.cal);
     if (!obs.emu || !obs.emu_ch || !obs.cal) {
       fprintf(stderr, "tendon: out of memory\n");
       goto done;
@@ -842,7 +852,8 @@ int tn_cmd_play(int argc, char **argv) {
   sc.safety = (tn_stream_safety){
       .soft_start_s = rig->safety.soft_start_s,
       .stop = stop_of(rig->safety.stop),
-      .watchdog_ms = rig->safety.watchdog_ms,
+      .watchdog_ms = o.watchdog_ms >= 0 ? (int)o.watchdog_ms
+                                        : rig->safety.watchdog_ms,
       .on_fault = fault_of(rig->safety.on_fault),
       .max_errors = rig->safety.max_errors > 0 ? rig->safety.max_errors : 3};
   double dur = tn_traj_duration(t);

@@ -244,9 +244,13 @@ static void test_play_every_rig(void **state) {
     snprintf(log_path, sizeof log_path, "%s/%s.csv", tmp, e->d_name);
     tn_rig *r = load_rig(rig_path);
     char *out = NULL, *err = NULL;
+    /* --watchdog 1000: the rigs' 100..300 ms host watchdogs are right for
+     * a puppet and wrong for a CI machine running sanitizers beside other
+     * suites; a stall is not what this test is about (test_streamer's
+     * host-watchdog case is). */
     int rc = tn_test_tendon(&out, &err, "play", TN_DEMO_CLIP, "--rig",
                             rig_path, "--sim", "--json", "--log", log_path,
-                            NULL);
+                            "--watchdog", "1000", NULL);
     if (rc != 0)
       fprintf(stderr, "%s: exit %d\n%s\n%s\n", e->d_name, rc, out, err);
     assert_int_equal(rc, 0);
@@ -368,7 +372,7 @@ static void test_play_sigint(void **state) {
   for (int trial = 0; trial < 3; trial++) {
     char *argv[] = {(char *)tn_test_tendon_bin(), "play", TN_DEMO_CLIP,
                     "--rig", rig_path, "--sim", "--json", "--loop", "0",
-                    "--log", log_path, NULL};
+                    "--log", log_path, "--watchdog", "1000", NULL};
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     double now = (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
@@ -460,7 +464,8 @@ static void test_play_crc_noise(void **state) {
   char *out = NULL, *err = NULL;
   int rc = tn_test_tendon(&out, &err, "play", TN_DEMO_CLIP, "--rig", rig_path,
                           "--sim", "--json", "--readback", "--to", "4",
-                          "--fault", "corrupt:0.001", NULL);
+                          "--fault", "corrupt:0.001", "--watchdog", "1000",
+                          NULL);
   if (rc != 0)
     fprintf(stderr, "exit %d\n%s\n%s\n", rc, out, err);
   assert_int_equal(rc, 0);
@@ -485,6 +490,99 @@ static void test_play_crc_noise(void **state) {
   free(err);
 }
 
+/* Every shared clip on every example rig (the first 4 s of each, to keep
+ * the suite's time bounded): exit 0, the log within the rig's limits, the
+ * puppet following within the servo model's tolerance. Runs up to 6 plays
+ * at once; each mostly sleeps. */
+typedef struct job {
+  char rig[4096], clip[4096], log[4096], out[4096];
+  pid_t pid;
+} job;
+
+static pid_t spawn(char *const argv[], const char *out_path) {
+  pid_t pid = fork();
+  assert_true(pid >= 0);
+  if (pid == 0) {
+    int fd = open(out_path, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0)
+      dup2(fd, 1);
+    int devnull = open("/dev/null", O_WRONLY);
+    if (devnull >= 0)
+      dup2(devnull, 2);
+    execv(argv[0], argv);
+    _exit(127);
+  }
+  return pid;
+}
+
+static void check_job(const job *jb, int status) {
+  tn_rig *r = load_rig(jb->rig);
+  char *out = tn_test_read_file(jb->out, NULL);
+  assert_non_null(out);
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    fprintf(stderr, "%s on %s: status %d\n%s\n", jb->clip, jb->rig, status,
+            out);
+    fail();
+  }
+  assert_non_null(strstr(out, "\"end\": \"done\""));
+  char *text = tn_test_read_file(jb->log, NULL);
+  assert_non_null(text);
+  csv c;
+  csv_parse(text, &c);
+  check_log(r, &c, out, 1.0 / r->rate_hz, 0);
+  check_tracking(r, out, 1.0 / r->rate_hz);
+  csv_free(&c);
+  free(text);
+  free(out);
+  tn_rig_free(r);
+}
+
+static void test_play_shared_clips(void **state) {
+  (void)state;
+  TN_REQUIRE_MOCAP();
+  int n_clips = 0;
+  char **clips = tn_test_list_files("bvh", &n_clips);
+  assert_non_null(clips);
+  static const char *const rigs[] = {"bust", "humanoid", "two_arm", "head"};
+  int n_jobs = n_clips * 4;
+  job *jobs = calloc((size_t)n_jobs, sizeof *jobs);
+  char *tmp = tn_test_tmpdir();
+  for (int i = 0; i < n_jobs; i++) {
+    job *jb = &jobs[i];
+    snprintf(jb->rig, sizeof jb->rig, "%s/config/rigs/%s.yaml",
+             tn_test_source_dir(), rigs[i % 4]);
+    snprintf(jb->clip, sizeof jb->clip, "%s", clips[i / 4]);
+    snprintf(jb->log, sizeof jb->log, "%s/%d.csv", tmp, i);
+    snprintf(jb->out, sizeof jb->out, "%s/%d.json", tmp, i);
+  }
+  int next = 0, running = 0, done = 0;
+  while (done < n_jobs) {
+    while (running < 6 && next < n_jobs) {
+      job *jb = &jobs[next++];
+      char *argv[] = {(char *)tn_test_tendon_bin(), "play", jb->clip, "--rig",
+                      jb->rig, "--sim", "--json", "--to", "4", "--log",
+                      jb->log, "--watchdog", "1000", NULL};
+      jb->pid = spawn(argv, jb->out);
+      running++;
+    }
+    int st = 0;
+    pid_t pid = waitpid(-1, &st, 0);
+    assert_true(pid > 0);
+    for (int i = 0; i < next; i++)
+      if (jobs[i].pid == pid) {
+        check_job(&jobs[i], st);
+        jobs[i].pid = 0;
+      }
+    running--;
+    done++;
+  }
+  fprintf(stderr, "played %d shared clips on 4 rigs\n", n_clips);
+  free(jobs);
+  tn_test_free_list(clips);
+  tn_test_rmdir(tmp);
+  free(tmp);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_play_usage),
@@ -492,6 +590,7 @@ int main(void) {
       cmocka_unit_test(test_play_sigint),
       cmocka_unit_test(test_play_device_silent),
       cmocka_unit_test(test_play_crc_noise),
+      cmocka_unit_test(test_play_shared_clips),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

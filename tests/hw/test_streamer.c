@@ -697,6 +697,54 @@ static void test_crc_errors_policy(void **state) {
   crc_run(TN_STREAM_FAULT_IGNORE, 1, 0);     /* counted, ignored */
 }
 
+/* The host itself stalls (here: the observe hook blocks 150 ms once, on the
+ * streaming thread): a tick later than watchdog_ms stops the rig with the
+ * stop behaviour, and nothing beyond limits reaches the device. */
+typedef struct staller {
+  int calls;
+} staller;
+
+static void stall_observe(void *user, tn_ns now, double *pos) {
+  staller *st = user;
+  (void)now;
+  (void)pos;
+  if (++st->calls == 20) {
+    struct timespec ts = {0, 150 * 1000 * 1000};
+    nanosleep(&ts, NULL);
+  }
+}
+
+static void test_host_watchdog(void **state) {
+  (void)state;
+  rigfix r;
+  rig_open(&r, NULL, 2.0, 31);
+  tn_stream_config c;
+  tn_stream_device dv;
+  base_config(&r, &c, &dv, 100);
+  c.safety.watchdog_ms = 50;
+  c.safety.stop = TN_STREAM_STOP_RAMP_TO_REST;
+  staller st = {0};
+  c.observe = stall_observe;
+  c.observe_user = &st;
+  tn_stream *s;
+  assert_int_equal(tn_stream_new(&s, &c, NULL, 0), 0);
+  tn_stream_result res;
+  assert_int_equal(tn_stream_run(s, &res), TN_ESAFETY);
+  assert_int_equal(res.end, TN_STREAM_END_WATCHDOG);
+  assert_non_null(strstr(res.msg, "host watchdog"));
+  assert_true(res.late_max_ns >= 100 * TN_NS_PER_MS);
+  assert_true(res.missed >= 9); /* the stalled deadlines were skipped */
+  assert_true(res.stop_settled);
+  for (int j = 0; j < NCH; j++) {
+    int n = check_commands(&r, j, 0.01);
+    long want;
+    tn_dev_channel_encode(&chans[j], r.joints[j].rest_rad, &want);
+    assert_int_equal(r.m.cmd[j][n - 1], want);
+  }
+  tn_stream_free(s);
+  rig_close(&r);
+}
+
 /* ---- the bus budget -------------------------------------------------------- */
 
 static void test_budget_refusal(void **state) {
@@ -810,6 +858,7 @@ int main(void) {
       cmocka_unit_test(test_device_goes_quiet),
       cmocka_unit_test(test_lost_link),
       cmocka_unit_test(test_crc_errors_policy),
+      cmocka_unit_test(test_host_watchdog),
       cmocka_unit_test(test_budget_refusal),
       cmocka_unit_test(test_config_errors),
   };
