@@ -2,6 +2,7 @@
  * over ptys, URIs, traces per link, CSV in raw units and degrees. */
 #include "simclient.h"
 
+#include "core/alloc.h"
 #include "core/err.h"
 #include "sim/endpoint.h"
 #include "sim/record.h"
@@ -130,6 +131,33 @@ static void test_socketpair_endpoint(void **state) {
   tn_emu_free(e);
 }
 
+static void test_alloc_failures(void **state) {
+  (void)state;
+  /* Fail the k-th allocation for every k: each failure is a clean
+   * TN_ENOMEM (ASan sees no leak), and some k finally succeeds. */
+  tn_hw_option o[] = {{"ids", "1-3"}};
+  tn_hw_device_config devs[] = {
+      {.name = "bus", .driver = "dynamixel", .options = o, .n_options = 1},
+      {.name = "pwm", .driver = "ssc32"}};
+  const char *faults[] = {"bus:drop:0.1", "stall:1@1s"};
+  tn_sim_options so = {.faults = faults, .n_faults = 2, .record_hz = 50};
+  int ok = 0;
+  for (long k = 0; k < 500 && !ok; k++) {
+    tn_alloc_fail_after(k);
+    tn_sim *s = NULL;
+    int rc = tn_sim_new(&s, devs, 2, &so, NULL);
+    tn_alloc_fail_after(-1);
+    if (rc == 0) {
+      ok = 1;
+      tn_sim_free(s);
+    } else {
+      assert_int_equal(rc, TN_ENOMEM);
+      assert_null(s);
+    }
+  }
+  assert_true(ok);
+}
+
 static void test_sim_errors(void **state) {
   (void)state;
   tn_hw_device_config dev = {.name = "bus", .driver = "dynamixel"};
@@ -158,6 +186,7 @@ int main(void) {
       cmocka_unit_test(test_record_csv),
       cmocka_unit_test(test_sim_over_ptys),
       cmocka_unit_test(test_socketpair_endpoint),
+      cmocka_unit_test(test_alloc_failures),
       cmocka_unit_test(test_sim_errors),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
