@@ -81,7 +81,8 @@ static size_t utf8_len(const unsigned char *p, size_t n) {
   return k;
 }
 
-/* YAML is Unicode text; refuse anything else before libfyaml sees it. This
+/* YAML is Unicode text; refuse anything else (and tabs) before libfyaml
+ * sees it. This
  * is also a guard: libfyaml 0.7.12 loops forever on some invalid UTF-8
  * inside a directive ("%A\xb6"), found by fuzz/fuzz_rig.c. */
 static int check_text(tn_rig_yaml *y, const char *buf, size_t len) {
@@ -93,7 +94,13 @@ static int check_text(tn_rig_yaml *y, const char *buf, size_t len) {
     const char *what = NULL;
     if (!k)
       what = "is not UTF-8 text";
-    else if ((c < 0x20 && c != '\t' && c != '\n' && c != '\r') || c == 0x7F)
+    else if (c == '\t')
+      /* YAML forbids tabs in indentation and libfyaml 0.7.12 crashes on
+       * some tabs after complex keys ("? a:<TAB>-", fuzz_rig); a rig file
+       * is simple enough to ask for spaces everywhere. */
+      what = "is a tab; rig files use spaces (write \\t in double quotes "
+             "for a tab in text)";
+    else if ((c < 0x20 && c != '\n' && c != '\r') || c == 0x7F)
       what = "is a control character";
     if (what) {
       int line, col;
