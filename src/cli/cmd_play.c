@@ -7,6 +7,7 @@
  * outside the streamer (apart from opening it). */
 #include "cli/cli.h"
 #include "cli/cli_bvh.h"
+#include "cli/cli_retarget.h"
 
 #include "core/err.h"
 #include "core/traj.h"
@@ -24,7 +25,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
 
 #define RAD2DEG (180.0 / TN_PI)
 #define MAX_OVERRIDES 64
@@ -69,6 +69,7 @@ static void usage(FILE *f) {
       "                        this late stops the rig; also armed in devices\n"
       "                        with a watchdog; 0 = off)\n"
       "  --fault SPEC          with --sim: inject a fault (see tendon sim)\n"
+      "  --no-ik               skip the rig's IK groups (retarget.ik)\n"
       "  --source-map M        a skeleton map file or name (default: the\n"
       "                        rig's, else detected)\n"
       "  --skeletons DIR       skeleton maps folder (default:\n"
@@ -78,77 +79,6 @@ static void usage(FILE *f) {
       "Exit status: 0 played to the end, 1 failed (a device fault, the\n"
       "watchdog, bad input), 2 usage, 130 stopped by SIGINT, 143 by SIGTERM\n"
       "(the stop behaviour has run in every case).\n");
-}
-
-static int is_dir(const char *p) {
-  struct stat st;
-  return p && stat(p, &st) == 0 && S_ISDIR(st.st_mode);
-}
-
-static int is_file(const char *p) {
-  struct stat st;
-  return p && stat(p, &st) == 0 && S_ISREG(st.st_mode);
-}
-
-/* The same search as `tendon retarget`: --skeletons, $TENDON_SKELETONS,
- * the rig's ../skeletons, ./config/skeletons. */
-static const char *find_skeletons(const char *opt, const char *rig_path,
-                                  char *buf, size_t n) {
-  if (opt)
-    return opt;
-  const char *env = getenv("TENDON_SKELETONS");
-  if (env && *env)
-    return env;
-  const char *slash = strrchr(rig_path, '/');
-  int len = slash ? (int)(slash - rig_path) : 1;
-  snprintf(buf, n, "%.*s/../skeletons", len, slash ? rig_path : ".");
-  if (is_dir(buf))
-    return buf;
-  snprintf(buf, n, "config/skeletons");
-  return is_dir(buf) ? buf : NULL;
-}
-
-static int source_map(const char *opt, const char *dir, const tn_rig *rig,
-                      const tn_clip *c, const char *in, tn_skelmap_set **set,
-                      tn_skelmap **single, tn_retarget_source_map *srcmap) {
-  tn_diag d;
-  tn_diag_init(&d);
-  int rc = 0;
-  if (opt && is_file(opt)) {
-    rc = tn_skelmap_load_file(opt, &d, single);
-    tn_cli_print_diag(&d);
-    tn_diag_free(&d);
-    if (rc)
-      return TN_EXIT_FAIL;
-    if (tn_skelmap_source_map(*single, c->skel, srcmap) <= 0)
-      return tn_cli_fail("%s: the map %s finds none of its joints", in, opt);
-    return 0;
-  }
-  if (!dir) {
-    tn_diag_free(&d);
-    return tn_cli_fail("no skeleton-map folder found; give one with "
-                       "--skeletons DIR or set TENDON_SKELETONS");
-  }
-  int n = tn_skelmap_set_load_dir(dir, &d, set);
-  tn_cli_print_diag(&d);
-  tn_diag_free(&d);
-  if (n < 0)
-    return tn_cli_fail("%s: %s", dir, tn_strerror(n));
-  const char *name = opt ? opt : rig->source_map;
-  if (name) {
-    int i = tn_skelmap_set_find(*set, name);
-    if (i < 0)
-      return tn_cli_fail("source map '%s' is neither a file nor a map in %s",
-                         name, dir);
-    if (tn_skelmap_source_map((*set)->maps[i], c->skel, srcmap) <= 0)
-      return tn_cli_fail("%s: the map %s finds none of its joints", in, name);
-    return 0;
-  }
-  if (tn_skelmap_detect_source_map(*set, c->skel, srcmap, NULL) < 0)
-    return tn_cli_fail("%s: no skeleton map in %s matches its joint names; "
-                       "name one with --source-map",
-                       in, dir);
-  return 0;
 }
 
 /* One rig device as it is opened and (with --sim) emulated. */
@@ -201,7 +131,8 @@ static void add_opt(tn_hw_device_config *c, tn_hw_option *o, const char *k,
 static void build_emu_cfg(const tn_rig *r, play_dev *p) {
   tn_rig_device_config(r, p->rig_index, &p->emu_cfg);
   int n = p->emu_cfg.n_options < MAX_OPTS ? p->emu_cfg.n_options : MAX_OPTS;
-  memcpy(p->emu_opts, p->emu_cfg.options, (size_t)n * sizeof *p->emu_opts);
+  if (n > 0)
+    memcpy(p->emu_opts, p->emu_cfg.options, (size_t)n * sizeof *p->emu_opts);
   p->emu_cfg.options = p->emu_opts;
   p->emu_cfg.n_options = n;
   size_t len = 0;
@@ -482,7 +413,7 @@ typedef struct play_opts {
   int n_overrides;
   const char *faults[MAX_FAULTS];
   int n_faults;
-  int sim, json, hold_end, lower_rate, readback, rt;
+  int sim, json, hold_end, lower_rate, readback, rt, no_ik;
   double speed, from, to, rate;
   long loops, watchdog_ms;
   tn_bvh_read_opts bopts;
@@ -509,6 +440,8 @@ static int parse_args(int argc, char **argv, play_opts *o) {
       o->readback = 1;
     } else if (!strcmp(a, "--rt")) {
       o->rt = 1;
+    } else if (!strcmp(a, "--no-ik")) {
+      o->no_ik = 1;
     } else if ((r = tn_cli_opt(argc, argv, &i, "--device", &v)) != 0) {
       if (r < 0)
         return -1;
@@ -607,21 +540,6 @@ static int parse_args(int argc, char **argv, play_opts *o) {
   return 0;
 }
 
-static int load_rig(const char *path, tn_rig **r) {
-  tn_diag d;
-  tn_diag_init(&d);
-  int rc = tn_rig_load_file(path, &d, r);
-  tn_cli_print_diag(&d);
-  int nerr = d.n_errors;
-  tn_diag_free(&d);
-  if (rc) {
-    if (nerr == 0)
-      fprintf(stderr, "tendon: %s: %s\n", path, tn_strerror(rc));
-    return -1;
-  }
-  return 0;
-}
-
 static tn_stream_stop stop_of(tn_rig_stop s) {
   switch (s) {
   case TN_RIG_STOP_HOLD: return TN_STREAM_STOP_HOLD;
@@ -671,29 +589,36 @@ int tn_cmd_play(int argc, char **argv) {
   struct sigaction old_int, old_term;
   int handlers = 0;
 
-  if (load_rig(o.rig_path, &rig) != 0)
+  if (tn_cli_load_rig(o.rig_path, &rig) != 0)
     goto done;
   if (tn_cli_bvh_load(o.in, &o.bopts, &c, NULL) != 0)
     goto done;
   char dirbuf[4096];
   const char *dir =
-      find_skeletons(o.skel_dir, o.rig_path, dirbuf, sizeof dirbuf);
+      tn_cli_find_skeletons(o.skel_dir, o.rig_path, dirbuf, sizeof dirbuf);
   tn_retarget_source_map srcmap;
   tn_retarget_source_map_init(&srcmap);
-  if (source_map(o.smap, dir, rig, c, o.in, &set, &single, &srcmap))
+  int pr2 = tn_cli_pick_source_map(argv[0], o.smap, dir, rig, c, o.in, &set,
+                                   &single, &srcmap);
+  if (pr2) {
+    rc = pr2;
     goto done;
+  }
   const tn_retarget_rig *rt = tn_rig_retarget(rig);
   tn_retarget_opts ro;
   tn_retarget_opts_init(&ro);
   ro.limits = 1;
   if (o.rate > 0)
     ro.rate_hz = o.rate;
-  int err = tn_retarget_run(c, &srcmap, rt, &ro, &t, &rep);
+  tn_cli_ik_result ik;
+  int err = tn_cli_retarget(c, &srcmap, rig, &ro, !o.no_ik, &t, &rep, &ik);
   if (err) {
     fprintf(stderr, "tendon: %s onto %s: %s\n", o.in, o.rig_path,
             tn_strerror(err));
     goto done;
   }
+  if (!o.no_ik && rig->n_ik > 0)
+    tn_cli_print_ik_report(stderr, rig, &ik);
 
   /* Devices with channels, their calibration tables. */
   pd = calloc((size_t)(rig->n_devices > 0 ? rig->n_devices : 1), sizeof *pd);

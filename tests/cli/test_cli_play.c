@@ -409,6 +409,7 @@ static void test_play_usage(void **state) {
   assert_int_equal(tn_test_tendon(&out, &err, "play", "--help", NULL), 0);
   assert_non_null(strstr(out, "usage: tendon play"));
   assert_non_null(strstr(out, "130"));
+  assert_non_null(strstr(out, "--no-ik"));
   free(out);
   free(err);
   assert_int_equal(tn_test_tendon(&out, &err, "play", TN_DEMO_CLIP, NULL), 2);

@@ -585,6 +585,49 @@ static void test_device_goes_quiet(void **state) {
   rig_close(&b);
 }
 
+/* Two devices at different rates (100 Hz and 40 Hz) on one thread: each
+ * gets its own deadlines, its own dt in the limiter, and the same clip. */
+static void test_two_rates(void **state) {
+  (void)state;
+  rigfix a, b;
+  rig_open(&a, NULL, 1.0, 41);
+  rig_open(&b, NULL, 1.0, 42);
+  tn_stream_joint joints[2 * NCH];
+  for (int j = 0; j < NCH; j++) {
+    joints[j] = a.joints[j];
+    joints[NCH + j] = b.joints[j];
+    joints[NCH + j].device = 1;
+  }
+  tn_stream_device dv[2];
+  tn_stream_config c;
+  base_config(&a, &c, &dv[0], 100);
+  dv[0] = (tn_stream_device){.dev = a.dev};
+  dv[1] = (tn_stream_device){.dev = b.dev, .rate_hz = 40};
+  c.devices = dv;
+  c.n_devices = 2;
+  c.joints = joints;
+  c.n_joints = 2 * NCH;
+  tn_stream *s;
+  assert_int_equal(tn_stream_new(&s, &c, NULL, 0), 0);
+  tn_stream_result res;
+  assert_int_equal(tn_stream_run(s, &res), 0);
+  tn_stream_device_stats da, db;
+  tn_stream_device_stats_get(s, 0, &da);
+  tn_stream_device_stats_get(s, 1, &db);
+  assert_near(da.rate_hz, 100, 0);
+  assert_near(db.rate_hz, 40, 0);
+  /* Over the same span, 100 Hz ticks 2.5 times as often as 40 Hz (each
+   * also settles its own stop, so allow a few ticks either way). */
+  assert_near((double)da.ticks / (double)db.ticks, 2.5, 0.25);
+  for (int j = 0; j < NCH; j++) {
+    check_commands(&a, j, 0.01);
+    check_commands(&b, j, 0.025);
+  }
+  tn_stream_free(s);
+  rig_close(&a);
+  rig_close(&b);
+}
+
 typedef struct hanger {
   rigfix *r;
   int after;
@@ -600,7 +643,8 @@ static void *hanger_main(void *arg) {
       tn_hwtest_pty_hangup(h->r->p);
       return NULL;
     }
-    tn_hwtest_wait_received(h->r->p, tn_hwtest_received(h->r->p, NULL, 0) + 1,
+    uint8_t none[1];
+    tn_hwtest_wait_received(h->r->p, tn_hwtest_received(h->r->p, none, 0) + 1,
                             50);
   }
 }
@@ -856,6 +900,7 @@ int main(void) {
       cmocka_unit_test(test_play_within_limits),
       cmocka_unit_test(test_stop_random),
       cmocka_unit_test(test_device_goes_quiet),
+      cmocka_unit_test(test_two_rates),
       cmocka_unit_test(test_lost_link),
       cmocka_unit_test(test_crc_errors_policy),
       cmocka_unit_test(test_host_watchdog),
