@@ -136,7 +136,7 @@ static void build_emu_cfg(const tn_rig *r, play_dev *p) {
   p->emu_cfg.options = p->emu_opts;
   p->emu_cfg.n_options = n;
   size_t len = 0;
-  double lo = INFINITY, hi = -INFINITY;
+  double lo = (double)INFINITY, hi = -(double)INFINITY;
   long max_ch = -1;
   for (int i = 0; i < p->n_ch; i++) {
     if (len + 16 < sizeof p->ids)

@@ -696,7 +696,7 @@ static void *stream_thread(void *arg) {
       break;
 
     for (int j = 0; j < s->nj; j++)
-      s->pos[j] = NAN;
+      s->pos[j] = (double)NAN;
     for (int k = 0; k < s->nd; k++) {
       dev_state *d = &s->ds[k];
       if (!d->active || d->next > now)

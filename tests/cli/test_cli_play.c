@@ -104,7 +104,7 @@ static double json_joint(const char *json, const char *joint,
   assert_true(k && k < end);
   k += strlen(pat);
   if (!strncmp(k, "null", 4))
-    return NAN;
+    return (double)NAN;
   return strtod(k, NULL);
 }
 

@@ -54,7 +54,7 @@ static void check_follower_run(tn_test_rng *rng, const tn_safety_limits *l,
     if (kind == 0) /* a jump, often far outside the range */
       target = tn_test_rng_uniform(rng, l->min_rad - 2, l->max_rad + 2);
     else if (kind == 1)
-      target = NAN;
+      target = (double)NAN;
     else if (kind == 2)
       tv = tn_test_rng_uniform(rng, -10, 10);
     else if (isfinite(target))
