@@ -2,8 +2,10 @@
  * tn_rig whose angles are radians and lengths metres; degrees exist only in
  * the YAML. Every problem is reported into a caller-provided tn_diag as
  * path:line:col, all of them in one pass. This module does not retarget, open
- * devices or stream: it only describes. Conversion into the retargeter's
- * types lives in rig/rig_retarget.h, skeleton naming maps in rig/skelmap.h.
+ * devices or stream: it only describes. The retargeter's view of the rig is
+ * built at load (tn_rig_retarget); skeleton naming maps are rig/skelmap.h,
+ * IK groups for the solvers rig/rig_ik.h. Only the driver option NAMES are
+ * checked here (against hw's driver table); drivers check values at open.
  * A loaded tn_rig is immutable and may be shared between threads. */
 #ifndef TN_RIG_RIG_H
 #define TN_RIG_RIG_H
@@ -60,7 +62,7 @@ typedef struct tn_rig_map {
   int euler_index;      /* 0..2, TN_RIG_EULER only */
   double gain;          /* multiplies the angle (default 1) */
   double offset_rad;    /* added after the gain (default 0) */
-  int line, col;
+  int line, col;        /* 1-based position in the file */
 } tn_rig_map;
 
 /* An IK group: the rig joints chain[0..n_chain-1] (each the parent of the
@@ -76,7 +78,7 @@ typedef struct tn_rig_ik {
   int scale_auto;   /* 1: scale by the limb-length ratio */
   double scale;     /* used when !scale_auto */
   double weight;    /* 0..1 */
-  int line, col;
+  int line, col;    /* 1-based position in the file */
 } tn_rig_ik;
 
 typedef struct tn_rig_device {
@@ -85,7 +87,7 @@ typedef struct tn_rig_device {
   char *uri;             /* owned, validated by scheme */
   tn_hw_option *options; /* owned array; key/value strings owned too */
   int n_options;
-  int line, col;
+  int line, col; /* 1-based position in the file */
 } tn_rig_device;
 
 /* A joint's servo: device value = zero + units_per_rad * angle_rad, which
@@ -98,7 +100,7 @@ typedef struct tn_rig_channel {
   double zero;          /* device value at the joint's zero angle */
   double units_per_rad; /* sign gives the direction; never 0 */
   double min, max;      /* device-side range, min < max, contains zero */
-  int line, col;
+  int line, col;        /* 1-based position in the file */
 } tn_rig_channel;
 
 typedef enum tn_rig_stop {
