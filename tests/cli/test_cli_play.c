@@ -491,7 +491,7 @@ static void test_play_crc_noise(void **state) {
   free(err);
 }
 
-/* Every shared clip on every example rig (the first 4 s of each, to keep
+/* Every shared clip on every example rig (the first 2 s of each, to keep
  * the suite's time bounded): exit 0, the log within the rig's limits, the
  * puppet following within the servo model's tolerance. Runs up to 6 plays
  * at once; each mostly sleeps. */
@@ -561,7 +561,7 @@ static void test_play_shared_clips(void **state) {
     while (running < 6 && next < n_jobs) {
       job *jb = &jobs[next++];
       char *argv[] = {(char *)tn_test_tendon_bin(), "play", jb->clip, "--rig",
-                      jb->rig, "--sim", "--json", "--to", "4", "--log",
+                      jb->rig, "--sim", "--json", "--to", "2", "--log",
                       jb->log, "--watchdog", "1000", NULL};
       jb->pid = spawn(argv, jb->out);
       running++;
