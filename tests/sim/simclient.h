@@ -155,13 +155,15 @@ static inline size_t sc_pty_xfer(int fd, const char *req, uint8_t *out,
 }
 
 /* Over the pty, the reply to req must be exactly want (hex). For "no
- * reply", waits quiet_ms and checks that nothing came. */
+ * reply", waits quiet_ms and checks that nothing came. The 10 s deadline
+ * only matters when the reply never comes: a loaded machine running the
+ * suite under ASan once took over 2 s to schedule the emulator's thread. */
 #define SC_PTY_EXPECT(fd, req, want, quiet_ms)                                \
   do {                                                                        \
     uint8_t got_[1024], want_[1024];                                          \
     size_t nw_ = sc_hex((want), want_);                                       \
     size_t ng_ = sc_pty_xfer((fd), (req), got_, nw_ ? nw_ : 1,                \
-                             nw_ ? 2000 : (quiet_ms));                        \
+                             nw_ ? 10000 : (quiet_ms));                       \
     char gs_[3100];                                                           \
     sc_hexstr(got_, ng_, gs_, sizeof gs_);                                    \
     if (ng_ != nw_ || memcmp(got_, want_, nw_) != 0)                          \
