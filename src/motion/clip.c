@@ -13,8 +13,11 @@
 /* Frame times are f * frame_time_s; a boundary time typed by a user (or
  * computed from another clip) that lies within this fraction of a frame of a
  * frame time counts as that frame, so trim(0.1, 0.2) at 100 fps keeps frames
- * 10..20 despite 0.1 / 0.01 being 9.999999999999998. */
-#define FRAME_EPS 1e-6
+ * 10..20 despite 0.1 / 0.01 being 9.999999999999998. It is 1e-4, not less,
+ * because BVH files round Frame Time (60 fps is written 0.01666667): frame
+ * 90 of such a file lies 4.5e-5 frames past 1.5 s, and a user asking for
+ * 0.5:1.5 means frames 30..90. */
+#define FRAME_EPS 1e-4
 
 void tn_clip_free(tn_clip *c) {
   if (!c)

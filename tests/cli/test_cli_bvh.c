@@ -489,15 +489,16 @@ static void test_convert_scale_fps_trim(void **state) {
   }
   free(b.v);
 
-  /* --trim 0.5:1.5: starts at source frame 30 (t = 0.5000001) and keeps the
-   * frames up to t <= 1.5, i.e. 60 frames (frame 90 is at 1.5000003). */
+  /* --trim 0.5:1.5: source frames 30..90, 61 frames. The file's Frame Time
+   * is 1/60 rounded to 0.01666667, so frame 90 lies at 1.5000003 s; the
+   * clip's frame tolerance (1e-4 of a frame) still counts it as 1.5 s. */
   assert_int_equal(tn_test_tendon(&out, &err, "convert", TN_DEMO_CLIP, "--trim",
                                   "0.5:1.5", "-o", p, NULL),
                    0);
   free(out);
   free(err);
   b = run_fk(p, NULL, NULL);
-  assert_int_equal(b.n, 60 * 22);
+  assert_int_equal(b.n, 61 * 22);
   for (int i = 0; i < b.n; i++) {
     const row *src = &a.v[(30 + b.v[i].frame) * 22 + i % 22];
     assert_true(fabs(src->x - b.v[i].x) < 1e-5);
