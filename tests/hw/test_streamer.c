@@ -891,6 +891,35 @@ static void test_config_errors(void **state) {
   rig_close(&r);
 }
 
+/* Every allocation of tn_stream_new failing in turn: TN_ENOMEM, nothing
+ * leaked (ASan), and the first k that succeeds gives a working stream. */
+static void test_alloc_failures(void **state) {
+  (void)state;
+  rigfix r;
+  rig_open(&r, NULL, 0.2, 51);
+  tn_stream_config c;
+  tn_stream_device dv;
+  base_config(&r, &c, &dv, 100);
+  c.log_capacity = 100;
+  int k;
+  for (k = 0; k < 200; k++) {
+    tn_stream *s = NULL;
+    tn_alloc_fail_after(k);
+    int rc = tn_stream_new(&s, &c, NULL, 0);
+    tn_alloc_fail_after(-1);
+    if (rc == 0) {
+      tn_stream_result res;
+      assert_int_equal(tn_stream_run(s, &res), 0);
+      tn_stream_free(s);
+      break;
+    }
+    assert_int_equal(rc, TN_ENOMEM);
+    assert_null(s);
+  }
+  assert_true(k > 5 && k < 200);
+  rig_close(&r);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_limiter_random),
@@ -906,6 +935,7 @@ int main(void) {
       cmocka_unit_test(test_host_watchdog),
       cmocka_unit_test(test_budget_refusal),
       cmocka_unit_test(test_config_errors),
+      cmocka_unit_test(test_alloc_failures),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
