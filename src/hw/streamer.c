@@ -699,6 +699,10 @@ static void *stream_thread(void *arg) {
       s->pos[j] = (double)NAN;
     for (int k = 0; k < s->nd; k++) {
       dev_state *d = &s->ds[k];
+      /* A fault under relax ends the run inside this loop: after torque
+       * off, nothing more may be sent (a target would switch it on). */
+      if (s->ph == PH_DONE)
+        break;
       if (!d->active || d->next > now)
         continue;
       /* A late host skips deadlines rather than sending a burst; the

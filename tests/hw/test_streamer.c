@@ -530,9 +530,9 @@ static void test_stop_random(void **state) {
 /* ---- faults ---------------------------------------------------------------- */
 
 /* A device that stops answering mid-play (read-back on): after max_errors
- * timeouts, a fault; the other device ramps to rest; non-zero result. */
-static void test_device_goes_quiet(void **state) {
-  (void)state;
+ * timeouts, a fault; the other device ramps to rest (or, under relax, gets
+ * pulses off and nothing after them); non-zero result. */
+static void quiet_run(tn_stream_stop how) {
   rigfix a, b;
   rig_open(&a, NULL, 1.5, 11);
   rig_open(&b, NULL, 1.5, 12);
@@ -555,7 +555,7 @@ static void test_device_goes_quiet(void **state) {
   for (int j = 0; j < NCH; j++)
     joints[NCH + j].traj_index = j;
   c.safety.max_errors = 2;
-  c.safety.stop = TN_STREAM_STOP_RAMP_TO_REST;
+  c.safety.stop = how;
   tn_stream *s;
   char msg[512];
   assert_int_equal(tn_stream_new(&s, &c, msg, sizeof msg), 0);
@@ -576,13 +576,24 @@ static void test_device_goes_quiet(void **state) {
   for (int j = 0; j < NCH; j++) {
     check_commands(&a, j, 0.02);
     int n = check_commands(&b, j, 0.02);
-    long want;
-    tn_dev_channel_encode(&chans[j], b.joints[j].rest_rad, &want);
-    assert_int_equal(b.m.cmd[j][n - 1], want);
+    if (how == TN_STREAM_STOP_RELAX) {
+      assert_int_equal(b.m.off_after[j], n);
+    } else {
+      long want;
+      tn_dev_channel_encode(&chans[j], b.joints[j].rest_rad, &want);
+      assert_int_equal(b.m.cmd[j][n - 1], want);
+      assert_int_equal(b.m.off_after[j], -1);
+    }
   }
   tn_stream_free(s);
   rig_close(&a);
   rig_close(&b);
+}
+
+static void test_device_goes_quiet(void **state) {
+  (void)state;
+  quiet_run(TN_STREAM_STOP_RAMP_TO_REST);
+  quiet_run(TN_STREAM_STOP_RELAX);
 }
 
 /* Two devices at different rates (100 Hz and 40 Hz) on one thread: each
