@@ -57,66 +57,70 @@ joints:
     offset: [0, -0.06, 0.016]
     axis: x
     limits: { min: -130, max: 0, vel: 360, acc: 3000 }
+  # Legs: 240 deg/s is most of an XM430-W350's no-load speed at 12 V; the
+  # 8000 deg/s^2 profile acceleration is what a bare leg's inertia allows
+  # the motor (stall torque 4.1 N·m), and what planted-foot IK needs during
+  # a walk (2000 made the feet drift 2-3 times more in tests/rig/test_rig_ik).
   - name: l_hip_yaw
     parent: torso
     offset: [0.037, -0.03, 0]
     axis: y
-    limits: { min: -45, max: 45, vel: 240, acc: 2000 }
+    limits: { min: -45, max: 45, vel: 240, acc: 8000 }
   - name: l_hip_roll
     parent: l_hip_yaw
     offset: [0, -0.03, 0]
     axis: z
-    limits: { min: -25, max: 45, vel: 240, acc: 2000 }
+    limits: { min: -25, max: 45, vel: 240, acc: 8000 }
   - name: l_hip_pitch
     parent: l_hip_roll
     offset: [0, 0, 0]
     axis: x
-    limits: { min: -100, max: 30, vel: 240, acc: 2000 }
+    limits: { min: -100, max: 30, vel: 240, acc: 8000 }
   - name: l_knee
     parent: l_hip_pitch
     offset: [0, -0.093, 0]
     axis: x
-    limits: { min: 0, max: 130, vel: 240, acc: 2000 }
+    limits: { min: 0, max: 130, vel: 240, acc: 8000 }
   - name: l_ankle_pitch
     parent: l_knee
     offset: [0, -0.093, 0]
     axis: x
-    limits: { min: -60, max: 60, vel: 240, acc: 2000 }
+    limits: { min: -60, max: 60, vel: 240, acc: 8000 }
   - name: l_ankle_roll
     parent: l_ankle_pitch
     offset: [0, 0, 0]
     axis: z
-    limits: { min: -30, max: 30, vel: 240, acc: 2000 }
+    limits: { min: -30, max: 30, vel: 240, acc: 8000 }
   - name: r_hip_yaw
     parent: torso
     offset: [-0.037, -0.03, 0]
     axis: y
-    limits: { min: -45, max: 45, vel: 240, acc: 2000 }
+    limits: { min: -45, max: 45, vel: 240, acc: 8000 }
   - name: r_hip_roll
     parent: r_hip_yaw
     offset: [0, -0.03, 0]
     axis: z
-    limits: { min: -45, max: 25, vel: 240, acc: 2000 }
+    limits: { min: -45, max: 25, vel: 240, acc: 8000 }
   - name: r_hip_pitch
     parent: r_hip_roll
     offset: [0, 0, 0]
     axis: x
-    limits: { min: -100, max: 30, vel: 240, acc: 2000 }
+    limits: { min: -100, max: 30, vel: 240, acc: 8000 }
   - name: r_knee
     parent: r_hip_pitch
     offset: [0, -0.093, 0]
     axis: x
-    limits: { min: 0, max: 130, vel: 240, acc: 2000 }
+    limits: { min: 0, max: 130, vel: 240, acc: 8000 }
   - name: r_ankle_pitch
     parent: r_knee
     offset: [0, -0.093, 0]
     axis: x
-    limits: { min: -60, max: 60, vel: 240, acc: 2000 }
+    limits: { min: -60, max: 60, vel: 240, acc: 8000 }
   - name: r_ankle_roll
     parent: r_ankle_pitch
     offset: [0, 0, 0]
     axis: z
-    limits: { min: -30, max: 30, vel: 240, acc: 2000 }
+    limits: { min: -30, max: 30, vel: 240, acc: 8000 }
 
 retarget:
   joints:
@@ -147,6 +151,14 @@ retarget:
     r_knee:           { bone: r_shin, relative_to: r_thigh, component: twist }
     r_ankle_pitch:    { bone: r_foot, relative_to: r_shin, component: "euler:XZY:0" }
     r_ankle_roll:     { bone: r_foot, relative_to: r_shin, component: "euler:XZY:1" }
+  # The legs reach where the performer's ankles are (scaled by leg length)
+  # and keep planted feet planted: hip roll, hip pitch and knee move the
+  # ankle joint; hip yaw and the ankles keep their mapped angles.
+  ik:
+    - { chain: [l_hip_roll, l_hip_pitch, l_knee], effector: [0, -0.093, 0],
+        target: l_foot, base: l_thigh, scale: auto, weight: 1 }
+    - { chain: [r_hip_roll, r_hip_pitch, r_knee], effector: [0, -0.093, 0],
+        target: r_foot, base: r_thigh, scale: auto, weight: 1 }
 
 devices:
   - name: bus

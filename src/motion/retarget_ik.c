@@ -301,6 +301,8 @@ int tn_retarget_ik_apply(const tn_clip *src, const tn_retarget_source_map *map,
       detect_contacts(trk, nf, dt, up, opts, contact);
     else
       memset(contact, 0, (size_t)(nf > 0 ? nf : 1));
+    if (opts->contact_mask[g] && nf > 0)
+      memcpy(opts->contact_mask[g], contact, (size_t)nf);
     double qik[TN_RT_IK_MAX_CHAIN], ref[TN_RT_IK_MAX_CHAIN];
     tn_vec3 anchor = {0, 0, 0};
     int since_contact = -1; /* frames since the last contact ended */

@@ -55,6 +55,10 @@ typedef struct tn_retarget_ik_opts {
   int min_frames;      /* shorter contacts are ignored (default 3) */
   double blend_s;      /* after a contact, blend from the held target back to
                           the followed one over this long (default 0.2) */
+  /* Optional outputs: for group g, a caller-owned array of the
+   * trajectory's n_frames, set to 1 on frames where the target is held (the
+   * landing ease included) and 0 elsewhere. NULL entries are skipped. */
+  unsigned char *contact_mask[TN_RT_IK_MAX_GROUPS];
 } tn_retarget_ik_opts;
 
 void tn_retarget_ik_opts_init(tn_retarget_ik_opts *o);
