@@ -4,8 +4,10 @@
  * within vel * dt, every second difference within acc * dt^2, the soft
  * start beginning at the reported start pose, the stop behaviour at the
  * end), the simulated puppet following within a tolerance derived from the
- * emulator's servo model, and SIGINT to the child at seeded random times:
- * prompt exit with 130, the stop behaviour done, nothing beyond limits. */
+ * emulator's servo model, SIGINT (and SIGTERM) to the child at seeded
+ * random times: prompt exit with 130 (143), the stop behaviour done,
+ * nothing beyond limits; a silent device and a noisy bus; every shared clip
+ * on every rig. */
 #define _DEFAULT_SOURCE 1
 #include "testutil.h"
 
@@ -381,10 +383,12 @@ static void test_play_sigint(void **state) {
     double at = now + tn_test_rng_uniform(&rng, 1.2, 9.0);
     char *out = NULL;
     double after;
-    int rc = run_with_signal(argv, SIGINT, at, at + bound + 10, &out, &after);
-    if (rc != 130)
+    /* The last trial is SIGTERM (a service manager stopping it). */
+    int sig = trial == 2 ? SIGTERM : SIGINT, want = trial == 2 ? 143 : 130;
+    int rc = run_with_signal(argv, sig, at, at + bound + 10, &out, &after);
+    if (rc != want)
       fprintf(stderr, "trial %d: exit %d\n%s\n", trial, rc, out);
-    assert_int_equal(rc, 130);
+    assert_int_equal(rc, want);
     assert_true(after >= 0 && after <= bound + 2.0);
     assert_non_null(strstr(out, "\"end\": \"stopped\""));
     assert_non_null(strstr(out, "\"stop_settled\": true"));
