@@ -153,7 +153,8 @@ typedef struct tn_stream_result {
   tn_ns late_p50_ns, late_p99_ns, late_max_ns; /* tick lateness */
   double cpu_mean_us, cpu_max_us; /* thread CPU time per tick */
   int n_start_readback; /* joints whose soft start began at a read-back */
-  int faults;          /* devices that faulted */
+  int faults;          /* device faults (under the ignore policy one device
+                          may fault more than once) */
   int rt_active;       /* SCHED_FIFO in force */
   char rt_msg[192];    /* why not, or "" */
   char msg[256];       /* the end in words ("device 'bus' fault: ...") */
@@ -178,8 +179,8 @@ typedef struct tn_stream_device_stats {
   double tx_bytes_per_s, rx_bytes_per_s; /* link counters over duration */
   tn_dev_stats dev;      /* the device's own counters (errors by kind) */
   int watchdog;          /* 1 armed, 0 none, < 0 the arm error */
-  int faulted;
-  int fault_code;        /* TN_E code that made the fault */
+  int faulted;           /* times this device faulted (0: never) */
+  int fault_code;        /* TN_E code that made the last fault */
   char fault_msg[192];
 } tn_stream_device_stats;
 
