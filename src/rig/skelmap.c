@@ -232,7 +232,10 @@ static int find_name(const char *const *names, int n, const char *cand) {
   return -1;
 }
 
-/* One resolution pass; also sums the candidate ranks. */
+/* One resolution pass; also sums the candidate ranks. A joint plays one
+ * bone at most: candidate lists may overlap (Blender's "spine" is the hips
+ * of some armatures and the spine of others), and the bone earlier in
+ * canonical order keeps it. */
 static int resolve(const tn_skelmap *m, const char *const *names, int n,
                    int *joint_of_bone, int *rank_sum) {
   int found = 0, ranks = 0;
@@ -240,6 +243,9 @@ static int resolve(const tn_skelmap *m, const char *const *names, int n,
     joint_of_bone[b] = -1;
     for (int k = 0; k < m->n_cand[b]; k++) {
       int j = find_name(names, n, m->cand[b][k]);
+      for (int q = 0; j >= 0 && q < b; q++)
+        if (joint_of_bone[q] == j)
+          j = -1;
       if (j >= 0) {
         joint_of_bone[b] = j;
         found++;

@@ -38,7 +38,9 @@ void tn_skelmap_free(tn_skelmap *m);
 int tn_skelmap_name_match(const char *joint_name, const char *candidate);
 
 /* For every canonical bone, the index in names[0..n-1] of its joint, or -1;
- * joint_of_bone has TN_BONE_COUNT entries. Returns the number of bones found.
+ * joint_of_bone has TN_BONE_COUNT entries. Each joint plays at most one bone
+ * (the first in canonical order whose candidates name it). Returns the
+ * number of bones found.
  * NULL entries in names are skipped (End Sites, say). */
 int tn_skelmap_resolve(const tn_skelmap *m, const char *const *names, int n,
                        int *joint_of_bone);

@@ -981,6 +981,24 @@ static void test_skelmap_prefix_and_ties(void **state) {
   assert_int_equal(tn_skelmap_resolve(set->maps[i], mix, 12, jb), 11);
   assert_int_equal(jb[TN_BONE_CHEST], 3); /* Spine2: top of this spine */
   assert_int_equal(jb[TN_BONE_R_HAND], -1);
+  /* A joint plays one bone: l_hand falls through to its second candidate. */
+  const char *ov = "name: ov\nbones:\n  hips: [pelvis, spine]\n  spine: "
+                   "[spine, spine.001]\n  l_upper_arm: LeftArm\n  l_hand: "
+                   "[LeftArm, LeftHand]\n";
+  tn_skelmap *om = NULL;
+  assert_int_equal(tn_skelmap_load_mem(ov, strlen(ov), "ov.yaml", NULL, &om),
+                   0);
+  const char *sk1[] = {"spine", "spine.001", "LeftArm", "LeftHand"};
+  assert_int_equal(tn_skelmap_resolve(om, sk1, 4, jb), 4);
+  assert_int_equal(jb[TN_BONE_HIPS], 0);
+  assert_int_equal(jb[TN_BONE_SPINE], 1);
+  assert_int_equal(jb[TN_BONE_L_UPPER_ARM], 2);
+  assert_int_equal(jb[TN_BONE_L_HAND], 3);
+  const char *sk2[] = {"spine", "LeftArm"};
+  assert_int_equal(tn_skelmap_resolve(om, sk2, 2, jb), 2);
+  assert_int_equal(jb[TN_BONE_SPINE], -1);
+  assert_int_equal(jb[TN_BONE_L_HAND], -1);
+  tn_skelmap_free(om);
   /* Nothing like a skeleton. */
   const char *junk[] = {"foo", "bar"};
   assert_int_equal(tn_skelmap_detect(set, junk, 2, &sc), TN_ENOENT);
