@@ -471,7 +471,11 @@ int tn_dev_xfer(tn_dev *d, const uint8_t *tx, size_t tx_len, uint8_t *rx,
   /* The command is still on the wire when write returns (the OS buffers
    * it), so the response clock starts after its last byte would leave. */
   tn_ns deadline = tn_clock_now() + d->timeout_ns + bt * (tn_ns)tx_len;
-  rc = tn_link_read(d->link, rx, reply_len, deadline, d->interbyte_ns);
+  /* The reply's length is known, so only the deadline ends the wait: a
+   * USB-serial adapter (or a loaded host) can split a reply by more than the
+   * inter-byte gap, and ending early would call a good reply short. A short
+   * reply is still one, found at the deadline. */
+  rc = tn_link_read(d->link, rx, reply_len, deadline, 0);
   if (rc == TN_ETIMEOUT)
     return tn_dev_fail(d, rc, "%s: no reply within %lld ms",
                        tn_link_uri_text(d->link),
