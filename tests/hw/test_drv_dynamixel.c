@@ -7,6 +7,7 @@
  * device error bits, unplugging (TN_EGONE), each counted by kind. Timing is
  * asserted as bounds only. */
 #include "hwtest.c"
+#include "hwtest_dev.h"
 
 #include "testutil.h"
 
@@ -203,13 +204,7 @@ static size_t servo_bus(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
 
 /* ---- fixture ---- */
 
-typedef struct fx {
-  tn_hwtest_pty *p;
-  tn_hw_device_config cfg;
-  tn_hw_option opts[6];
-  tn_dev *d;
-  char msg[256];
-} fx;
+typedef hwfx fx;
 
 static const double UPR2 = 4096.0 / (2.0 * M_PI);
 static const double UPR1 = 1023.0 / (300.0 * M_PI / 180.0);
@@ -247,22 +242,7 @@ static void fx_open(fx *f, int proto, const char *const *kv, int n_kv,
   f->p = tn_hwtest_pty_open(1000000);
   assert_non_null(f->p);
   assert_int_equal(tn_hwtest_responder_start(f->p, servo_bus, &B), 0);
-  for (int i = 0; i < n_kv; i++)
-    f->opts[i] = (tn_hw_option){kv[2 * i], kv[2 * i + 1]};
-  f->cfg = (tn_hw_device_config){.name = "arm",
-                                 .driver = "dynamixel",
-                                 .uri = f->p->uri,
-                                 .options = f->opts,
-                                 .n_options = n_kv};
-  int rc = tn_dev_open(&f->cfg, ch, n_ch, &f->d, f->msg, sizeof f->msg);
-  if (rc != want)
-    fprintf(stderr, "open: %s (%s)\n", tn_strerror(rc), f->msg);
-  assert_int_equal(rc, want);
-}
-
-static void fx_close(fx *f) {
-  tn_dev_close(f->d);
-  tn_hwtest_pty_close(f->p);
+  hwfx_open_dev(f, "arm", "dynamixel", kv, n_kv, ch, n_ch, want);
 }
 
 static const tn_dev_channel CH2[3] = {
@@ -272,29 +252,6 @@ static const tn_dev_channel CH2[3] = {
 };
 
 static const char *const TIMEOUT_100[] = {"timeout_ms", "100"};
-
-/* Wait until the device side has received n bytes (sync writes get no
- * reply, so this is how a test knows they arrived). */
-static size_t wait_rx(fx *f, uint8_t *buf, size_t cap, size_t n) {
-  tn_ns end = tn_clock_now() + 2 * TN_NS_PER_S;
-  size_t got;
-  while ((got = tn_hwtest_received(f->p, buf, cap)) < n &&
-         tn_clock_now() < end) {
-    /* A ping is answered only after everything before it was processed. */
-    tn_dev_info info;
-    tn_dev_ping(f->d, 1, &info);
-  }
-  return got;
-}
-
-static void expect_wire(fx *f, const char *hexs) {
-  uint8_t want[256], got[1024];
-  int n = tn_hwtest_hex(hexs, want, sizeof want);
-  assert_true(n > 0);
-  size_t k = wait_rx(f, got, sizeof got, (size_t)n);
-  assert_true(k >= (size_t)n);
-  assert_memory_equal(got, want, (size_t)n);
-}
 
 /* ---- Protocol 2.0 ---- */
 
@@ -306,8 +263,9 @@ static void test_p2_round_trip_and_clamp(void **state) {
   /* Channel 3 is limited to 1000..2500: 1.0 rad (2700) goes out as 2500. */
   const double a[3] = {0.5, -0.25, 1.0};
   assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 3, 0), 0);
-  expect_wire(&f, "FF FF FD 00 FE 16 00 83 74 00 04 00 01 46 09 00 00 02 5D "
-                  "07 00 00 03 C4 09 00 00 4C 00");
+  hwfx_expect_wire(&f,
+                   "FF FF FD 00 FE 16 00 83 74 00 04 00 01 46 09 00 00 02 5D "
+                   "07 00 00 03 C4 09 00 00 4C 00");
   tn_dev_stats st;
   tn_dev_stats_get(f.d, &st);
   assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);
@@ -333,7 +291,7 @@ static void test_p2_round_trip_and_clamp(void **state) {
   assert_true(fabs(r[1] - 0.5) <= 0.5 / UPR2);
   tn_dev_stats_get(f.d, &st);
   assert_int_equal(st.replies - replies0, 5);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_p2_commands_on_the_wire(void **state) {
@@ -342,8 +300,8 @@ static void test_p2_commands_on_the_wire(void **state) {
   fx_open(&f, 2, NULL, 0, CH2, 3, 0);
   tn_hwtest_received_clear(f.p);
   assert_int_equal(tn_dev_set_torque(f.d, -1, 1), 0);
-  expect_wire(&f,
-              "FF FF FD 00 FE 0D 00 83 40 00 01 00 01 01 02 01 03 01 97 D1");
+  hwfx_expect_wire(
+      &f, "FF FF FD 00 FE 0D 00 83 40 00 01 00 01 01 02 01 03 01 97 D1");
   for (int id = 1; id <= 3; id++)
     assert_int_equal(B.table[id][TN_DXL_X_TORQUE_ENABLE], 1);
   /* Torque off on one channel: a Sync Write for id 2 only. */
@@ -355,8 +313,8 @@ static void test_p2_commands_on_the_wire(void **state) {
   /* 100 ms watchdog = 5 units of 20 ms. */
   tn_hwtest_received_clear(f.p);
   assert_int_equal(tn_dev_arm_watchdog(f.d, 100 * TN_NS_PER_MS), 0);
-  expect_wire(&f,
-              "FF FF FD 00 FE 0D 00 83 62 00 01 00 01 05 02 05 03 05 BC 92");
+  hwfx_expect_wire(
+      &f, "FF FF FD 00 FE 0D 00 83 62 00 01 00 01 05 02 05 03 05 BC 92");
   /* 30 ms rounds up to 2 units (never trips early). */
   assert_int_equal(tn_dev_arm_watchdog(f.d, 30 * TN_NS_PER_MS), 0);
   assert_int_equal(tn_dev_ping(f.d, 1, &info), 0);
@@ -378,7 +336,7 @@ static void test_p2_commands_on_the_wire(void **state) {
   assert_int_equal(tn_dxl_get_u32(B.table[1] + TN_DXL_X_PROFILE_VELOCITY), 1);
   assert_int_equal(tn_dxl_get_u32(B.table[2] + TN_DXL_X_PROFILE_VELOCITY),
                    32767);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_p2_ping_status(void **state) {
@@ -422,7 +380,7 @@ static void test_p2_ping_status(void **state) {
   assert_true(caps & TN_DEV_CAP_WATCHDOG);
   assert_true(caps & TN_DEV_CAP_ACCEL);
   assert_true(caps & TN_DEV_CAP_BATCH);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_p2_bulk_read(void **state) {
@@ -444,7 +402,7 @@ static void test_p2_bulk_read(void **state) {
   assert_int_equal(tn_dev_wire_get(f.d, 3, TN_DEV_WIRE_READBACK, &w), 0);
   assert_int_equal(w.tx_bytes, (14 + 15) + 25);
   assert_int_equal(w.rx_bytes, 45);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_p2_wire_budget(void **state) {
@@ -468,7 +426,7 @@ static void test_p2_wire_budget(void **state) {
   assert_int_equal(tn_dev_wire_get(f.d, 12, 0, &w), 0);
   assert_int_equal(w.tx_bytes, 74);
   assert_int_equal(tn_dev_wire_time_ns(f.d, &w), 740000);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void expect_fault(int fault, int fault_id, int want, int kind) {
@@ -483,12 +441,7 @@ static void expect_fault(int fault, int fault_id, int want, int kind) {
   tn_ns el = tn_clock_now() - t0;
   assert_int_equal(rc, want);
   assert_true(strlen(tn_dev_errmsg(f.d)) > 0);
-  tn_dev_stats st;
-  tn_dev_stats_get(f.d, &st);
-  assert_int_equal(st.err[kind], 1);
-  for (int k = 0; k < TN_DEV_ERR_COUNT; k++)
-    if (k != kind)
-      assert_int_equal(st.err[k], 0);
+  hwfx_expect_one_err(&f, kind);
   if (want == TN_ETIMEOUT) {
     assert_true(el >= 100 * TN_NS_PER_MS);
     assert_true(el < 100 * TN_NS_PER_MS + SLACK_NS);
@@ -498,7 +451,7 @@ static void expect_fault(int fault, int fault_id, int want, int kind) {
   /* The bus recovers once the servo behaves again. */
   atomic_store(&B.fault, F_NONE);
   assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 3), 0);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_p2_silent(void **state) {
@@ -550,7 +503,7 @@ static void test_p2_noise_resync(void **state) {
   tn_dev_stats_get(f.d, &st);
   for (int k = 0; k < TN_DEV_ERR_COUNT; k++)
     assert_int_equal(st.err[k], 0);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_p2_alert_bit(void **state) {
@@ -569,7 +522,7 @@ static void test_p2_alert_bit(void **state) {
   char text[32];
   tn_dev_error_bits_describe(f.d, st.last_error_bits, text, sizeof text);
   assert_string_equal(text, "alert");
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void latch_error_on_2(void) {
@@ -597,16 +550,16 @@ static void test_p2_reboot_on_error(void **state) {
   tn_dev_status s;
   assert_int_equal(tn_dev_read_status(f.d, -1, &s), 0);
   assert_int_equal(s.error_bits, 0);
-  fx_close(&f);
+  hwfx_close(&f);
   /* Without the option nothing is rebooted. */
   pre_open = latch_error_on_2;
   fx_open(&f, 2, NULL, 0, CH2, 3, 0);
   assert_int_equal(atomic_load(&B.reboots[2]), 0);
-  fx_close(&f);
+  hwfx_close(&f);
   static const char *const p1[] = {"protocol", "1", "reboot_on_error", "1"};
   const tn_dev_channel ax[1] = {{1, 512, 195.0, 0, 1023}};
   fx_open(&f, 1, p1, 2, ax, 1, TN_EINVAL);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_p2_unplug(void **state) {
@@ -624,7 +577,7 @@ static void test_p2_unplug(void **state) {
   assert_int_equal(st.err[TN_DEV_ERR_GONE], 1);
   const double a[3] = {0, 0, 0};
   assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 3, 0), TN_EGONE);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_open_checks(void **state) {
@@ -632,32 +585,32 @@ static void test_open_checks(void **state) {
   fx f;
   static const char *const bad_proto[] = {"protocol", "3"};
   fx_open(&f, 2, bad_proto, 1, CH2, 3, TN_EINVAL);
-  fx_close(&f);
+  hwfx_close(&f);
   static const char *const bad_read[] = {"read", "fast"};
   fx_open(&f, 2, bad_read, 1, CH2, 3, TN_EINVAL);
-  fx_close(&f);
+  hwfx_close(&f);
   static const char *const p1_sync[] = {"protocol", "1", "read", "sync"};
   fx_open(&f, 1, p1_sync, 2, CH2, 3, TN_EINVAL);
-  fx_close(&f);
+  hwfx_close(&f);
   static const char *const ax_bulk[] = {"protocol", "1", "read", "bulk"};
   fx_open(&f, 1, ax_bulk, 2, CH2, 3, TN_EINVAL);
-  fx_close(&f);
+  hwfx_close(&f);
   /* Two channels on one ID would fight. */
   const tn_dev_channel dup[2] = {CH2[0], CH2[0]};
   fx_open(&f, 2, NULL, 0, dup, 2, TN_EINVAL);
-  fx_close(&f);
+  hwfx_close(&f);
   /* `ids` names the bus (as the simulator takes it): channels must be on
    * it, and the list must parse. */
   static const char *const ids_ok[] = {"ids", "1-3,7"};
   fx_open(&f, 2, ids_ok, 1, CH2, 3, 0);
-  fx_close(&f);
+  hwfx_close(&f);
   static const char *const ids_short[] = {"ids", "1-2"};
   fx_open(&f, 2, ids_short, 1, CH2, 3, TN_EINVAL);
   assert_non_null(strstr(f.msg, "id 3 is not on the bus"));
-  fx_close(&f);
+  hwfx_close(&f);
   static const char *const ids_bad[] = {"ids", "1-"};
   fx_open(&f, 2, ids_bad, 1, CH2, 3, TN_EINVAL);
-  fx_close(&f);
+  hwfx_close(&f);
   /* AX positions stop at 1023: channel limits wider than that (a scan
    * opens with "no limits") are clamped to the servo's range as well. */
   static const char *const p1[] = {"protocol", "1"};
@@ -670,7 +623,7 @@ static void test_open_checks(void **state) {
   tn_dev_stats st;
   tn_dev_stats_get(f.d, &st);
   assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_return_delay_option(void **state) {
@@ -684,7 +637,7 @@ static void test_return_delay_option(void **state) {
     assert_int_equal(B.table[id][TN_DXL_X_RETURN_DELAY_TIME], 50);
     assert_int_equal(B.table[id][TN_DXL_X_TORQUE_ENABLE], 0);
   }
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 /* ---- Protocol 1.0 (AX) ---- */
@@ -703,7 +656,7 @@ static void test_p1_round_trip(void **state) {
   /* 0.5 rad = 609.7 -> 610; 3 rad = 1098 -> clamped to 1023. */
   const double a[2] = {0.5, 3.0};
   assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 2, 0), 0);
-  expect_wire(&f, "FF FF FE 0A 83 1E 02 01 62 02 02 FF 03 EB");
+  hwfx_expect_wire(&f, "FF FF FE 0A 83 1E 02 01 62 02 02 FF 03 EB");
   tn_dev_stats st;
   tn_dev_stats_get(f.d, &st);
   assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);
@@ -737,7 +690,7 @@ static void test_p1_round_trip(void **state) {
   assert_int_equal(w.tx_bytes, 14 + 16);
   assert_int_equal(w.rx_bytes, 16);
   assert_int_equal(w.frames, 3);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_p1_mx_bulk_read(void **state) {
@@ -774,7 +727,7 @@ static void test_p1_mx_bulk_read(void **state) {
   assert_int_equal(tn_dev_wire_get(f.d, 2, TN_DEV_WIRE_READBACK, &w), 0);
   assert_int_equal(w.tx_bytes, 14 + 13);
   assert_int_equal(w.frames, 2);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_p1_status_and_faults(void **state) {
@@ -810,7 +763,7 @@ static void test_p1_status_and_faults(void **state) {
   assert_int_equal(st.err[TN_DEV_ERR_TIMEOUT], 1);
   atomic_store(&B.fault, F_NONE);
   assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), 0);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 int main(void) {

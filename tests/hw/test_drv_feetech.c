@@ -6,6 +6,7 @@
  * the deadline, bad checksum, wrong ID, short reply, status bits, unplug),
  * each counted by kind. Timing is asserted as bounds only. */
 #include "hwtest.c"
+#include "hwtest_dev.h"
 
 #include "testutil.h"
 
@@ -96,12 +97,7 @@ static size_t servo_bus(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
   return off + fl;
 }
 
-typedef struct fx {
-  tn_hwtest_pty *p;
-  tn_hw_device_config cfg;
-  tn_hw_option opts[4];
-  tn_dev *d;
-} fx;
+typedef hwfx fx;
 
 static const double UPR = 4096.0 / (2.0 * M_PI);
 
@@ -121,38 +117,7 @@ static void fx_open(fx *f, const char *const *kv, int n_kv,
   f->p = tn_hwtest_pty_open(1000000);
   assert_non_null(f->p);
   assert_int_equal(tn_hwtest_responder_start(f->p, servo_bus, &B), 0);
-  for (int i = 0; i < n_kv; i++)
-    f->opts[i] = (tn_hw_option){kv[2 * i], kv[2 * i + 1]};
-  f->cfg = (tn_hw_device_config){.name = "legs",
-                                 .driver = "feetech",
-                                 .uri = f->p->uri,
-                                 .options = f->opts,
-                                 .n_options = n_kv};
-  char msg[256] = "";
-  int rc = tn_dev_open(&f->cfg, ch, n_ch, &f->d, msg, sizeof msg);
-  if (rc != want)
-    fprintf(stderr, "open: %s (%s)\n", tn_strerror(rc), msg);
-  assert_int_equal(rc, want);
-}
-
-static void fx_close(fx *f) {
-  tn_dev_close(f->d);
-  tn_hwtest_pty_close(f->p);
-}
-
-static void expect_wire(fx *f, const char *hexs) {
-  uint8_t want[256], got[1024];
-  int n = tn_hwtest_hex(hexs, want, sizeof want);
-  assert_true(n > 0);
-  tn_ns end = tn_clock_now() + 2 * TN_NS_PER_S;
-  size_t k;
-  while ((k = tn_hwtest_received(f->p, got, sizeof got)) < (size_t)n &&
-         tn_clock_now() < end) {
-    tn_dev_info info;
-    tn_dev_ping(f->d, 1, &info);
-  }
-  assert_true(k >= (size_t)n);
-  assert_memory_equal(got, want, (size_t)n);
+  hwfx_open_dev(f, "legs", "feetech", kv, n_kv, ch, n_ch, want);
 }
 
 /* A ping is answered only after the frames before it were processed. */
@@ -174,7 +139,7 @@ static void test_sts_round_trip_and_clamp(void **state) {
   tn_hwtest_received_clear(f.p);
   const double a[3] = {0.5, -0.25, 1.0}; /* 2374, 1885, 2700 -> 2500 */
   assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 3, 0), 0);
-  expect_wire(&f, "FF FF FE 0D 83 2A 02 01 46 09 02 5D 07 03 C4 09 BF");
+  hwfx_expect_wire(&f, "FF FF FE 0D 83 2A 02 01 46 09 02 5D 07 03 C4 09 BF");
   tn_dev_stats st;
   tn_dev_stats_get(f.d, &st);
   assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);
@@ -189,7 +154,7 @@ static void test_sts_round_trip_and_clamp(void **state) {
   assert_true(fabs(r[0] - 0.5) <= 0.5 / UPR);
   assert_true(fabs(r[1] + 0.25) <= 0.5 / UPR);
   assert_true(fabs(r[2] - (2500 - 2048) / UPR) < 1e-9);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_sts_negative_and_limits(void **state) {
@@ -201,7 +166,7 @@ static void test_sts_negative_and_limits(void **state) {
   tn_hwtest_received_clear(f.p);
   const double a[1] = {-0.5}; /* -325.9 -> -326 = 0x8146 */
   assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 1, 0), 0);
-  expect_wire(&f, "FF FF FE 07 83 2A 02 01 46 81 83");
+  hwfx_expect_wire(&f, "FF FF FE 07 83 2A 02 01 46 81 83");
   double r[1];
   assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 1), 0);
   assert_true(fabs(r[0] + 326 / UPR) < 1e-9);
@@ -209,7 +174,7 @@ static void test_sts_negative_and_limits(void **state) {
    * = 6519 units of 100 steps/s^2, capped at 254. */
   tn_hwtest_received_clear(f.p);
   assert_int_equal(tn_dev_set_torque(f.d, -1, 1), 0);
-  expect_wire(&f, "FF FF FE 06 83 28 01 01 01 4D");
+  hwfx_expect_wire(&f, "FF FF FE 06 83 28 01 01 01 4D");
   assert_int_equal(tn_dev_set_speed(f.d, 0, 1.0), 0);
   assert_int_equal(tn_dev_set_accel(f.d, 0, 1000.0), 0);
   sync_point(&f);
@@ -220,7 +185,7 @@ static void test_sts_negative_and_limits(void **state) {
   assert_int_equal(tn_dev_set_accel(f.d, 0, 1.0), 0); /* 6.5 -> 7 */
   sync_point(&f);
   assert_int_equal(B.table[1][TN_FT_STS_ACCELERATION], 7);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_scs_big_endian(void **state) {
@@ -233,7 +198,7 @@ static void test_scs_big_endian(void **state) {
   tn_hwtest_received_clear(f.p);
   const double a[2] = {0.3, -0.3}; /* 599.9 -> 600, 424.1 -> 424 */
   assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 2, 0), 0);
-  expect_wire(&f, "FF FF FE 0A 83 2A 02 01 02 58 02 01 A8 42");
+  hwfx_expect_wire(&f, "FF FF FE 0A 83 2A 02 01 02 58 02 01 A8 42");
   tn_hwtest_received_clear(f.p);
   double r[2];
   assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), 0);
@@ -250,7 +215,7 @@ static void test_scs_big_endian(void **state) {
   assert_int_equal(tn_dev_wire_get(f.d, 2, TN_DEV_WIRE_READBACK, &w), 0);
   assert_int_equal(w.tx_bytes, 14 + 16);
   assert_int_equal(w.rx_bytes, 16);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_ping_status_wire(void **state) {
@@ -285,7 +250,7 @@ static void test_ping_status_wire(void **state) {
   assert_int_equal(w.rx_bytes, 24);
   assert_int_equal(w.frames, 2);
   assert_int_equal(w.replies, 3);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void expect_fault(int fault, int fault_id, int want, int kind) {
@@ -300,18 +265,13 @@ static void expect_fault(int fault, int fault_id, int want, int kind) {
   int rc = tn_dev_read_positions(f.d, NULL, r, 3);
   tn_ns el = tn_clock_now() - t0;
   assert_int_equal(rc, want);
-  tn_dev_stats st;
-  tn_dev_stats_get(f.d, &st);
-  assert_int_equal(st.err[kind], 1);
-  for (int k = 0; k < TN_DEV_ERR_COUNT; k++)
-    if (k != kind)
-      assert_int_equal(st.err[k], 0);
+  hwfx_expect_one_err(&f, kind);
   if (want == TN_ETIMEOUT && fault_id < 0)
     assert_true(el >= 100 * TN_NS_PER_MS);
   assert_true(el < 100 * TN_NS_PER_MS + SLACK_NS);
   atomic_store(&B.fault, F_NONE);
   assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 3), 0);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_faults(void **state) {
@@ -339,7 +299,7 @@ static void test_unplug(void **state) {
   tn_dev_stats st;
   tn_dev_stats_get(f.d, &st);
   assert_int_equal(st.err[TN_DEV_ERR_GONE], 2);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_open_checks(void **state) {
@@ -347,10 +307,10 @@ static void test_open_checks(void **state) {
   fx f;
   static const char *const fam[] = {"family", "hls2"};
   fx_open(&f, fam, 1, CH, 3, TN_EINVAL);
-  fx_close(&f);
+  hwfx_close(&f);
   static const char *const rd[] = {"read", "bulk"};
   fx_open(&f, rd, 1, CH, 3, TN_EINVAL);
-  fx_close(&f);
+  hwfx_close(&f);
   /* Channel limits past SCS's 1023 are clamped to the servo's range. */
   static const char *const scs[] = {"family", "scs"};
   fx_open(&f, scs, 1, CH, 3, 0);
@@ -362,10 +322,10 @@ static void test_open_checks(void **state) {
   tn_dev_stats st;
   tn_dev_stats_get(f.d, &st);
   assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);
-  fx_close(&f);
+  hwfx_close(&f);
   const tn_dev_channel dup[2] = {CH[0], CH[0]};
   fx_open(&f, NULL, 0, dup, 2, TN_EINVAL);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 int main(void) {

@@ -6,6 +6,7 @@
  * short reply, a reply to another command, unplug), each counted by kind.
  * Timing is asserted as bounds only. */
 #include "hwtest.c"
+#include "hwtest_dev.h"
 
 #include "testutil.h"
 
@@ -124,12 +125,7 @@ static size_t servo_bus(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
   return off + fl;
 }
 
-typedef struct fx {
-  tn_hwtest_pty *p;
-  tn_hw_device_config cfg;
-  tn_hw_option opts[4];
-  tn_dev *d;
-} fx;
+typedef hwfx fx;
 
 static const double UPR = 1000.0 / (240.0 * M_PI / 180.0);
 
@@ -149,38 +145,7 @@ static void fx_open(fx *f, const char *const *kv, int n_kv,
   assert_non_null(f->p);
   B.pty = f->p;
   assert_int_equal(tn_hwtest_responder_start(f->p, servo_bus, &B), 0);
-  for (int i = 0; i < n_kv; i++)
-    f->opts[i] = (tn_hw_option){kv[2 * i], kv[2 * i + 1]};
-  f->cfg = (tn_hw_device_config){.name = "head",
-                                 .driver = "lx16a",
-                                 .uri = f->p->uri,
-                                 .options = f->opts,
-                                 .n_options = n_kv};
-  char msg[256] = "";
-  int rc = tn_dev_open(&f->cfg, ch, n_ch, &f->d, msg, sizeof msg);
-  if (rc != want)
-    fprintf(stderr, "open: %s (%s)\n", tn_strerror(rc), msg);
-  assert_int_equal(rc, want);
-}
-
-static void fx_close(fx *f) {
-  tn_dev_close(f->d);
-  tn_hwtest_pty_close(f->p);
-}
-
-static void expect_wire(fx *f, const char *hexs) {
-  uint8_t want[256], got[1024];
-  int n = tn_hwtest_hex(hexs, want, sizeof want);
-  assert_true(n > 0);
-  tn_ns end = tn_clock_now() + 2 * TN_NS_PER_S;
-  size_t k;
-  while ((k = tn_hwtest_received(f->p, got, sizeof got)) < (size_t)n &&
-         tn_clock_now() < end) {
-    tn_dev_info info;
-    tn_dev_ping(f->d, 1, &info);
-  }
-  assert_true(k >= (size_t)n);
-  assert_memory_equal(got, want, (size_t)n);
+  hwfx_open_dev(f, "head", "lx16a", kv, n_kv, ch, n_ch, want);
 }
 
 static void test_round_trip_and_clamp(void **state) {
@@ -196,8 +161,9 @@ static void test_round_trip_and_clamp(void **state) {
   tn_dev_stats_get(f.d, &st);
   assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);
   assert_int_equal(st.frames_tx, 2); /* one frame per joint */
-  expect_wire(&f, "55 55 01 07 01 6B 02 F4 01 94 55 55 02 07 01 84 03 F4 01 "
-                  "79");
+  hwfx_expect_wire(&f,
+                   "55 55 01 07 01 6B 02 F4 01 94 55 55 02 07 01 84 03 F4 01 "
+                   "79");
   tn_hwtest_received_clear(f.p);
   double r[2];
   assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), 0);
@@ -214,11 +180,11 @@ static void test_round_trip_and_clamp(void **state) {
   /* Load (torque) on both, one frame each (vector L7 for id 1). */
   tn_hwtest_received_clear(f.p);
   assert_int_equal(tn_dev_set_torque(f.d, -1, 1), 0);
-  expect_wire(&f, "55 55 01 04 1F 01 DA 55 55 02 04 1F 01 D9");
+  hwfx_expect_wire(&f, "55 55 01 04 1F 01 DA 55 55 02 04 1F 01 D9");
   assert_int_equal(B.sv[1].loaded, 1);
   assert_int_equal(B.sv[2].loaded, 1);
   assert_int_equal(tn_dev_set_speed(f.d, 0, 1.0), TN_ENOTSUP);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_synced_moves(void **state) {
@@ -229,8 +195,9 @@ static void test_synced_moves(void **state) {
   tn_hwtest_received_clear(f.p);
   const double a[2] = {0.5, -0.5}; /* 619, 380.6 -> 381; no time: 0 ms */
   assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 2, 0), 0);
-  expect_wire(&f, "55 55 01 07 07 6B 02 00 00 83 55 55 02 07 07 7D 01 00 00 "
-                  "71 55 55 FE 03 0B F3");
+  hwfx_expect_wire(&f,
+                   "55 55 01 07 07 6B 02 00 00 83 55 55 02 07 07 7D 01 00 00 "
+                   "71 55 55 FE 03 0B F3");
   double r[2];
   assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), 0);
   assert_true(fabs(r[1] + 0.5) <= 0.5 / UPR);
@@ -243,7 +210,7 @@ static void test_synced_moves(void **state) {
   assert_true(t > 10900 * TN_NS_PER_US && t < 11000 * TN_NS_PER_US);
   /* Longer than 30 s is capped, not refused. */
   assert_int_equal(tn_dev_write_targets(f.d, NULL, a, 1, 40 * TN_NS_PER_S), 0);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_ping(void **state) {
@@ -260,7 +227,7 @@ static void test_ping(void **state) {
   assert_int_equal(w.tx_bytes, 20 + 12);
   assert_int_equal(w.rx_bytes, 16);
   assert_int_equal(w.replies, 2);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void expect_fault(int fault, int want, int kind) {
@@ -276,15 +243,10 @@ static void expect_fault(int fault, int want, int kind) {
   if (want == TN_ETIMEOUT)
     assert_true(el >= 100 * TN_NS_PER_MS);
   assert_true(el < 100 * TN_NS_PER_MS + SLACK_NS);
-  tn_dev_stats st;
-  tn_dev_stats_get(f.d, &st);
-  assert_int_equal(st.err[kind], 1);
-  for (int k = 0; k < TN_DEV_ERR_COUNT; k++)
-    if (k != kind)
-      assert_int_equal(st.err[k], 0);
+  hwfx_expect_one_err(&f, kind);
   atomic_store(&B.fault, F_NONE);
   assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), 0);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_faults(void **state) {
@@ -309,7 +271,7 @@ static void test_split_reply(void **state) {
   tn_dev_stats st;
   tn_dev_stats_get(f.d, &st);
   assert_int_equal(st.err[TN_DEV_ERR_SHORT], 0);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_unplug(void **state) {
@@ -325,7 +287,7 @@ static void test_unplug(void **state) {
   tn_dev_stats st;
   tn_dev_stats_get(f.d, &st);
   assert_int_equal(st.err[TN_DEV_ERR_GONE], 2);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 static void test_open_checks(void **state) {
@@ -333,7 +295,7 @@ static void test_open_checks(void **state) {
   fx f;
   static const char *const mv[] = {"move", "later"};
   fx_open(&f, mv, 1, CH, 2, TN_EINVAL);
-  fx_close(&f);
+  hwfx_close(&f);
   /* Channel limits past 1000 are clamped to the servo's range. */
   const tn_dev_channel wide[1] = {{1, 500, UPR, 0, 1023}};
   fx_open(&f, NULL, 0, wide, 1, 0);
@@ -345,10 +307,10 @@ static void test_open_checks(void **state) {
   tn_dev_stats st;
   tn_dev_stats_get(f.d, &st);
   assert_int_equal(st.err[TN_DEV_ERR_CLAMPED], 1);
-  fx_close(&f);
+  hwfx_close(&f);
   const tn_dev_channel dup[2] = {CH[0], CH[0]};
   fx_open(&f, NULL, 0, dup, 2, TN_EINVAL);
-  fx_close(&f);
+  hwfx_close(&f);
 }
 
 int main(void) {

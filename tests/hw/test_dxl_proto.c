@@ -2,6 +2,7 @@
  * /work/shared/protocols/dynamixel.md (D1-D32, P1-P12): each is produced byte
  * for byte by an encoder and parsed back by a decoder. Plus every error bit,
  * every malformed-reply class, stuffing round trips and the frame finder. */
+#include "testhex.h"
 #include "testutil.h"
 
 #include "core/err.h"
@@ -11,37 +12,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* "FF FF FD 00" -> bytes; returns the count. */
-static size_t hex(const char *s, uint8_t *out) {
-  size_t n = 0;
-  while (*s) {
-    if (*s == ' ') {
-      s++;
-      continue;
-    }
-    unsigned v;
-    assert_int_equal(sscanf(s, "%2x", &v), 1);
-    out[n++] = (uint8_t)v;
-    s += 2;
-  }
-  return n;
-}
-
-/* Encoder output must equal the vector exactly, including its length. */
-#define EXPECT_ENC(call, vec)                                                  \
-  do {                                                                         \
-    uint8_t out_[512], exp_[512];                                              \
-    memset(out_, 0xAA, sizeof out_);                                           \
-    size_t n_ = hex(vec, exp_);                                                \
-    uint8_t *out = out_;                                                       \
-    size_t cap = sizeof out_;                                                  \
-    int r_ = (call);                                                           \
-    assert_int_equal(r_, (int)n_);                                             \
-    assert_memory_equal(out_, exp_, n_);                                       \
-    assert_int_equal(out_[n_], 0xAA);                                          \
-    (void)out;                                                                 \
-    (void)cap;                                                                 \
-  } while (0)
+#define EXPECT_ENC(call, vec) TN_EXPECT_ENC(call, vec, 512)
 
 static tn_dxl_packet pk;
 
@@ -49,7 +20,7 @@ static tn_dxl_packet pk;
 static void dec2_inst(const char *vec, uint8_t id, uint8_t inst,
                       const char *params) {
   uint8_t b[512], pe[512];
-  size_t n = hex(vec, b), np = hex(params, pe);
+  size_t n = tn_test_hex(vec, b), np = tn_test_hex(params, pe);
   assert_int_equal(tn_dxl2_packet_decode(b, n, &pk), 0);
   assert_int_equal(pk.id, id);
   assert_int_equal(pk.inst, inst);
@@ -65,7 +36,7 @@ static void dec2_inst(const char *vec, uint8_t id, uint8_t inst,
 static void dec2_status(const char *vec, uint8_t id, uint8_t err,
                         const char *params, int want) {
   uint8_t b[512], pe[512];
-  size_t n = hex(vec, b), np = hex(params, pe);
+  size_t n = tn_test_hex(vec, b), np = tn_test_hex(params, pe);
   assert_int_equal(tn_dxl2_reply_decode(b, n, id, (int)np, &pk), want);
   assert_int_equal(pk.id, id);
   assert_int_equal(pk.inst, TN_DXL_INST_STATUS);
@@ -289,7 +260,7 @@ static void test_p2_error_bits(void **state) {
 static void test_p2_malformed(void **state) {
   (void)state;
   uint8_t b[64], c[64];
-  size_t n = hex("FF FF FD 00 01 08 00 55 00 A6 00 00 00 8C C0", b);
+  size_t n = tn_test_hex("FF FF FD 00 01 08 00 55 00 A6 00 00 00 8C C0", b);
   /* Every truncation is short, never read past len (ASan watches). */
   for (size_t k = 0; k < n; k++) {
     uint8_t *t = malloc(k ? k : 1);
@@ -319,7 +290,7 @@ static void test_p2_malformed(void **state) {
   assert_int_equal(tn_dxl2_reply_decode(b, n, 1, 2, &pk), TN_ELONG);
   assert_int_equal(tn_dxl2_reply_decode(b, n, 1, -1, &pk), 0);
   /* An instruction packet where a status was expected (our own echo). */
-  n = hex("FF FF FD 00 01 07 00 02 84 00 04 00 1D 15", c);
+  n = tn_test_hex("FF FF FD 00 01 07 00 02 84 00 04 00 1D 15", c);
   assert_int_equal(tn_dxl2_reply_decode(c, n, 1, 4, &pk), TN_EPROTO);
   /* LEN below the minimum. */
   uint8_t m[10] = {0xFF, 0xFF, 0xFD, 0x00, 0x01, 0x02, 0x00, 0x55, 0, 0};
@@ -404,12 +375,13 @@ static void test_p2_frame_finder(void **state) {
   (void)state;
   uint8_t s[128];
   size_t n = 0;
-  n += hex("00 FF 12 FF FF FD 07", s + n); /* garbage */
+  n += tn_test_hex("00 FF 12 FF FF FD 07", s + n); /* garbage */
   size_t a = n;
-  n += hex("FF FF FD 00 01 08 00 55 00 A6 00 00 00 8C C0", s + n); /* D6 */
-  n += hex("FF FF", s + n);
+  n += tn_test_hex("FF FF FD 00 01 08 00 55 00 A6 00 00 00 8C C0",
+                   s + n); /* D6 */
+  n += tn_test_hex("FF FF", s + n);
   size_t b = n;
-  n += hex("FF FF FD 00 01 04 00 55 00 A1 0C", s + n); /* D8 */
+  n += tn_test_hex("FF FF FD 00 01 04 00 55 00 A1 0C", s + n); /* D8 */
   size_t off, fl;
   assert_int_equal(tn_dxl2_frame_find(s, n, &off, &fl), 1);
   assert_int_equal(off, a);
@@ -431,14 +403,14 @@ static void test_p2_frame_finder(void **state) {
   assert_int_equal(off, 3);
   /* A false header with an impossible LEN is skipped. */
   uint8_t f[32];
-  size_t m = hex("FF FF FD 00 01 FF FF", f);
-  m += hex("FF FF FD 00 01 04 00 55 00 A1 0C", f + m);
+  size_t m = tn_test_hex("FF FF FD 00 01 FF FF", f);
+  m += tn_test_hex("FF FF FD 00 01 04 00 55 00 A1 0C", f + m);
   assert_int_equal(tn_dxl2_frame_find(f, m, &off, &fl), 1);
   assert_int_equal(off, 7);
   /* A corrupt candidate: decode fails with CRC, resuming at off+1 finds the
    * real frame that followed the false header. */
-  m = hex("FF FF FD 00 02 04 00", f);
-  m += hex("FF FF FD 00 01 04 00 55 00 A1 0C", f + m);
+  m = tn_test_hex("FF FF FD 00 02 04 00", f);
+  m += tn_test_hex("FF FF FD 00 01 04 00 55 00 A1 0C", f + m);
   assert_int_equal(tn_dxl2_frame_find(f, m, &off, &fl), 1);
   assert_int_equal(off, 0);
   assert_int_equal(tn_dxl2_packet_decode(f, fl, &pk), TN_ECRC);
@@ -452,7 +424,7 @@ static void test_p2_frame_finder(void **state) {
 static void dec1(const char *vec, int status, uint8_t id, uint8_t b4,
                  const char *params) {
   uint8_t b[64], pe[64];
-  size_t n = hex(vec, b), np = hex(params, pe);
+  size_t n = tn_test_hex(vec, b), np = tn_test_hex(params, pe);
   if (status) {
     assert_int_equal(tn_dxl1_status_decode(b, n, &pk), 0);
     assert_int_equal(pk.error, b4);
@@ -554,7 +526,7 @@ static void test_p1_error_bits(void **state) {
 static void test_p1_malformed(void **state) {
   (void)state;
   uint8_t b[16], c[16];
-  size_t n = hex("FF FF 01 03 00 20 DB", b);
+  size_t n = tn_test_hex("FF FF 01 03 00 20 DB", b);
   for (size_t k = 0; k < n; k++)
     assert_int_equal(tn_dxl1_reply_decode(b, k, 1, 1, &pk), TN_ESHORT);
   memcpy(c, b, n);
@@ -583,7 +555,8 @@ static void test_p1_malformed(void **state) {
 static void test_p1_frame_finder(void **state) {
   (void)state;
   uint8_t s[64];
-  size_t n = hex("FF 00 FF FF FF 01 04 00 00 80 7A FF FF 02 04 00 00 80 79", s);
+  size_t n = tn_test_hex(
+      "FF 00 FF FF FF 01 04 00 00 80 7A FF FF 02 04 00 00 80 79", s);
   size_t off, fl;
   assert_int_equal(tn_dxl1_frame_find(s, n, &off, &fl), 1);
   assert_int_equal(off, 3);

@@ -2,6 +2,7 @@
  * /work/shared/protocols/feetech_scs.md (F1-F13): encoded byte for byte and
  * decoded back; the per-family byte order, sign-magnitude values, every
  * status bit, malformed replies and the frame finder. */
+#include "testhex.h"
 #include "testutil.h"
 
 #include "core/err.h"
@@ -10,41 +11,14 @@
 #include <stdio.h>
 #include <string.h>
 
-static size_t hex(const char *s, uint8_t *out) {
-  size_t n = 0;
-  while (*s) {
-    if (*s == ' ') {
-      s++;
-      continue;
-    }
-    unsigned v;
-    assert_int_equal(sscanf(s, "%2x", &v), 1);
-    out[n++] = (uint8_t)v;
-    s += 2;
-  }
-  return n;
-}
-
-#define EXPECT_ENC(call, vec)                                                  \
-  do {                                                                         \
-    uint8_t out_[300], exp_[300];                                              \
-    memset(out_, 0xAA, sizeof out_);                                           \
-    size_t n_ = hex(vec, exp_);                                                \
-    uint8_t *out = out_;                                                       \
-    size_t cap = sizeof out_;                                                  \
-    assert_int_equal((call), (int)n_);                                         \
-    assert_memory_equal(out_, exp_, n_);                                       \
-    assert_int_equal(out_[n_], 0xAA);                                          \
-    (void)out;                                                                 \
-    (void)cap;                                                                 \
-  } while (0)
+#define EXPECT_ENC(call, vec) TN_EXPECT_ENC(call, vec, 300)
 
 static tn_ft_packet pk;
 
 static void dec_inst(const char *vec, uint8_t id, uint8_t inst,
                      const char *params) {
   uint8_t b[300], pe[300];
-  size_t n = hex(vec, b), np = hex(params, pe);
+  size_t n = tn_test_hex(vec, b), np = tn_test_hex(params, pe);
   assert_int_equal(tn_ft_packet_decode(b, n, &pk), 0);
   assert_int_equal(pk.id, id);
   assert_int_equal(pk.inst, inst);
@@ -62,7 +36,7 @@ static void test_vectors(void **state) {
   EXPECT_ENC(tn_ft_ping_encode(out, cap, 1), "FF FF 01 02 01 FB");
   dec_inst("FF FF 01 02 01 FB", 1, TN_FT_INST_PING, "");
   uint8_t b[64];
-  size_t n = hex("FF FF 01 02 00 FC", b);
+  size_t n = tn_test_hex("FF FF 01 02 00 FC", b);
   assert_int_equal(tn_ft_reply_decode(b, n, 1, 0, &pk), 0);
   assert_int_equal(pk.status, 0);
   EXPECT_ENC(tn_ft_encode(out, cap, 1, 0, NULL, 0), "FF FF 01 02 00 FC");
@@ -70,7 +44,7 @@ static void test_vectors(void **state) {
   EXPECT_ENC(tn_ft_read_encode(out, cap, 1, TN_FT_STS_PRESENT_POSITION, 2),
              "FF FF 01 04 02 38 02 BE");
   dec_inst("FF FF 01 04 02 38 02 BE", 1, TN_FT_INST_READ, "38 02");
-  n = hex("FF FF 01 04 00 18 05 DD", b);
+  n = tn_test_hex("FF FF 01 04 00 18 05 DD", b);
   assert_int_equal(tn_ft_reply_decode(b, n, 1, 2, &pk), 0);
   assert_int_equal(tn_ft_position_get(TN_FT_STS, pk.params), 1304);
   /* Read as SCS it would be 0x1805: the family matters. */
@@ -131,7 +105,7 @@ static void test_vectors(void **state) {
   /* Generic sync write gives F7 from raw register bytes, too. */
   uint8_t raw[24];
   for (int i = 0; i < 4; i++)
-    hex("00 08 00 00 E8 03", raw + 6 * i);
+    tn_test_hex("00 08 00 00 E8 03", raw + 6 * i);
   const uint8_t ids4[4] = {1, 2, 3, 4};
   EXPECT_ENC(tn_ft_sync_write_encode(out, cap, 0x2A, 6, ids4, raw, 4), f7);
 }
@@ -181,7 +155,7 @@ static void test_status_bits(void **state) {
 static void test_malformed(void **state) {
   (void)state;
   uint8_t b[16], c[16];
-  size_t n = hex("FF FF 01 04 00 18 05 DD", b);
+  size_t n = tn_test_hex("FF FF 01 04 00 18 05 DD", b);
   for (size_t k = 0; k < n; k++)
     assert_int_equal(tn_ft_reply_decode(b, k, 1, 2, &pk), TN_ESHORT);
   memcpy(c, b, n);
@@ -216,7 +190,8 @@ static void test_malformed(void **state) {
 static void test_frame_finder(void **state) {
   (void)state;
   uint8_t s[64];
-  size_t n = hex("12 FF FF FF 01 04 00 18 05 DD 00 FF FF 02 02 00 FB", s);
+  size_t n =
+      tn_test_hex("12 FF FF FF 01 04 00 18 05 DD 00 FF FF 02 02 00 FB", s);
   size_t off, fl;
   assert_int_equal(tn_ft_frame_find(s, n, &off, &fl), 1);
   assert_int_equal(off, 2);
@@ -230,7 +205,7 @@ static void test_frame_finder(void **state) {
     assert_true(off <= 2);
   }
   /* LEN 0 or 1 cannot be a frame: skipped. */
-  n = hex("FF FF 01 01 FF FF 01 02 00 FC", s);
+  n = tn_test_hex("FF FF 01 01 FF FF 01 02 00 FC", s);
   assert_int_equal(tn_ft_frame_find(s, n, &off, &fl), 1);
   assert_int_equal(off, 4);
 }

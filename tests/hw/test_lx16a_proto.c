@@ -1,6 +1,7 @@
 /* LX-16A codecs against every vector in /work/shared/protocols/lx16a.md
  * (L1-L11): encoded byte for byte and decoded back; the range checks the
  * PDF's typos would hide; malformed replies and the frame finder. */
+#include "testhex.h"
 #include "testutil.h"
 
 #include "core/err.h"
@@ -9,40 +10,13 @@
 #include <stdio.h>
 #include <string.h>
 
-static size_t hex(const char *s, uint8_t *out) {
-  size_t n = 0;
-  while (*s) {
-    if (*s == ' ') {
-      s++;
-      continue;
-    }
-    unsigned v;
-    assert_int_equal(sscanf(s, "%2x", &v), 1);
-    out[n++] = (uint8_t)v;
-    s += 2;
-  }
-  return n;
-}
-
-#define EXPECT_ENC(call, vec)                                                  \
-  do {                                                                         \
-    uint8_t out_[64], exp_[64];                                                \
-    memset(out_, 0xAA, sizeof out_);                                           \
-    size_t n_ = hex(vec, exp_);                                                \
-    uint8_t *out = out_;                                                       \
-    size_t cap = sizeof out_;                                                  \
-    assert_int_equal((call), (int)n_);                                         \
-    assert_memory_equal(out_, exp_, n_);                                       \
-    assert_int_equal(out_[n_], 0xAA);                                          \
-    (void)out;                                                                 \
-    (void)cap;                                                                 \
-  } while (0)
+#define EXPECT_ENC(call, vec) TN_EXPECT_ENC(call, vec, 64)
 
 static tn_lx_packet pk;
 
 static void dec(const char *vec, uint8_t id, uint8_t cmd, const char *params) {
   uint8_t b[64], pe[64];
-  size_t n = hex(vec, b), np = hex(params, pe);
+  size_t n = tn_test_hex(vec, b), np = tn_test_hex(params, pe);
   assert_int_equal(tn_lx_packet_decode(b, n, &pk), 0);
   assert_int_equal(pk.id, id);
   assert_int_equal(pk.cmd, cmd);
@@ -66,10 +40,10 @@ static void test_vectors(void **state) {
              "55 55 01 03 1C DF"); /* L3 */
   dec("55 55 01 03 1C DF", 1, TN_LX_POS_READ, "");
   uint8_t b[32];
-  size_t n = hex("55 55 01 05 1C F4 01 E8", b); /* L4 */
+  size_t n = tn_test_hex("55 55 01 05 1C F4 01 E8", b); /* L4 */
   assert_int_equal(tn_lx_reply_decode(b, n, 1, TN_LX_POS_READ, 2, &pk), 0);
   assert_int_equal(tn_lx_get_s16(pk.params), 500);
-  n = hex("55 55 01 05 1C F6 FF E8", b); /* L5 */
+  n = tn_test_hex("55 55 01 05 1C F6 FF E8", b); /* L5 */
   assert_int_equal(tn_lx_reply_decode(b, n, 1, TN_LX_POS_READ, 2, &pk), 0);
   assert_int_equal(tn_lx_get_s16(pk.params), -10);
   /* The encoder reproduces the replies too (same frame both ways). */
@@ -137,7 +111,7 @@ static void test_ranges(void **state) {
 static void test_malformed(void **state) {
   (void)state;
   uint8_t b[16], c[16];
-  size_t n = hex("55 55 01 05 1C F4 01 E8", b);
+  size_t n = tn_test_hex("55 55 01 05 1C F4 01 E8", b);
   for (size_t k = 0; k < n; k++)
     assert_int_equal(tn_lx_reply_decode(b, k, 1, TN_LX_POS_READ, 2, &pk),
                      TN_ESHORT);
@@ -174,7 +148,8 @@ static void test_malformed(void **state) {
 static void test_frame_finder(void **state) {
   (void)state;
   uint8_t s[64];
-  size_t n = hex("00 55 55 55 01 05 1C F4 01 E8 55 55 01 05 1C F6 FF E8", s);
+  size_t n =
+      tn_test_hex("00 55 55 55 01 05 1C F4 01 E8 55 55 01 05 1C F6 FF E8", s);
   size_t off, fl;
   /* 55 55 55 01: LEN 1 is impossible, so the frame starts one later. */
   assert_int_equal(tn_lx_frame_find(s, n, &off, &fl), 1);

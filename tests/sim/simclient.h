@@ -86,6 +86,32 @@ static inline void sc_hexstr(const uint8_t *d, size_t n, char *s, size_t cap) {
     k += (size_t)snprintf(s + k, cap - k, i ? " %02X" : "%02X", d[i]);
 }
 
+/* head head ID LEN CODE params ~(ID + LEN + CODE + sum P) as hex, with
+ * LEN = params + len_extra: the frame Feetech (0xFF, 2) and LX-16A (0x55, 3)
+ * share, for replies the vendor docs do not list. Returns one of eight
+ * rotating static strings, so a few can stand in one expression. */
+static inline const char *sc_sum_frame(uint8_t head, unsigned len_extra,
+                                       int id, int code,
+                                       const char *params_hex) {
+  static char out[8][512];
+  static int k;
+  char *o = out[k++ & 7];
+  uint8_t p[128], b[140];
+  size_t n = sc_hex(params_hex, p);
+  b[0] = b[1] = head;
+  b[2] = (uint8_t)id;
+  b[3] = (uint8_t)(n + len_extra);
+  b[4] = (uint8_t)code;
+  unsigned sum = b[2] + b[3] + b[4];
+  for (size_t i = 0; i < n; i++) {
+    b[5 + i] = p[i];
+    sum += p[i];
+  }
+  b[5 + n] = (uint8_t)~sum;
+  sc_hexstr(b, n + 6, o, 512);
+  return o;
+}
+
 /* The reply to req must be exactly want (hex; "" = nothing). */
 #define SC_EXPECT(e, t, req, want)                                            \
   do {                                                                        \

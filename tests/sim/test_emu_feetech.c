@@ -10,23 +10,7 @@
 
 /* FF FF id len code params chk as hex. */
 static const char *ff(int id, int code, const char *params_hex) {
-  static char out[8][512];
-  static int k;
-  char *o = out[k++ & 7];
-  uint8_t p[128], b[140];
-  size_t n = sc_hex(params_hex, p);
-  b[0] = b[1] = 0xFF;
-  b[2] = (uint8_t)id;
-  b[3] = (uint8_t)(n + 2);
-  b[4] = (uint8_t)code;
-  unsigned sum = b[2] + b[3] + b[4];
-  for (size_t i = 0; i < n; i++) {
-    b[5 + i] = p[i];
-    sum += p[i];
-  }
-  b[5 + n] = (uint8_t)~sum;
-  sc_hexstr(b, n + 6, o, 512);
-  return o;
+  return sc_sum_frame(0xFF, 2, id, code, params_hex);
 }
 
 static void test_vectors(void **state) {

@@ -9,23 +9,7 @@
 #include <math.h>
 
 static const char *lx(int id, int cmd, const char *params_hex) {
-  static char out[8][256];
-  static int k;
-  char *o = out[k++ & 7];
-  uint8_t p[16], b[24];
-  size_t n = sc_hex(params_hex, p);
-  b[0] = b[1] = 0x55;
-  b[2] = (uint8_t)id;
-  b[3] = (uint8_t)(n + 3);
-  b[4] = (uint8_t)cmd;
-  unsigned sum = b[2] + b[3] + b[4];
-  for (size_t i = 0; i < n; i++) {
-    b[5 + i] = p[i];
-    sum += p[i];
-  }
-  b[5 + n] = (uint8_t)~sum;
-  sc_hexstr(b, n + 6, o, 256);
-  return o;
+  return sc_sum_frame(0x55, 3, id, cmd, params_hex);
 }
 
 static void test_vectors(void **state) {
