@@ -2,7 +2,7 @@
  * Pololu and Mini SSC framing, optional CRC-7), the native-USB vendor
  * requests as setup packets, and decoders for every reply. Pure functions on
  * caller buffers: no I/O, no allocation, thread-safe. drv_maestro.c does
- * the talking. Facts from /work/shared/protocols/maestro.md.
+ * the talking. Facts from ../shared/protocols/maestro.md.
  *
  * Maestro replies carry no header, ID or CRC, so the decoders can only
  * reject replies that are short, long or hold values no Maestro sends. */

@@ -1,7 +1,7 @@
 /* Lynxmotion SSC-32 / SSC-32U ASCII protocol: encoders for command groups
  * (moves with per-servo speed and a group time, pulses off, outputs, STOP,
  * queries) and decoders for the query replies. Pure functions on caller
- * buffers; no I/O. Facts from /work/shared/protocols/ssc32.md.
+ * buffers; no I/O. Facts from ../shared/protocols/ssc32.md.
  *
  * The protocol has no checksum and its replies carry no channel or device
  * ID, so decoders can reject only wrong lengths and bytes no SSC-32 sends. */
