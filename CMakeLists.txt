@@ -134,6 +134,9 @@ file(GLOB TN_SRC_cli CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/src/cli/*.c")
 add_executable(tendon ${TN_SRC_cli})
 target_include_directories(tendon PRIVATE ${CMAKE_SOURCE_DIR}/src)
 target_link_libraries(tendon PRIVATE tendon_static)
+target_compile_definitions(tendon PRIVATE
+    TN_INSTALLED_SKELETONS="${CMAKE_INSTALL_FULL_DATADIR}/tendon/config/skeletons"
+    TN_SOURCE_SKELETONS="${CMAKE_SOURCE_DIR}/config/skeletons")
 
 # --- the bundled demo clip, written by the project's own generator --------
 add_executable(tn_gen_clip tools/gen_clip.c)

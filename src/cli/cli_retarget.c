@@ -28,12 +28,22 @@ const char *tn_cli_find_skeletons(const char *opt, const char *rig_path,
   const char *env = getenv("TENDON_SKELETONS");
   if (env && *env)
     return env;
-  const char *slash = strrchr(rig_path, '/');
-  int len = slash ? (int)(slash - rig_path) : 1;
-  snprintf(buf, n, "%.*s/../skeletons", len, slash ? rig_path : ".");
+  if (rig_path) {
+    const char *slash = strrchr(rig_path, '/');
+    int len = slash ? (int)(slash - rig_path) : 1;
+    snprintf(buf, n, "%.*s/../skeletons", len, slash ? rig_path : ".");
+    if (is_dir(buf))
+      return buf;
+  }
+  snprintf(buf, n, "config/skeletons");
   if (is_dir(buf))
     return buf;
-  snprintf(buf, n, "config/skeletons");
+  /* The installed maps (cmake --install puts config/ there), and the
+   * source tree's, so a build run from any folder finds them. */
+  snprintf(buf, n, "%s", TN_INSTALLED_SKELETONS);
+  if (is_dir(buf))
+    return buf;
+  snprintf(buf, n, "%s", TN_SOURCE_SKELETONS);
   return is_dir(buf) ? buf : NULL;
 }
 

@@ -15,8 +15,9 @@
 #include <stddef.h>
 #include <stdio.h>
 
-/* The skeleton-map folder: opt, $TENDON_SKELETONS, the rig's ../skeletons,
- * ./config/skeletons. Writes into buf; NULL if none exists. */
+/* The skeleton-map folder: opt, $TENDON_SKELETONS, the rig's ../skeletons
+ * (rig_path may be NULL), ./config/skeletons, the installed maps, the
+ * source tree's. Writes into buf; NULL if none exists. */
 const char *tn_cli_find_skeletons(const char *opt, const char *rig_path,
                                   char *buf, size_t n);
 

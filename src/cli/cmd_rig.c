@@ -4,6 +4,7 @@
  * say which skeleton naming map fits a mocap file. It opens no device and
  * retargets nothing (that is `tendon retarget`). */
 #include "cli/cli.h"
+#include "cli/cli_retarget.h"
 
 #include "core/err.h"
 #include "motion/bvh.h"
@@ -38,7 +39,7 @@ static void usage(FILE *f) {
           "       scripts\n"
           "detect which skeleton naming map (config/skeletons/*.yaml) fits a\n"
           "       BVH's joint names, and what each canonical bone maps to.\n"
-          "       Maps come from --skeletons DIR, else $TN_SKELETONS, else\n"
+          "       Maps come from --skeletons DIR, else $TENDON_SKELETONS, else\n"
           "       ./config/skeletons; --source-map FILE uses that map only\n");
 }
 
@@ -275,13 +276,11 @@ static void show_text(FILE *f, const tn_rig *r) {
   }
 }
 
+/* The same search as retarget and play (cli_retarget.h), without a rig. */
 static const char *skeleton_dir(const char *opt) {
-  if (opt)
-    return opt;
-  const char *env = getenv("TN_SKELETONS");
-  if (env && *env)
-    return env;
-  return "config/skeletons";
+  static char buf[4096];
+  const char *d = tn_cli_find_skeletons(opt, NULL, buf, sizeof buf);
+  return d ? d : "config/skeletons";
 }
 
 static int cmd_detect(int argc, char **argv) {
