@@ -660,12 +660,20 @@ static void source_setup(const tn_clip *src, const int *map,
   }
   /* C_b, the per-bone alignment, in enum order so parents come first: a
    * bone whose direction cannot be measured (no child anywhere below it)
-   * keeps the alignment of its nearest measured ancestor. */
+   * keeps the alignment of its nearest measured ancestor.
+   * The trunk (hips to head) is not aligned per bone: the rest pose is an
+   * upright performer, and the direction from a trunk joint to the next one
+   * is skeleton geometry, not posture. fair1's Hips -> Spine OFFSET leans 34
+   * degrees back (the root sits behind the spine), and a Blender head
+   * ("face") ends in a stub pointing at the nose; aligning those onto +Y
+   * read as a constant 38 degree lean and a 136 degree head tilt. The global
+   * body alignment gz already stands the trunk up, as the rig side takes the
+   * rig's torso as built upright. */
   tn_quat C[TN_BONE_COUNT];
   for (int b = 0; b < TN_BONE_COUNT; b++) {
     int p = BONE_PARENT[b];
     C[b] = p != TN_BONE_NONE ? C[p] : tn_q_identity();
-    if (map[b] < 0 || !o->align_bones)
+    if (map[b] < 0 || !o->align_bones || b <= TN_BONE_HEAD)
       continue;
     tn_vec3 d = src_bone_dir(s, map, b, w->wp);
     if (tn_v3_len(d) < 0.5)

@@ -38,6 +38,10 @@ typedef enum variant {
 typedef struct src_desc {
   double arm_down; /* rest-pose arm angle below horizontal, rad (0 = T) */
   variant var;
+  int trunk_quirks; /* 1: hips -> spine leans 35 deg back and spine -> chest
+                       forward again (fair1's root behind the spine), and
+                       the head ends in a stub pointing at the nose
+                       (Blender's "face"); the rest pose is still upright */
 } src_desc;
 
 /* The motion, as local rotations of the Y-up T-pose skeleton. */
@@ -100,6 +104,11 @@ static tn_clip *make_source(const src_desc *d, int n_frames, double ft,
       {"rfoot", S_RSHIN, {0, -0.45, 0}, 0},
       {"rfoot_end", S_RFOOT, {0, -0.05, 0.15}, 1},
   };
+  if (d->trunk_quirks) {
+    J[S_SPINE].off = tn_v3(0, 0.1, -0.07);
+    J[S_CHEST].off = tn_v3(0, 0.2, 0.07);
+    J[S_HEAD_END].off = tn_v3(0, -0.05, 0.13);
+  }
   tn_quat K = variant_turn(d->var);
   for (int j = 0; j < S_N; j++) {
     tn_vec3 off = tn_q_rotate(K, J[j].off);
@@ -335,7 +344,7 @@ static void test_bones(void **state) {
 static void test_elbow_sine(void **state) {
   (void)state;
   double amp = 60 * DEG;
-  src_desc d = {0, V_Y_UP};
+  src_desc d = {0, V_Y_UP, 0};
   tn_clip *c = make_source(&d, 301, 0.01, m_elbow_sine, &amp);
   rig_fix r;
   make_rig(&r, 0);
@@ -356,7 +365,7 @@ static void test_elbow_sine(void **state) {
 
 static void test_orthogonal_gives_zero_twist(void **state) {
   (void)state;
-  src_desc d = {0, V_Y_UP};
+  src_desc d = {0, V_Y_UP, 0};
   tn_clip *c = make_source(&d, 200, 0.01, m_elbow_ortho, NULL);
   rig_fix r;
   make_rig(&r, 0);
@@ -389,7 +398,7 @@ static void assert_same_traj(const tn_traj *a, const tn_traj *b, double tol) {
  * angles, and the arms really move (the comparison is not of zeros). */
 static void test_tpose_apose_same(void **state) {
   (void)state;
-  src_desc dt = {0, V_Y_UP}, da = {40 * DEG, V_Y_UP};
+  src_desc dt = {0, V_Y_UP, 0}, da = {40 * DEG, V_Y_UP, 0};
   tn_clip *ct = make_source(&dt, 250, 0.01, m_busy, NULL);
   tn_clip *ca = make_source(&da, 250, 0.01, m_busy, NULL);
   rig_fix r;
@@ -430,7 +439,7 @@ static void test_tpose_apose_same(void **state) {
  * and the report names the up axis. */
 static void test_up_axis_variants(void **state) {
   (void)state;
-  src_desc dy = {0, V_Y_UP}, dz = {0, V_Z_UP}, dl = {0, V_LYING};
+  src_desc dy = {0, V_Y_UP, 0}, dz = {0, V_Z_UP, 0}, dl = {0, V_LYING, 0};
   tn_clip *cy = make_source(&dy, 200, 0.01, m_busy, NULL);
   tn_clip *cz = make_source(&dz, 200, 0.01, m_busy, NULL);
   tn_clip *cl = make_source(&dl, 200, 0.01, m_busy, NULL);
@@ -476,7 +485,7 @@ static void m_head_euler(double t, tn_quat *loc, tn_vec3 *root, void *u) {
 static void test_euler_chain(void **state) {
   (void)state;
   ptr p = {70 * DEG, 35 * DEG, 25 * DEG};
-  src_desc d = {0, V_Y_UP};
+  src_desc d = {0, V_Y_UP, 0};
   tn_clip *c = make_source(&d, 300, 0.01, m_head_euler, &p);
   rig_fix r;
   make_rig(&r, 0);
@@ -495,6 +504,46 @@ static void test_euler_chain(void **state) {
   tn_clip_free(c);
 }
 
+static void m_head_lean(double t, tn_quat *loc, tn_vec3 *root, void *u) {
+  m_head_euler(t, loc, root, u);
+  loc[S_CHEST] = qx(0.3 * sin(2 * TN_PI * 0.4 * t));
+}
+
+/* Trunk geometry is not posture: a skeleton whose hips -> spine link leans
+ * back (fair1) and whose head ends in a forward stub (Blender's "face"),
+ * Z-up, standing upright at rest, gives the same lean and neck angles as
+ * the plain one: exactly the rotations that went in. Before the trunk was
+ * exempted from per-bone alignment this read a constant ~35 degree lean
+ * and a ~111 degree head tilt. */
+static void test_trunk_geometry_is_not_posture(void **state) {
+  (void)state;
+  ptr p = {30 * DEG, 20 * DEG, 10 * DEG};
+  for (int v = 0; v < 2; v++) {
+    src_desc d = {0, v ? V_Z_UP : V_Y_UP, 1};
+    tn_clip *c = make_source(&d, 200, 0.01, m_head_lean, &p);
+    rig_fix r;
+    make_rig(&r, 0);
+    /* The waist servo as a lean joint: chest over hips, about X. */
+    r.j[R_WAIST].axis = tn_v3(1, 0, 0);
+    r.m[0] = rmap(R_WAIST, TN_BONE_CHEST, TN_RT_TWIST, TN_EULER_XYZ, 0);
+    r.m[0].reference = TN_BONE_HIPS;
+    tn_traj *t = run(c, &r.rig, NULL, NULL);
+    for (int f = 0; f < t->n_frames; f++) {
+      double tt = f * 0.01;
+      assert_true(fabs(col(t, f, "waist") - 0.3 * sin(2 * TN_PI * 0.4 * tt)) <
+                  1e-6);
+      assert_true(fabs(col(t, f, "neck_pan") -
+                       p.pan * sin(2 * TN_PI * 0.3 * tt)) < 1e-6);
+      assert_true(fabs(col(t, f, "neck_tilt") -
+                       p.tilt * sin(2 * TN_PI * 0.5 * tt + 1)) < 1e-6);
+      assert_true(fabs(col(t, f, "neck_roll") -
+                       p.roll * sin(2 * TN_PI * 0.7 * tt + 2)) < 1e-6);
+    }
+    tn_traj_free(t);
+    tn_clip_free(c);
+  }
+}
+
 typedef struct twoang {
   double a, b;
 } twoang;
@@ -511,7 +560,7 @@ static void m_spine_chest(double t, tn_quat *loc, tn_vec3 *root, void *u) {
 static void test_many_to_one_gain_offset(void **state) {
   (void)state;
   twoang k = {20 * DEG, 15 * DEG};
-  src_desc d = {0, V_Y_UP};
+  src_desc d = {0, V_Y_UP, 0};
   tn_clip *c = make_source(&d, 101, 0.01, m_spine_chest, &k);
   rig_fix r;
   make_rig(&r, 0);
@@ -536,7 +585,7 @@ static void test_many_to_one_gain_offset(void **state) {
  * T-pose/A-pose equivalence holds on this rig too. */
 static void test_rig_rest_alignment(void **state) {
   (void)state;
-  src_desc dt = {0, V_Y_UP}, da = {40 * DEG, V_Y_UP};
+  src_desc dt = {0, V_Y_UP, 0}, da = {40 * DEG, V_Y_UP, 0};
   tn_clip *ct = make_source(&dt, 50, 0.02, NULL, NULL);
   rig_fix r;
   make_rig(&r, 1);
@@ -570,7 +619,7 @@ static void test_rig_rest_alignment(void **state) {
  * rest frame in an A-pose makes that pose the reference. */
 static void test_rest_frame(void **state) {
   (void)state;
-  src_desc d = {0, V_Y_UP};
+  src_desc d = {0, V_Y_UP, 0};
   tn_clip *c = make_source(&d, 100, 0.01, m_busy, NULL);
   /* Frame 0 becomes a T-pose standing still. */
   for (int j = 0; j < S_N; j++)
@@ -624,7 +673,7 @@ static void test_rest_frame(void **state) {
 static void test_resample_rate(void **state) {
   (void)state;
   double amp = 30 * DEG;
-  src_desc d = {0, V_Y_UP};
+  src_desc d = {0, V_Y_UP, 0};
   tn_clip *c = make_source(&d, 241, 1.0 / 120, m_elbow_sine, &amp); /* 2 s */
   rig_fix r;
   make_rig(&r, 0);
@@ -651,7 +700,7 @@ static void test_resample_rate(void **state) {
 static void test_puppet(void **state) {
   (void)state;
   double amp = 60 * DEG;
-  src_desc d = {0, V_Y_UP};
+  src_desc d = {0, V_Y_UP, 0};
   tn_clip *c = make_source(&d, 101, 0.01, m_elbow_sine, &amp);
   rig_fix r;
   make_rig(&r, 0);
@@ -710,7 +759,7 @@ static void test_rig_check(void **state) {
 /* Bones the source lacks: joints mapped only to them hold rest and say so. */
 static void test_missing_bones(void **state) {
   (void)state;
-  src_desc d = {0, V_Y_UP};
+  src_desc d = {0, V_Y_UP, 0};
   tn_clip *c = make_source(&d, 50, 0.01, m_busy, NULL);
   rig_fix r;
   make_rig(&r, 0);
@@ -785,7 +834,7 @@ static void test_tangled_zero_pose(void **state) {
   (void)state;
   tn_test_rng rng;
   tn_test_rng_seed(&rng, 99);
-  src_desc d = {0, V_Y_UP};
+  src_desc d = {0, V_Y_UP, 0};
   tn_clip *c = make_source(&d, 300, 0.01, m_arms, NULL);
   tn_clip *sc = scramble(c, &rng);
   rig_fix r;
@@ -937,7 +986,7 @@ static void test_retarget_property(void **state) {
   tn_test_rng_seed(&rng, 777);
   for (int trial = 0; trial < 20; trial++) {
     src_desc d = {tn_test_rng_uniform(&rng, 0, 50 * DEG),
-                  (variant)(trial % 3)};
+                  (variant)(trial % 3), 0};
     tn_clip *c = make_source(&d, 150, 1.0 / 120, m_random, &rng);
     rig_fix r;
     make_rig(&r, trial % 2);
@@ -971,7 +1020,7 @@ static void test_retarget_property(void **state) {
  * (ASan checks the leaks) and no output; then it succeeds. */
 static void test_alloc_failures(void **state) {
   (void)state;
-  src_desc d = {0, V_Y_UP};
+  src_desc d = {0, V_Y_UP, 0};
   tn_clip *c = make_source(&d, 40, 0.01, m_busy, NULL);
   rig_fix r;
   make_rig(&r, 1);
@@ -1010,6 +1059,7 @@ int main(void) {
       cmocka_unit_test(test_tpose_apose_same),
       cmocka_unit_test(test_up_axis_variants),
       cmocka_unit_test(test_euler_chain),
+      cmocka_unit_test(test_trunk_geometry_is_not_posture),
       cmocka_unit_test(test_many_to_one_gain_offset),
       cmocka_unit_test(test_rig_rest_alignment),
       cmocka_unit_test(test_rest_frame),
