@@ -93,6 +93,17 @@ int tn_cli_opt(int argc, char **argv, int *i, const char *name,
   return 1;
 }
 
+int tn_cli_positional(const char *cmd, const char *a, const char *what,
+                      const char **slot) {
+  if (a[0] == '-' && a[1] != '\0')
+    return tn_cli_usage_error(cmd, "unknown option '%s'", a);
+  if (*slot)
+    return tn_cli_usage_error(cmd, "only one %s, got '%s' and '%s'", what,
+                              *slot, a);
+  *slot = a;
+  return 0;
+}
+
 FILE *tn_cli_open_out(const char *path) {
   if (!path || !strcmp(path, "-"))
     return stdout;

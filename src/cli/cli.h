@@ -41,6 +41,13 @@ int tn_cli_parse_range(const char *s, double lo_default, double hi_default,
 int tn_cli_opt(int argc, char **argv, int *i, const char *name,
                const char **val);
 
+/* For an argv word a that no option matched: "unknown option" when it looks
+ * like one ("-" alone is a path), a usage error naming `what` ("FILE", "IN
+ * file") when *slot already holds the one positional argument, else stores
+ * a in *slot. Returns 0, or TN_EXIT_USAGE after printing the error. */
+int tn_cli_positional(const char *cmd, const char *a, const char *what,
+                      const char **slot);
+
 /* Open an output path ("-" or NULL is stdout). NULL on error (printed). */
 FILE *tn_cli_open_out(const char *path);
 /* Close what tn_cli_open_out opened; returns 0 or -1 (printed) on a write

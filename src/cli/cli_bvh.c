@@ -1,6 +1,6 @@
-/* Reader options and loading shared by the BVH subcommands. It only maps
- * command-line words onto tn_bvh_read_opts and prints what the reader
- * reported; parsing itself is motion/bvh.c's. */
+/* Reader options, loading and saving shared by the BVH subcommands. It only
+ * maps command-line words onto tn_bvh_read_opts and prints what the reader
+ * and writer reported; parsing and formatting are motion/bvh.c's. */
 #include "cli/cli_bvh.h"
 
 #include "cli/cli.h"
@@ -8,6 +8,7 @@
 
 #include <math.h>
 #include <string.h>
+#include <unistd.h>
 
 typedef struct unit_def {
   const char *name;
@@ -77,4 +78,24 @@ int tn_cli_bvh_load(const char *path, const tn_bvh_read_opts *o,
     tn_cli_fail("%s: %s", path, tn_strerror(rc));
   tn_diag_free(&d);
   return rc < 0 ? TN_EXIT_FAIL : 0;
+}
+
+int tn_cli_bvh_save(tn_clip *c, const tn_bvh_write_opts *w, const char *out) {
+  FILE *f = tn_cli_open_out(out);
+  if (!f) {
+    tn_clip_free(c);
+    return TN_EXIT_FAIL;
+  }
+  int wr = tn_bvh_write(c, w, f);
+  tn_clip_free(c);
+  int closed = tn_cli_close_out(f, out);
+  if (wr < 0 || closed != 0) {
+    if (wr < 0 && closed == 0)
+      tn_cli_fail("write %s: %s", out && strcmp(out, "-") ? out : "stdout",
+                  tn_strerror(wr));
+    if (out && strcmp(out, "-") != 0)
+      unlink(out);
+    return TN_EXIT_FAIL;
+  }
+  return TN_EXIT_OK;
 }

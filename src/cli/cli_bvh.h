@@ -1,6 +1,7 @@
-/* Helpers shared by the BVH subcommands (info, fk, convert): the reader
- * options every one of them accepts (--root-offset, --unit) and loading a
- * file with its diagnostics printed. CLI-only; the library does not use it. */
+/* Helpers shared by the BVH subcommands (info, fk, convert, edit): the
+ * reader options every one of them accepts (--root-offset, --unit), loading
+ * a file with its diagnostics printed, and writing one out without leaving
+ * a partial file behind. CLI-only; the library does not use it. */
 #ifndef TN_CLI_BVH_H
 #define TN_CLI_BVH_H
 
@@ -23,6 +24,11 @@ int tn_cli_bvh_opt(int argc, char **argv, int *i, tn_bvh_read_opts *o);
  * error: ...") to stderr. Returns 0 with *out set, or TN_EXIT_FAIL. */
 int tn_cli_bvh_load(const char *path, const tn_bvh_read_opts *o,
                     tn_clip **out, tn_bvh_info *info);
+
+/* Write clip c (freed here, whatever happens) as BVH to out ("-" or NULL is
+ * stdout), printing any error. A file left half-written is removed, since it
+ * would load as a shorter clip. Returns TN_EXIT_OK or TN_EXIT_FAIL. */
+int tn_cli_bvh_save(tn_clip *c, const tn_bvh_write_opts *w, const char *out);
 
 /* The name of a length unit ("m", "cm", "mm", "in", "cmu") when unit_m is
  * one of them (to 1e-9 relative), else NULL. */

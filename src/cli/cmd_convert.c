@@ -10,7 +10,6 @@
 
 #include <stdio.h>
 #include <string.h>
-#include <unistd.h>
 
 static void usage(FILE *f) {
   fprintf(f,
@@ -63,13 +62,8 @@ int tn_cmd_convert(int argc, char **argv) {
                (r = tn_cli_bvh_opt(argc, argv, &i, &ropts)) != 0) {
       if (r < 0)
         return TN_EXIT_USAGE;
-    } else if (a[0] == '-' && a[1] != '\0') {
-      return tn_cli_usage_error(argv[0], "unknown option '%s'", a);
-    } else if (in) {
-      return tn_cli_usage_error(argv[0], "only one IN file, got '%s' and '%s'",
-                                in, a);
-    } else {
-      in = a;
+    } else if ((r = tn_cli_positional(argv[0], a, "IN file", &in)) != 0) {
+      return r;
     }
   }
   if (!in)
@@ -132,22 +126,5 @@ int tn_cmd_convert(int argc, char **argv) {
   }
   wopts.unit_m = c->skel->unit_m / scale;
 
-  FILE *f = tn_cli_open_out(out);
-  if (!f) {
-    tn_clip_free(c);
-    return TN_EXIT_FAIL;
-  }
-  int wr = tn_bvh_write(c, &wopts, f);
-  tn_clip_free(c);
-  int closed = tn_cli_close_out(f, out);
-  if (wr < 0 || closed != 0) {
-    if (wr < 0 && closed == 0)
-      tn_cli_fail("write %s: %s", out && strcmp(out, "-") ? out : "stdout",
-                  tn_strerror(wr));
-    /* A half-written BVH would load as a shorter clip; do not leave one. */
-    if (out && strcmp(out, "-") != 0)
-      unlink(out);
-    return TN_EXIT_FAIL;
-  }
-  return TN_EXIT_OK;
+  return tn_cli_bvh_save(c, &wopts, out);
 }

@@ -17,7 +17,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <unistd.h>
 
 static void usage(FILE *f) {
   fprintf(
@@ -597,16 +596,10 @@ int tn_cmd_edit(int argc, char **argv) {
       }
       continue;
     }
-    if (a[0] == '-' && a[1] != '\0') {
+    if ((r = tn_cli_positional(argv[0], a, "IN file", &in)) != 0) {
       free_ops(ops, n_ops);
-      return tn_cli_usage_error(argv[0], "unknown option '%s'", a);
+      return r;
     }
-    if (in) {
-      free_ops(ops, n_ops);
-      return tn_cli_usage_error(argv[0], "only one IN file, got '%s' and '%s'",
-                                in, a);
-    }
-    in = a;
   }
   if (!in) {
     free_ops(ops, n_ops);
@@ -634,22 +627,5 @@ int tn_cmd_edit(int argc, char **argv) {
 
   tn_bvh_write_opts wopts;
   tn_bvh_write_opts_init(&wopts);
-  FILE *f = tn_cli_open_out(out);
-  if (!f) {
-    tn_clip_free(c);
-    return TN_EXIT_FAIL;
-  }
-  int wr = tn_bvh_write(c, &wopts, f);
-  tn_clip_free(c);
-  int closed = tn_cli_close_out(f, out);
-  if (wr < 0 || closed != 0) {
-    if (wr < 0 && closed == 0)
-      tn_cli_fail("write %s: %s", out && strcmp(out, "-") ? out : "stdout",
-                  tn_strerror(wr));
-    /* A half-written BVH would load as a shorter clip; do not leave one. */
-    if (out && strcmp(out, "-") != 0)
-      unlink(out);
-    return TN_EXIT_FAIL;
-  }
-  return TN_EXIT_OK;
+  return tn_cli_bvh_save(c, &wopts, out);
 }

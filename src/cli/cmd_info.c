@@ -180,13 +180,8 @@ int tn_cmd_info(int argc, char **argv) {
     } else if ((r = tn_cli_bvh_opt(argc, argv, &i, &opts)) != 0) {
       if (r < 0)
         return TN_EXIT_USAGE;
-    } else if (a[0] == '-' && a[1] != '\0') {
-      return tn_cli_usage_error(argv[0], "unknown option '%s'", a);
-    } else if (path) {
-      return tn_cli_usage_error(argv[0], "only one FILE, got '%s' and '%s'",
-                                path, a);
-    } else {
-      path = a;
+    } else if ((r = tn_cli_positional(argv[0], a, "FILE", &path)) != 0) {
+      return r;
     }
   }
   if (!path)

@@ -194,13 +194,8 @@ int tn_cmd_retarget(int argc, char **argv) {
                (r = tn_cli_bvh_opt(argc, argv, &i, &bopts)) != 0) {
       if (r < 0)
         return TN_EXIT_USAGE;
-    } else if (a[0] == '-' && a[1] != '\0') {
-      return tn_cli_usage_error(argv[0], "unknown option '%s'", a);
-    } else if (in) {
-      return tn_cli_usage_error(argv[0], "only one IN file, got '%s' and '%s'",
-                                in, a);
-    } else {
-      in = a;
+    } else if ((r = tn_cli_positional(argv[0], a, "IN file", &in)) != 0) {
+      return r;
     }
   }
   if (!in)
