@@ -387,6 +387,113 @@ static void test_options(void **state) {
   free(err);
 }
 
+/* The angle (deg) between links a0->a1 and b0->b1, mean over the clip's
+ * frames, minus the same angle in the zero pose: how far the performer
+ * bends one link against the other, from FK positions alone. */
+static double fk_bend_deg(const tn_clip *c, const char *a0, const char *a1,
+                          const char *b0, const char *b1) {
+  const tn_skeleton *s = c->skel;
+  int j[4] = {tn_skeleton_find(s, a0), tn_skeleton_find(s, a1),
+              tn_skeleton_find(s, b0), tn_skeleton_find(s, b1)};
+  for (int i = 0; i < 4; i++)
+    assert_true(j[i] >= 0);
+  int n = s->n_joints;
+  tn_quat *r = calloc((size_t)n, sizeof *r);
+  tn_vec3 *p = calloc((size_t)n, sizeof *p), *wp = calloc((size_t)n, sizeof *wp);
+  assert_non_null(r);
+  assert_non_null(p);
+  assert_non_null(wp);
+  for (int k = 0; k < n; k++) {
+    r[k] = tn_q_identity();
+    p[k] = s->joints[k].offset;
+  }
+  double rest = 0, sum = 0;
+  for (int f = -1; f < c->n_frames; f++) {
+    if (f < 0)
+      tn_fk_pose(s, r, p, NULL, wp);
+    else
+      tn_fk_pose(s, tn_clip_rot(c, f), tn_clip_pos(c, f), NULL, wp);
+    tn_vec3 a = tn_v3_normalize(tn_v3_sub(wp[j[1]], wp[j[0]]));
+    tn_vec3 b = tn_v3_normalize(tn_v3_sub(wp[j[3]], wp[j[2]]));
+    double ang = acos(fmax(-1.0, fmin(1.0, tn_v3_dot(a, b)))) / TN_DEG;
+    if (f < 0)
+      rest = ang;
+    else
+      sum += ang;
+  }
+  free(r);
+  free(p);
+  free(wp);
+  return sum / c->n_frames - rest;
+}
+
+/* Mean of joint `name` over t, degrees, divided by its map's gain. */
+static double mean_component_deg(const tn_traj *t, const tn_retarget_rig *rt,
+                                 const char *name) {
+  int c = tn_traj_find(t, name);
+  assert_true(c >= 0);
+  double gain = 1;
+  for (int m = 0; m < rt->n_maps; m++)
+    if (strcmp(rt->joints[rt->maps[m].joint].name, name) == 0)
+      gain = rt->maps[m].gain;
+  double sum = 0;
+  for (int f = 0; f < t->n_frames; f++)
+    sum += tn_traj_get(t, f, c);
+  return sum / t->n_frames / TN_DEG / gain;
+}
+
+/* Trunk geometry is not posture, on the real files: the bust's neck_tilt
+ * on reactidle/003 (Blender names; the head "face" ends in a forward stub)
+ * and torso_lean on fair1 (Z-up; Hips -> Spine leans 34 deg back) follow
+ * the bend the FK positions show, within 5 degrees. Before the trunk was
+ * exempted from per-bone alignment they read about 136 and 48 degrees
+ * (the FK says about 14 and 3). */
+static void test_trunk_against_fk(void **state) {
+  (void)state;
+  TN_REQUIRE_MOCAP();
+  static const struct {
+    const char *file, *joint, *a0, *a1, *b0, *b1;
+  } C[] = {
+      {"reactidle/003_genuine.bvh", "neck_tilt", "spine.001", "neck", "face",
+       "face_end"},
+      {"animated-drawings/fair1/wave_hello.bvh", "torso_lean", "Hips", "Spine",
+       "Spine3", "Neck"},
+      {"animated-drawings/fair1/dab.bvh", "torso_lean", "Hips", "Spine",
+       "Spine3", "Neck"},
+  };
+  char path[4096];
+  snprintf(path, sizeof path, "%s/config/skeletons", tn_test_source_dir());
+  tn_skelmap_set *set = NULL;
+  assert_true(tn_skelmap_set_load_dir(path, NULL, &set) > 0);
+  snprintf(path, sizeof path, "%s/config/rigs/bust.yaml", tn_test_source_dir());
+  tn_rig *rig = NULL;
+  assert_int_equal(tn_rig_load_file(path, NULL, &rig), 0);
+  const tn_retarget_rig *rt = tn_rig_retarget(rig);
+  for (size_t i = 0; i < sizeof C / sizeof C[0]; i++) {
+    char *in = tn_test_mocap_path(C[i].file);
+    assert_non_null(in);
+    tn_clip *c = NULL;
+    assert_int_equal(tn_bvh_read_file(in, NULL, &c, NULL, NULL), 0);
+    tn_retarget_source_map m;
+    assert_true(tn_skelmap_detect_source_map(set, c->skel, &m, NULL) >= 0);
+    tn_retarget_opts o;
+    tn_retarget_opts_init(&o);
+    o.limits = 0;
+    tn_traj *t = NULL;
+    assert_int_equal(tn_retarget_run(c, &m, rt, &o, &t, NULL), 0);
+    double got = mean_component_deg(t, rt, C[i].joint);
+    double fk = fk_bend_deg(c, C[i].a0, C[i].a1, C[i].b0, C[i].b1);
+    fprintf(stderr, "%s: mean %s %.1f deg, FK bend %.1f deg\n", C[i].file,
+            C[i].joint, got, fk);
+    assert_true(fabs(got - fk) < 5.0);
+    tn_traj_free(t);
+    tn_clip_free(c);
+    free(in);
+  }
+  tn_rig_free(rig);
+  tn_skelmap_set_free(set);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_help_and_usage),
@@ -395,6 +502,7 @@ int main(void) {
       cmocka_unit_test(test_tpose_frame0),
       cmocka_unit_test(test_limits_every_rig),
       cmocka_unit_test(test_options),
+      cmocka_unit_test(test_trunk_against_fk),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
