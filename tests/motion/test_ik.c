@@ -164,8 +164,84 @@ static void test_arm6_pose_targets(void **state) {
       {3, {0, 0, 0}, Y, -1.6, 1.6},    {4, {0, 0, 0}, X, -2.8, 2.8}};
   tn_ik_chain c = {6, j6};
   int dls = run_random(&c, TN_IK_DLS, 1, 100, 0);
-  fprintf(stderr, "6-DOF pose: dls %d/100\n", dls);
+  int pinv = run_random(&c, TN_IK_PINV, 1, 100, 0);
+  /* The slower solvers on position targets (3 of the 6 DOF are then
+   * redundant), FABRIK and the analytic solver cannot take orientation. */
+  int ccd = run_random(&c, TN_IK_CCD, 0, 100, 300);
+  int fab = run_random(&c, TN_IK_FABRIK, 0, 100, 300);
+  int jt = run_random(&c, TN_IK_JT, 0, 100, 3000);
+  int gd = run_random(&c, TN_IK_GD, 0, 100, 3000);
+  fprintf(stderr, "6-DOF: pose dls %d pinv %d; position ccd %d fabrik %d jt %d gd %d (of 100)\n",
+          dls, pinv, ccd, fab, jt, gd);
   assert_true(dls >= 95);
+  assert_true(pinv >= 90);
+  assert_true(ccd >= 90);
+  assert_true(fab >= 80);
+  assert_true(jt >= 80);
+  assert_true(gd >= 80);
+}
+
+/* A tree: a waist joint carrying two 3-joint arms, one effector on each
+ * hand, targets made by FK of a random pose. Every multi-effector solver
+ * reaches both; with unequal weights and a target out of reach for one arm,
+ * the heavier effector ends nearer its target. */
+static void test_tree_two_effectors(void **state) {
+  (void)state;
+  tn_ik_joint j[7] = {
+      {-1, {0, 0, 0}, Y, -1.0, 1.0},                                   /* waist */
+      {0, {0.2, 0.3, 0}, Z, -2.0, 2.0},  {1, {0, 0, 0}, X, -2.0, 2.0}, /* left */
+      {2, {0.25, 0, 0}, Y, -2.5, 0},
+      {0, {-0.2, 0.3, 0}, Z, -2.0, 2.0}, {4, {0, 0, 0}, X, -2.0, 2.0}, /* right */
+      {5, {-0.25, 0, 0}, Y, 0, 2.5}};
+  tn_ik_chain c = {7, j};
+  tn_ik_work *w;
+  assert_int_equal(tn_ik_work_new(&c, &w), 0);
+  const tn_ik_solver solvers[] = {TN_IK_DLS, TN_IK_PINV, TN_IK_CCD, TN_IK_JT, TN_IK_GD};
+  for (size_t s = 0; s < sizeof solvers / sizeof solvers[0]; s++) {
+    tn_test_rng rng;
+    tn_test_rng_seed(&rng, 11);
+    int ok = 0;
+    for (int t = 0; t < 30; t++) {
+      double qt[7], q[7] = {0, 0, 0, -1, 0, 0, 1};
+      random_pose(&rng, &c, qt);
+      tn_ik_effector e[2] = {
+          {3, {0.2, 0, 0}, tn_ik_effector_pos(&c, qt, 3, tn_v3(0.2, 0, 0)), {1, 0, 0, 0}, 0, 1},
+          {6, {-0.2, 0, 0}, tn_ik_effector_pos(&c, qt, 6, tn_v3(-0.2, 0, 0)), {1, 0, 0, 0}, 0, 1}};
+      tn_ik_opts o;
+      tn_ik_opts_init(&o, solvers[s]);
+      o.max_iter = solvers[s] == TN_IK_JT || solvers[s] == TN_IK_GD ? 3000 : 300;
+      tn_ik_result r;
+      assert_int_equal(tn_ik_solve(&c, w, e, 2, &o, q, &r), 0);
+      for (int k = 0; k < 7; k++)
+        assert_true(q[k] >= j[k].min && q[k] <= j[k].max);
+      if (r.ok) {
+        ok++;
+        for (int k = 0; k < 2; k++) /* both effectors, measured independently */
+          assert_true(tn_v3_len(tn_v3_sub(tn_ik_effector_pos(&c, q, e[k].joint, e[k].point),
+                                          e[k].target)) <= 1e-5);
+      }
+    }
+    fprintf(stderr, "tree, 2 effectors: %s %d/30\n", tn_ik_solver_name(solvers[s]), ok);
+    /* The Jacobian solvers with damping converge every time; the first-order
+     * ones (CCD, JT, GD) get stuck in a few poses within their budgets. */
+    assert_true(ok >= (solvers[s] == TN_IK_DLS || solvers[s] == TN_IK_PINV ? 28 : 20));
+  }
+  /* Weights: the left target is out of reach, the right one is not; with the
+   * right effector weighted 10x, DLS keeps the right hand on target and lets
+   * the left one fall short. */
+  double q[7] = {0, 0, 0, -1, 0, 0, 1};
+  tn_ik_effector e[2] = {{3, {0.2, 0, 0}, {1.5, 0.3, 0}, {1, 0, 0, 0}, 0, 1},
+                         {6, {-0.2, 0, 0}, {-0.5, 0.3, 0.2}, {1, 0, 0, 0}, 0, 10}};
+  tn_ik_opts o;
+  tn_ik_opts_init(&o, TN_IK_DLS);
+  tn_ik_result r;
+  assert_int_equal(tn_ik_solve(&c, w, e, 2, &o, q, &r), 0);
+  double left = tn_v3_len(tn_v3_sub(tn_ik_effector_pos(&c, q, 3, e[0].point), e[0].target));
+  double right = tn_v3_len(tn_v3_sub(tn_ik_effector_pos(&c, q, 6, e[1].point), e[1].target));
+  fprintf(stderr, "weights: left (unreachable) %.4f m, right %.6f m\n", left, right);
+  assert_false(r.ok);
+  assert_true(right < 0.01 && left > 0.5);
+  tn_ik_work_free(w);
 }
 
 static void test_unreachable_and_singular(void **state) {
@@ -341,6 +417,7 @@ int main(void) {
       cmocka_unit_test(test_arm7_pose_targets),
       cmocka_unit_test(test_arm7_position_targets),
       cmocka_unit_test(test_arm6_pose_targets),
+      cmocka_unit_test(test_tree_two_effectors),
       cmocka_unit_test(test_unreachable_and_singular),
       cmocka_unit_test(test_analytic_arm),
       cmocka_unit_test(test_reference_bias),
