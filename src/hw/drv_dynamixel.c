@@ -12,6 +12,7 @@
  * IDs or baud rates, operating modes (the servos are expected in position
  * mode), EEPROM writes other than the Return Delay Time option. */
 #include "hw/bus_opts.h"
+#include "hw/bus_reply.h"
 #include "hw/bus_rx.h"
 #include "hw/device.h"
 #include "hw/dxl_proto.h"
@@ -99,20 +100,10 @@ static int status(tn_dev *d, uint8_t id, int n_params) {
       (size_t)(n_params > 0 ? n_params : 0);
   tn_ns deadline = tn_clock_now() + tn_dev_timeout_ns(d) +
                    tn_link_byte_time_ns(l) * (tn_ns)expect;
-  int r = tn_bus_rx_frame(&s->rx, l, deadline, tn_dev_interbyte_ns(d), s->frame,
-                          sizeof s->frame);
-  if (r < 0) {
-    if (r != TN_ETIMEOUT && r != TN_EGONE && r != TN_ECLOSED) {
-      tn_link_flush(l);
-      tn_bus_rx_reset(&s->rx);
-    }
-    if (r == TN_ETIMEOUT)
-      return tn_dev_fail(d, r,
-                         "dynamixel: id %u: no status packet within "
-                         "%lld ms",
-                         id, (long long)(tn_dev_timeout_ns(d) / TN_NS_PER_MS));
-    return tn_dev_fail(d, r, "dynamixel: id %u: %s", id, tn_strerror(r));
-  }
+  int r = tn_bus_reply_read(d, &s->rx, deadline, s->frame, sizeof s->frame,
+                            "dynamixel", id, "status packet");
+  if (r < 0)
+    return r;
   int rc =
       s->proto == 2
           ? tn_dxl2_reply_decode(s->frame, (size_t)r, id, n_params, &s->pk)

@@ -10,6 +10,7 @@
  * dance at address 55), wheel and PWM modes, and on SCS parts goal speed and
  * acceleration, whose units the sources do not pin down. */
 #include "hw/bus_opts.h"
+#include "hw/bus_reply.h"
 #include "hw/bus_rx.h"
 #include "hw/device.h"
 #include "hw/feetech_proto.h"
@@ -68,18 +69,10 @@ static int reply(tn_dev *d, uint8_t id, int n_params) {
   tn_ns deadline =
       tn_clock_now() + tn_dev_timeout_ns(d) +
       tn_link_byte_time_ns(l) * (tn_ns)(TN_FT_MIN_REPLY_LEN + n_params);
-  int r = tn_bus_rx_frame(&s->rx, l, deadline, tn_dev_interbyte_ns(d), s->frame,
-                          sizeof s->frame);
-  if (r < 0) {
-    if (r != TN_ETIMEOUT && r != TN_EGONE && r != TN_ECLOSED) {
-      tn_link_flush(l);
-      tn_bus_rx_reset(&s->rx);
-    }
-    if (r == TN_ETIMEOUT)
-      return tn_dev_fail(d, r, "feetech: id %u: no reply within %lld ms", id,
-                         (long long)(tn_dev_timeout_ns(d) / TN_NS_PER_MS));
-    return tn_dev_fail(d, r, "feetech: id %u: %s", id, tn_strerror(r));
-  }
+  int r = tn_bus_reply_read(d, &s->rx, deadline, s->frame, sizeof s->frame,
+                            "feetech", id, "reply");
+  if (r < 0)
+    return r;
   int rc = tn_ft_reply_decode(s->frame, (size_t)r, id, n_params, &s->pk);
   if (rc == 0) {
     tn_dev_count_reply(d);

@@ -10,6 +10,7 @@
  * servo), motor (wheel) mode, and a status read: the servo has no error
  * register, only alarm settings. */
 #include "hw/bus_opts.h"
+#include "hw/bus_reply.h"
 #include "hw/bus_rx.h"
 #include "hw/device.h"
 #include "hw/lx16a_proto.h"
@@ -52,18 +53,10 @@ static int query(tn_dev *d, uint8_t id, uint8_t cmd, int n_params) {
     return rc;
   tn_ns deadline = tn_clock_now() + tn_dev_timeout_ns(d) +
                    tn_link_byte_time_ns(l) * (tn_ns)(6 + 6 + n_params);
-  int r = tn_bus_rx_frame(&s->rx, l, deadline, tn_dev_interbyte_ns(d), s->frame,
-                          sizeof s->frame);
-  if (r < 0) {
-    if (r != TN_ETIMEOUT && r != TN_EGONE && r != TN_ECLOSED) {
-      tn_link_flush(l);
-      tn_bus_rx_reset(&s->rx);
-    }
-    if (r == TN_ETIMEOUT)
-      return tn_dev_fail(d, r, "lx16a: id %u: no reply within %lld ms", id,
-                         (long long)(tn_dev_timeout_ns(d) / TN_NS_PER_MS));
-    return tn_dev_fail(d, r, "lx16a: id %u: %s", id, tn_strerror(r));
-  }
+  int r = tn_bus_reply_read(d, &s->rx, deadline, s->frame, sizeof s->frame,
+                            "lx16a", id, "reply");
+  if (r < 0)
+    return r;
   rc = tn_lx_reply_decode(s->frame, (size_t)r, id, cmd, n_params, &s->pk);
   if (rc == 0) {
     tn_dev_count_reply(d);

@@ -1,0 +1,22 @@
+/* Waiting for a servo's reply frame and reporting why none came, for the
+ * bus-servo drivers (see bus_reply.h). Frame contents are not looked at. */
+#include "hw/bus_reply.h"
+
+#include "core/err.h"
+
+int tn_bus_reply_read(tn_dev *d, tn_bus_rx *rx, tn_ns deadline, uint8_t *frame,
+                      size_t cap, const char *drv, unsigned id,
+                      const char *what) {
+  tn_link *l = tn_dev_link(d);
+  int r = tn_bus_rx_frame(rx, l, deadline, tn_dev_interbyte_ns(d), frame, cap);
+  if (r >= 0)
+    return r;
+  if (r != TN_ETIMEOUT && r != TN_EGONE && r != TN_ECLOSED) {
+    tn_link_flush(l);
+    tn_bus_rx_reset(rx);
+  }
+  if (r == TN_ETIMEOUT)
+    return tn_dev_fail(d, r, "%s: id %u: no %s within %lld ms", drv, id, what,
+                       (long long)(tn_dev_timeout_ns(d) / TN_NS_PER_MS));
+  return tn_dev_fail(d, r, "%s: id %u: %s", drv, id, tn_strerror(r));
+}
