@@ -25,7 +25,9 @@ static void usage(FILE *f) {
           "Solves the rig's IK group NAME (its target bone, e.g. l_hand, or its\n"
           "tip joint) for every row of T.csv: x,y,z[,qw,qx,qy,qz] in metres in the\n"
           "chain's base frame (the frame of the first chain joint's parent). Rows\n"
-          "with a quaternion ask for orientation too. Each solve starts from the\n"
+          "with a quaternion ask for orientation too (analytic and fabrik solve\n"
+          "their position only and report the orientation error left). Each\n"
+          "solve starts from the\n"
           "previous answer (the first from the rest pose). Output CSV: the chain's\n"
           "joint angles in degrees, then err_pos_m,err_rot_rad,iterations,ok.\n"
           "A summary (success rate, mean and median microseconds per solve) goes to\n"
@@ -245,7 +247,7 @@ int tn_cmd_ik(int argc, char **argv) {
   for (int i = 0; i < nj; i++)
     q[i] = rig->joints[grp->chain[i]].rest_rad;
   double *us = malloc(sizeof *us * (size_t)nt);
-  int ok = 0, failed_run = 0;
+  int ok = 0, failed_run = 0, warned_rot = 0;
   for (int k = 0; k < nt && us; k++) {
     tn_ik_effector e = {nj - 1, grp->effector,
                         tn_v3(t[k].v[0], t[k].v[1], t[k].v[2]),
@@ -257,10 +259,25 @@ int tn_cmd_ik(int argc, char **argv) {
     o.tol_rot_rad = 1e-4;
     if (max_iter)
       o.max_iter = (int)max_iter;
+    if (e.use_rot && (solver == TN_IK_ANALYTIC || solver == TN_IK_FABRIK)) {
+      /* These two solve positions only: solve the row's position, and report
+       * the orientation error it leaves, rather than refuse the file. */
+      if (!warned_rot++)
+        fprintf(stderr, "tendon: ik: solver %s takes position targets only; rows "
+                        "with a quaternion are solved for position (their "
+                        "err_rot_rad is what remains, ok counts position)\n",
+                solver_s);
+      e.use_rot = 0;
+    }
     tn_ik_result res;
     tn_ns t0 = tn_clock_now();
     rc = tn_ik_solve(&chain, w, &e, 1, &o, q, &res);
     us[k] = (double)(tn_clock_now() - t0) * 1e-3;
+    if (rc == 0 && t[k].n == 7 && !e.use_rot) {
+      tn_quat R[TN_RIG_MAX_IK_CHAIN];
+      tn_ik_fk(&chain, q, R, NULL);
+      res.err_rot_rad = tn_q_angle_between(R[nj - 1], e.target_rot);
+    }
     if (rc != 0) {
       tn_cli_fail("solver %s cannot solve IK group '%s': %s", solver_s,
                   chain_name, tn_strerror(rc));
@@ -269,7 +286,7 @@ int tn_cmd_ik(int argc, char **argv) {
     }
     for (int i = 0; i < nj; i++)
       fprintf(out, "%.6f,", q[i] / TN_DEG);
-    fprintf(out, "%.3e,%.3e,%d,%d\n", res.err_pos_m, e.use_rot ? res.err_rot_rad : 0.0,
+    fprintf(out, "%.3e,%.3e,%d,%d\n", res.err_pos_m, t[k].n == 7 ? res.err_rot_rad : 0.0,
             res.iterations, res.ok);
     ok += res.ok;
   }

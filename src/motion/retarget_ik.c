@@ -13,7 +13,7 @@
 void tn_retarget_ik_opts_init(tn_retarget_ik_opts *o) {
   memset(o, 0, sizeof *o);
   o->solver = TN_IK_DLS;
-  o->tol_m = 1e-5;
+  o->tol_m = 1e-4;
   o->height_m = 0.04;
   o->speed_m_s = 0.25;
   o->hysteresis = 1.5;

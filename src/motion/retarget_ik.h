@@ -44,7 +44,9 @@ typedef struct tn_retarget_ik_group {
 
 typedef struct tn_retarget_ik_opts {
   tn_ik_solver solver; /* default DLS */
-  double tol_m;        /* IK position tolerance (default 1e-5) */
+  double tol_m;        /* IK position tolerance (default 1e-4 m: a tenth of a
+                          millimetre, finer than a hobby servo can place a
+                          foot) */
   /* Contact detection on the performer: a bone is in contact while it is
    * within height_m of the floor (the lowest height the bone reaches in the
    * clip) and slower than speed_m_s; it leaves contact only above

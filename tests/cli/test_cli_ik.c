@@ -157,12 +157,24 @@ static void test_bad_inputs(void **state) {
                                   "--targets", f->targets, "--solver", "magic", NULL), 2);
   assert_int_equal(tn_test_tendon(NULL, NULL, "ik", "--rig", f->rig, "--chain", "l_hand",
                                   "--targets", f->targets, "--tol-mm", "-1", NULL), 2);
-  /* FABRIK takes no orientation targets: the command says so and fails. */
-  const char *pose = "0.3,0.25,0,1,0,0,0\n";
+  /* FABRIK takes no orientation targets: it says so once, solves the
+   * positions, and reports the orientation error left. Target (0.3, 0.25)
+   * is reached with shoulder 0, elbow 90 deg, so the tip frame is turned 90
+   * deg about Z: against an identity orientation the error is pi/2. */
+  const char *pose = "0.3,0.25,0,1,0,0,0\n0.3,0.25,0,0.70710678,0,0,0.70710678\n";
   assert_int_equal(tn_test_write_file(f->targets, pose, strlen(pose)), 0);
-  assert_int_equal(tn_test_tendon(NULL, &err, "ik", "--rig", f->rig, "--chain", "l_hand",
-                                  "--targets", f->targets, "--solver", "fabrik", NULL), 1);
-  assert_non_null(strstr(err, "not supported"));
+  char *out = NULL;
+  assert_int_equal(tn_test_tendon(&out, &err, "ik", "--rig", f->rig, "--chain", "l_hand",
+                                  "--targets", f->targets, "--solver", "fabrik", NULL), 0);
+  assert_non_null(strstr(err, "takes position targets only"));
+  double q1, q2, ep, er;
+  const char *row = strchr(out, '\n') + 1;
+  assert_int_equal(sscanf(row, "%lf,%lf,%lf,%lf", &q1, &q2, &ep, &er), 4);
+  assert_true(ep <= 1e-5 && fabs(er - M_PI / 2) < 1e-3);
+  row = strchr(row, '\n') + 1;
+  assert_int_equal(sscanf(row, "%lf,%lf,%lf,%lf", &q1, &q2, &ep, &er), 4);
+  assert_true(ep <= 1e-5 && er < 1e-3); /* the 90-degree target is met */
+  free(out);
   free(err);
 }
 
