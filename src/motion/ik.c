@@ -769,7 +769,7 @@ static int solve_analytic(const tn_ik_chain *c, tn_ik_work *w,
   memcpy(qs, q, sizeof *q * (size_t)w->n);
   for (int i = 0; i <= k; i++)
     qs[path[i]] = 0;
-  work_fk(c, w, qs);
+  tn_ik_fk(c, qs, w->rot, w->pos); /* no world axes needed here */
   tn_vec3 xe = eff_world(w, eff);
   tn_vec3 v = tn_q_rotate(tn_q_conj(w->rot[h]), tn_v3_sub(xe, w->pos[h]));
   tn_vec3 u = H->offset; /* hinge origin in b_k's frame */
