@@ -16,12 +16,15 @@
  *  1. Source world rotations come from FK. Each mapped bone's motion is its
  *     world rotation relative to its own rest orientation, where the rest pose
  *     (zero pose, a named frame, or a reference clip) is first aligned to the
- *     canonical layout globally (body up and left axes) and then per bone (the
- *     bone's rest direction onto the canonical direction, so A-pose and T-pose
- *     arms mean the same thing).
- *  2. The same per-bone alignment is computed for the rig from its own rest
- *     geometry (all joints at their rest angles), so a rig whose arms hang down
- *     at rest still follows a T-posed performer correctly.
+ *     canonical layout globally (body up and left axes) and then, for limb
+ *     bones only, per bone (the bone's rest direction onto the canonical
+ *     direction, so A-pose and T-pose arms mean the same thing). Trunk bones
+ *     (hips to head) get the global alignment alone: their rest "direction"
+ *     is skeleton construction (a pelvis link leaning back, a head stub
+ *     pointing at the nose), not posture.
+ *  2. The same per-bone limb alignment is computed for the rig from its own
+ *     rest geometry (all joints at their rest angles), so a rig whose arms
+ *     hang down at rest still follows a T-posed performer correctly.
  *  3. The mapped bones' rotation relative to the reference bone (default: the
  *     nearest mapped canonical ancestor of bones[0]) is projected onto the
  *     joint: the twist about the joint's axis (swing-twist), or angle k of an
