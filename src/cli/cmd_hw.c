@@ -160,6 +160,20 @@ static int cmd_list(int argc, char **argv) {
 
 /* ---- ping ------------------------------------------------------------------ */
 
+/* Bus servos answer ping for themselves, so each pinged ID becomes a
+ * channel whose position can be read. The drivers do not all declare
+ * TN_DEV_CAP_BUS_IDS yet; the three bus protocols are known by name so
+ * ping reads the servo it asked rather than channel id 0. */
+static int is_bus(const tn_dev_ops *ops) {
+  static const char *const bus_drivers[] = {"dynamixel", "feetech", "lx16a"};
+  if (ops->caps & TN_DEV_CAP_BUS_IDS)
+    return 1;
+  for (size_t i = 0; i < sizeof bus_drivers / sizeof bus_drivers[0]; i++)
+    if (strcmp(ops->name, bus_drivers[i]) == 0)
+      return 1;
+  return 0;
+}
+
 static int parse_ids(const char *s, int max_id, int *lo, int *hi) {
   char *end;
   long a = strtol(s, &end, 10);
@@ -236,7 +250,7 @@ static int cmd_ping(int argc, char **argv) {
   /* Bus servos: each ID is a servo, so it gets a channel and its position
    * is shown. A controller (Maestro, SSC-32): IDs are device numbers on a
    * chain, and the position shown without --ids is its channel 0. */
-  int bus = (ops->caps & TN_DEV_CAP_BUS_IDS) != 0;
+  int bus = is_bus(ops);
   int id_max = bus ? ops->max_id : 253;
   int lo = -1, hi = -1;
   if (ids && parse_ids(ids, id_max, &lo, &hi)) {
@@ -269,9 +283,12 @@ static int cmd_ping(int argc, char **argv) {
     if (rc == TN_ETIMEOUT && ids)
       continue; /* nothing at this ID */
     if (rc < 0) {
-      fprintf(stderr, "tendon: ping %s%s%d: %s\n", uri, ids ? " id " : "",
-              ids ? id : 0, tn_dev_errmsg(d)[0] ? tn_dev_errmsg(d)
-                                                : tn_strerror(rc));
+      if (ids)
+        fprintf(stderr, "tendon: ping %s id %d: %s\n", uri, id,
+                tn_dev_errmsg(d)[0] ? tn_dev_errmsg(d) : tn_strerror(rc));
+      else
+        fprintf(stderr, "tendon: ping %s: %s\n", uri,
+                tn_dev_errmsg(d)[0] ? tn_dev_errmsg(d) : tn_strerror(rc));
       hard = rc != TN_ETIMEOUT && rc != TN_ESHORT && rc != TN_ELONG &&
              rc != TN_ECRC && rc != TN_EBADID && rc != TN_EPROTO;
       hard |= !ids;

@@ -5,6 +5,10 @@
 
 #include "testutil.h"
 
+#include "core/clock.h"
+#include "sim/sim.h"
+
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -201,12 +205,84 @@ static void test_move_joint(void **state) {
   tn_hwtest_pty_close(p);
 }
 
+/* `hw ping --ids 1-2` against the simulator's emulator of a bus driver,
+ * started in process: each servo's line carries the present position the
+ * emulator holds (its `initial`, no move was commanded). */
+static void ping_bus(const char *driver, const char *initial,
+                     const char *model) {
+  tn_hw_option opts[] = {{"ids", "1-2"}, {"initial", initial}};
+  tn_hw_device_config cfg = {.name = "bus", .driver = driver, .uri = "sim",
+                             .options = opts, .n_options = 2};
+  tn_sim_options so = {.seed = 1};
+  tn_sim *sim = NULL;
+  assert_int_equal(tn_sim_new(&sim, &cfg, 1, &so, NULL), 0);
+  assert_int_equal(tn_sim_start(sim, NULL), 0);
+  const char *uri = tn_sim_uri(sim, 0);
+  assert_non_null(uri);
+  char *out = NULL, *err = NULL;
+  int rc = tn_test_tendon(&out, &err, "hw", "ping", uri, "--driver", driver,
+                          "--ids", "1-2", NULL);
+  if (rc)
+    fprintf(stderr, "%s", err);
+  assert_int_equal(rc, 0);
+  tn_emu *e = tn_sim_emu(sim, 0);
+  assert_int_equal(tn_emu_n_channels(e), 2);
+  for (int i = 0; i < 2; i++) {
+    double held = tn_emu_channel_pos(e, i, tn_clock_now());
+    assert_true(fabs(held - atof(initial)) < 0.5);
+    char want[128];
+    snprintf(want, sizeof want, "id %d: %s", tn_emu_channel_id(e, i), model);
+    char *line = strstr(out, want);
+    assert_non_null(line);
+    char pos[64];
+    snprintf(pos, sizeof pos, ", position %.0f", held);
+    char *nl = strchr(line, '\n');
+    assert_non_null(nl);
+    char *p = strstr(line, pos);
+    assert_non_null(p);
+    assert_true(p < nl);
+  }
+  assert_non_null(strstr(err, "2 device(s) answered on IDs 1-2"));
+  free(out);
+  free(err);
+  /* Without --ids a bus driver cannot ping: the message names the URI and
+   * nothing glued onto it. */
+  rc = tn_test_tendon(&out, &err, "hw", "ping", uri, "--driver", driver,
+                      NULL);
+  assert_int_equal(rc, 1);
+  char want[512];
+  snprintf(want, sizeof want, "tendon: ping %s: %s", uri, driver);
+  assert_non_null(strstr(err, want));
+  free(out);
+  free(err);
+  tn_sim_stop(sim);
+  tn_sim_free(sim);
+}
+
+static void test_ping_dynamixel(void **state) {
+  (void)state;
+  ping_bus("dynamixel", "1234", "XM430-W210");
+}
+
+static void test_ping_feetech(void **state) {
+  (void)state;
+  ping_bus("feetech", "3000", "");
+}
+
+static void test_ping_lx16a(void **state) {
+  (void)state;
+  ping_bus("lx16a", "700", "");
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_usage),
       cmocka_unit_test(test_list),
       cmocka_unit_test(test_ping_maestro),
       cmocka_unit_test(test_move_joint),
+      cmocka_unit_test(test_ping_dynamixel),
+      cmocka_unit_test(test_ping_feetech),
+      cmocka_unit_test(test_ping_lx16a),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
