@@ -418,6 +418,25 @@ static int cmd_move(int argc, char **argv) {
     goto out;
   }
   rc = tn_dev_set_speed(d, 0, speed);
+  tn_ns move_ns = 0;
+  if (rc == TN_ENOTSUP && (tn_dev_caps(d) & TN_DEV_CAP_MOVE_TIME)) {
+    /* The device times moves instead of limiting speed (LX-16A): the time
+     * is distance / speed. Without a present position the distance is
+     * taken from the farther joint limit, so the move is never faster
+     * than asked; it may be slower. */
+    double cur = NAN, dist;
+    if (tn_dev_read_positions(d, NULL, &cur, 1) == 0 && isfinite(cur)) {
+      dist = fabs(rad - cur);
+    } else {
+      double a = fabs(rad - jt->min_rad), b = fabs(rad - jt->max_rad);
+      dist = a > b ? a : b;
+      fprintf(stderr, "tendon: %s: cannot read the present position; timing "
+              "the move over the farther joint limit\n", joint);
+    }
+    if (speed > 0)
+      move_ns = (tn_ns)llround(dist / speed * (double)TN_NS_PER_S);
+    rc = 0;
+  }
   if (rc == TN_ENOTSUP)
     fprintf(stderr, "tendon: %s cannot limit speed on the device; the joint "
             "moves at the servo's own speed\n", cfg.driver);
@@ -427,14 +446,18 @@ static int cmd_move(int argc, char **argv) {
   }
   long units;
   tn_dev_channel_encode(&ch, rad, &units);
-  if ((rc = tn_dev_write_targets(d, NULL, &rad, 1, 0)) < 0) {
+  if ((rc = tn_dev_write_targets(d, NULL, &rad, 1, move_ns)) < 0) {
     status = tn_cli_fail("move %s: %s", joint,
                          tn_dev_errmsg(d)[0] ? tn_dev_errmsg(d)
                                              : tn_strerror(rc));
     goto out;
   }
-  printf("%s -> %g deg (device %s channel %d = %ld) at %g deg/s\n", joint,
+  printf("%s -> %g deg (device %s channel %d = %ld) at %g deg/s", joint,
          rad * RAD2DEG, cfg.name, ch.id, units, speed * RAD2DEG);
+  if (move_ns > 0)
+    printf(" (move time %lld ms)",
+           (long long)((move_ns + TN_NS_PER_MS / 2) / TN_NS_PER_MS));
+  printf("\n");
   status = TN_EXIT_OK;
 out:
   tn_dev_close(d);

@@ -205,6 +205,132 @@ static void test_move_joint(void **state) {
   tn_hwtest_pty_close(p);
 }
 
+/* An LX-16A on the other end of the pty: answers POS_READ (28) with pos,
+ * swallows everything else (the host bytes are kept by hwtest). */
+typedef struct lxfake {
+  int pos;
+  int silent;
+} lxfake;
+
+static size_t lx_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
+                      size_t cap, size_t *tx_len) {
+  lxfake *f = user;
+  if (rx[0] != 0x55)
+    return 1;
+  if (n < 4)
+    return 0;
+  size_t len = (size_t)rx[3] + 3;
+  if (n < len)
+    return 0;
+  if (rx[4] == 28 && !f->silent && cap >= 8) {
+    uint8_t r[8] = {0x55, 0x55, rx[2], 5, 28, (uint8_t)(f->pos & 0xFF),
+                    (uint8_t)((f->pos >> 8) & 0xFF), 0};
+    unsigned sum = 0;
+    for (int i = 2; i < 7; i++)
+      sum += r[i];
+    r[7] = (uint8_t)~sum;
+    memcpy(tx, r, 8);
+    *tx_len = 8;
+  }
+  return len;
+}
+
+/* The MOVE_TIME_WRITE frame (55 55 id 07 01 posL posH timeL timeH chk)
+ * in what the host sent; its time in ms, -1 when there is none. */
+static int lx_move_time(const uint8_t *b, size_t n, int id, int *pos) {
+  for (size_t i = 0; i + 10 <= n; i++)
+    if (b[i] == 0x55 && b[i + 1] == 0x55 && b[i + 2] == id &&
+        b[i + 3] == 7 && b[i + 4] == 1) {
+      unsigned sum = 0;
+      for (size_t k = 2; k < 9; k++)
+        sum += b[i + k];
+      assert_int_equal(b[i + 9], (uint8_t)~sum);
+      *pos = b[i + 5] | b[i + 6] << 8;
+      return b[i + 7] | b[i + 8] << 8;
+    }
+  return -1;
+}
+
+/* LX-16A cannot limit speed but times its moves: hw move reads the
+ * present position and sends distance / speed as the move time, the speed
+ * capped at the joint's velocity limit (90 deg/s). 4 units per degree,
+ * zero 500. */
+static void test_move_lx16a_time(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  assert_non_null(p);
+  lxfake f = {.pos = 420}; /* (420 - 500) / 4 = -20 deg */
+  assert_int_equal(tn_hwtest_responder_start(p, lx_side, &f), 0);
+  char *dir = tn_test_tmpdir();
+  char path[512], yaml[2048];
+  snprintf(path, sizeof path, "%s/lx.yaml", dir);
+  snprintf(yaml, sizeof yaml,
+           "name: lx\n"
+           "rate_hz: 40\n"
+           "joints:\n"
+           "  - name: base\n"
+           "    type: fixed\n"
+           "  - name: neck_pan\n"
+           "    parent: base\n"
+           "    offset: [0, 0.1, 0]\n"
+           "    axis: y\n"
+           "    limits: { min: -80, max: 80, vel: 90, acc: 500 }\n"
+           "retarget:\n"
+           "  joints:\n"
+           "    neck_pan: { bone: head, relative_to: neck, "
+           "component: \"euler:YXZ:0\" }\n"
+           "devices:\n"
+           "  - name: bus\n"
+           "    driver: lx16a\n"
+           "    uri: %s\n"
+           "channels:\n"
+           "  neck_pan: { device: bus, channel: 2, zero: 500, units_per_deg: "
+           "4, min: 0, max: 1000 }\n",
+           p->uri);
+  assert_int_equal(tn_test_write_file(path, yaml, strlen(yaml)), 0);
+  struct {
+    const char *deg, *speed;
+    int silent, want_ms, want_pos;
+  } cases[] = {
+      /* 50 deg at 25 deg/s = 2000 ms, target 500 + 30 x 4 = 620 */
+      {"30", "25", 0, 2000, 620},
+      /* --speed 500 is above the joint's 90 deg/s: 50 / 90 s = 556 ms */
+      {"30", "500", 0, 556, 620},
+      /* -60 deg from -20: 40 deg at 20 deg/s = 2000 ms, 500 - 240 = 260 */
+      {"-60", "20", 0, 2000, 260},
+      /* no reply to POS_READ: timed from the farther limit, 80 + 30 = 110
+       * deg at 55 deg/s = 2000 ms */
+      {"30", "55", 1, 2000, 620},
+  };
+  for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+    f.silent = cases[c].silent;
+    tn_hwtest_received_clear(p);
+    char *out = NULL, *err = NULL;
+    int rc = tn_test_tendon(&out, &err, "hw", "move", "--rig", path, "--joint",
+                        "neck_pan", "--deg", cases[c].deg, "--speed",
+                        cases[c].speed, NULL);
+    if (rc)
+      fprintf(stderr, "%s", err);
+    assert_int_equal(rc, 0);
+    assert_null(strstr(err, "cannot limit speed"));
+    char want[64];
+    snprintf(want, sizeof want, "(move time %d ms)", cases[c].want_ms);
+    assert_non_null(strstr(out, want));
+    free(out);
+    free(err);
+    /* POS_READ request (6 bytes), then the move (10) */
+    assert_int_equal(tn_hwtest_wait_received(p, 16, 2000), 16);
+    uint8_t got[256];
+    size_t n = tn_hwtest_received(p, got, sizeof got);
+    int pos = -1;
+    assert_int_equal(lx_move_time(got, n, 2, &pos), cases[c].want_ms);
+    assert_int_equal(pos, cases[c].want_pos);
+  }
+  tn_test_rmdir(dir);
+  free(dir);
+  tn_hwtest_pty_close(p);
+}
+
 /* `hw ping --ids 1-2` against the simulator's emulator of a bus driver,
  * started in process: each servo's line carries the present position the
  * emulator holds (its `initial`, no move was commanded). */
@@ -280,6 +406,7 @@ int main(void) {
       cmocka_unit_test(test_list),
       cmocka_unit_test(test_ping_maestro),
       cmocka_unit_test(test_move_joint),
+      cmocka_unit_test(test_move_lx16a_time),
       cmocka_unit_test(test_ping_dynamixel),
       cmocka_unit_test(test_ping_feetech),
       cmocka_unit_test(test_ping_lx16a),
