@@ -16,6 +16,7 @@
 #include <signal.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #ifndef M_PI
 #define M_PI 3.14159265358979323846
@@ -23,6 +24,37 @@
 
 #define MAX_FAULTS 64
 #define MAX_OPTS 32
+
+/* mkdir -p: every missing component of path, so --trace can name a new
+ * folder. Returns 0 or -1 with errno (ENOTDIR when a component is a file). */
+static int mkdir_p(const char *path) {
+  size_t n = strlen(path);
+  char *buf = malloc(n + 1);
+  if (!buf) {
+    errno = ENOMEM;
+    return -1;
+  }
+  memcpy(buf, path, n + 1);
+  int rc = 0;
+  for (size_t i = 1; i <= n && rc == 0; i++) {
+    if (buf[i] != '/' && buf[i] != '\0')
+      continue;
+    char c = buf[i];
+    buf[i] = '\0';
+    struct stat st;
+    if (mkdir(buf, 0777) != 0) {
+      if (errno != EEXIST)
+        rc = -1;
+      else if (stat(buf, &st) != 0 || !S_ISDIR(st.st_mode)) {
+        errno = ENOTDIR;
+        rc = -1;
+      }
+    }
+    buf[i] = c;
+  }
+  free(buf);
+  return rc;
+}
 
 static void usage(FILE *f) {
   fprintf(f,
@@ -293,6 +325,11 @@ int tn_cmd_sim(int argc, char **argv) {
                                     .n_options = n};
   }
 
+  if (trace && mkdir_p(trace) != 0) {
+    status = tn_cli_fail("--trace %s: cannot create the folder: %s", trace,
+                         strerror(errno));
+    goto out;
+  }
   tn_sim_options so = {.seed = seed, .faults = faults, .n_faults = n_faults,
                        .record_hz = record ? hz : 0, .trace_dir = trace};
   tn_sim *sim = NULL;

@@ -325,12 +325,55 @@ static void test_usage_errors(void **state) {
   free(out);
 }
 
+/* --trace names a folder that does not exist yet (two levels): it is
+ * created, and holds one trace per device of the bust rig once stopped.
+ * A path through a regular file is refused with exit 1. */
+static void test_trace_mkdir(void **state) {
+  (void)state;
+  char *dir = tn_test_tmpdir();
+  char trace[4096], rig[4096], file[4096];
+  snprintf(trace, sizeof trace, "%s/new/tr", dir);
+  snprintf(rig, sizeof rig, "%s/config/rigs/bust.yaml", tn_test_source_dir());
+  char *args[] = {"--rig", rig, "--trace", trace, NULL};
+  child c;
+  assert_int_equal(start_sim(&c, args), 0);
+  assert_int_equal(stop_sim(&c), 0);
+  /* every "NAME serial:..." line has its NAME.trace */
+  int n = 0;
+  for (const char *p = c.text; (p = strstr(p, " serial:")) != NULL; p++) {
+    const char *b = p;
+    while (b > c.text && b[-1] != '\n')
+      b--;
+    char path[4400];
+    snprintf(path, sizeof path, "%s/%.*s.trace", trace, (int)(p - b), b);
+    char *text = tn_test_read_file(path, NULL);
+    if (!text)
+      fail_msg("no trace %s", path);
+    free(text);
+    n++;
+  }
+  assert_true(n >= 1);
+  snprintf(file, sizeof file, "%s/plain", dir);
+  assert_int_equal(tn_test_write_file(file, "x", 1), 0);
+  snprintf(trace, sizeof trace, "%s/plain/tr", dir);
+  char *out = NULL, *err = NULL;
+  assert_int_equal(tn_test_tendon(&out, &err, "sim", "--rig", rig, "--trace",
+                                  trace, NULL),
+                   1);
+  assert_non_null(strstr(err, "cannot create the folder"));
+  free(out);
+  free(err);
+  tn_test_rmdir(dir);
+  free(dir);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_bare_bus),
       cmocka_unit_test(test_rig_and_json),
       cmocka_unit_test(test_every_rig),
       cmocka_unit_test(test_usage_errors),
+      cmocka_unit_test(test_trace_mkdir),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
