@@ -598,7 +598,16 @@ static void align_hinges(const tn_clip *src, const int *map, work *w,
     int u = H[h].upper;
     if (map[u] < 0 || map[H[h].lower] < 0 || n == 0)
       continue;
-    /* Too little bending to tell a hinge (0.05 rad rms): leave it. */
+    /* The hinge is the line the bend moves along, so look at the bend's
+     * spread about its mean: a bend that barely changes (a standing idle,
+     * or a fixed offset between the skeleton's rest and the T-pose) says
+     * nothing about the hinge and would turn the limb by noise. Too little
+     * motion (0.05 rad rms about the mean): leave it. */
+    tn_vec3 mean = tn_v3_scale(sum[h], 1.0 / n);
+    double mv[3] = {mean.x, mean.y, mean.z};
+    for (int i = 0; i < 3; i++)
+      for (int k = 0; k < 3; k++)
+        S[h][i][k] -= n * mv[i] * mv[k];
     double tr = S[h][0][0] + S[h][1][1] + S[h][2][2];
     if (!(tr > n * 0.05 * 0.05))
       continue;

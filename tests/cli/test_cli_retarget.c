@@ -197,7 +197,15 @@ static void test_every_clip_every_rig(void **state) {
       if (strncmp(up, fair1 ? "+Z" : "+Y", 2) != 0)
         fprintf(stderr, "%s: up %.2s\n", clips[i], up);
       assert_true(strncmp(up, fair1 ? "+Z" : "+Y", 2) == 0);
-      /* Ranges against the limits, joint by joint in rig order. */
+      /* Ranges against the limits, joint by joint in rig order; and no
+       * joint pinned at a limit for the whole clip: a performer does not
+       * hold a joint past the puppet's range from the first frame to the
+       * last, so that means a wrong rest alignment (it caught torso leans of
+       * 38 degrees from a pelvis link leaning back, and hip yaws of 80
+       * degrees from a knee hinge guessed in a standing idle). */
+      const char *fr = json_find(out, "\"frames\": ");
+      assert_non_null(fr);
+      long n_frames = strtol(fr, NULL, 10);
       const char *p = out;
       for (int k = 0; k < rt->n_joints; k++) {
         if (rt->joints[k].type != TN_RT_REVOLUTE)
@@ -210,6 +218,13 @@ static void test_every_clip_every_rig(void **state) {
         double mx = strtod(p, NULL);
         assert_true(mn >= rt->joints[k].min / TN_DEG - 1e-3);
         assert_true(mx <= rt->joints[k].max / TN_DEG + 1e-3);
+        p = json_find(p, "\"frames_clamped\": ");
+        assert_non_null(p);
+        long clamped = strtol(p, NULL, 10);
+        if (clamped >= n_frames)
+          fprintf(stderr, "%s onto %s: %s clamped in all %ld frames\n", clips[i],
+                  rigs[r], rt->joints[k].name, n_frames);
+        assert_true(clamped < n_frames);
       }
       free(out);
       free(err);
