@@ -113,6 +113,45 @@ static void move_and_converge(rigdev *r, const double *ang, int n, double tol,
   }
 }
 
+/* A fresh emulator (emu_opts) and the driver on it; `fault` is added after
+ * open, so open's own exchanges succeed. Twenty reads then all fail: with
+ * "drop:1" each is TN_ETIMEOUT and counted so; with "corrupt:1" a flipped
+ * bit lands anywhere (header, length, data), so a read may also be called
+ * short or malformed, but a bit in the data fails the checksum, and at
+ * least one TN_ECRC is counted. Controllers without read-back are probed
+ * with read_status. */
+static void faulty_reads(const char *driver, long baud,
+                         const tn_hw_option *emu_opts, int n_emu,
+                         const tn_hw_option *drv_opts, int n_drv,
+                         const tn_dev_channel *ch, int n_ch,
+                         const char *fault) {
+  rigdev r;
+  up(&r, driver, baud, emu_opts, n_emu, drv_opts, n_drv, ch, n_ch, NULL);
+  tn_sim_fault f;
+  assert_int_equal(tn_sim_fault_parse(fault, &f), 0);
+  assert_int_equal(tn_emu_add_fault(r.emu, &f), 0);
+  int drop = f.kind == TN_SIM_FAULT_DROP;
+  int rb = (tn_dev_caps(r.dev) & TN_DEV_CAP_READ_POS) != 0;
+  double pos[8];
+  for (int i = 0; i < 20; i++) {
+    tn_dev_status st;
+    int rc = rb ? tn_dev_read_positions(r.dev, NULL, pos, n_ch)
+                : tn_dev_read_status(r.dev, -1, &st);
+    if (rc >= 0)
+      fail_msg("%s %s: read %d succeeded", driver, fault, i);
+    if (drop && rc != TN_ETIMEOUT)
+      fail_msg("%s %s: read %d: %s, want a timeout", driver, fault, i,
+               tn_strerror(rc));
+  }
+  tn_dev_stats s;
+  tn_dev_stats_get(r.dev, &s);
+  if (drop)
+    assert_true(s.err[TN_DEV_ERR_TIMEOUT] >= 20);
+  else
+    assert_true(s.err[TN_DEV_ERR_CRC] >= 1);
+  down(&r);
+}
+
 static void test_dynamixel(void **state) {
   (void)state;
   tn_hw_option eo[] = {{"ids", "1,2"}, {"baud", "1000000"}};
@@ -187,6 +226,8 @@ static void test_maestro(void **state) {
   assert_int_equal(tn_dev_read_status(r.dev, -1, &st), 0);
   assert_int_equal(st.error_bits, 0);
   down(&r);
+  /* The Compact protocol has no checksum: dropped replies only. */
+  faulty_reads("maestro", 115200, eo, 1, NULL, 0, ch, 2, "drop:1");
 }
 
 static void test_ssc32(void **state) {
@@ -199,6 +240,8 @@ static void test_ssc32(void **state) {
   int rb = (tn_dev_caps(r.dev) & TN_DEV_CAP_READ_POS) != 0;
   move_and_converge(&r, a, 2, 0.6 * DEG, rb);
   down(&r);
+  /* ASCII replies without a checksum: dropped replies only. */
+  faulty_reads("ssc32", 115200, NULL, 0, NULL, 0, ch, 2, "drop:1");
 }
 
 static void test_feetech(void **state) {
@@ -214,6 +257,8 @@ static void test_feetech(void **state) {
   double a[2] = {45 * DEG, -10 * DEG};
   move_and_converge(&r, a, 2, 0.2 * DEG, 1);
   down(&r);
+  faulty_reads("feetech", 1000000, eo, 1, NULL, 0, ch, 2, "drop:1");
+  faulty_reads("feetech", 1000000, eo, 1, NULL, 0, ch, 2, "corrupt:1");
 }
 
 static void test_lx16a(void **state) {
@@ -229,13 +274,41 @@ static void test_lx16a(void **state) {
   double a[2] = {30 * DEG, -20 * DEG};
   move_and_converge(&r, a, 2, 0.5 * DEG, 1);
   down(&r);
+  faulty_reads("lx16a", 115200, eo, 1, NULL, 0, ch, 2, "drop:1");
+  faulty_reads("lx16a", 115200, eo, 1, NULL, 0, ch, 2, "corrupt:1");
+}
+
+/* Protocol 1.0 both ends (an AX-12A: 1024 ticks over 300 deg, 512 at the
+ * centre): ping, torque, a move read back, a status read, and the
+ * protocol's checksum catching corrupted replies. */
+static void test_dynamixel_p1(void **state) {
+  (void)state;
+  tn_hw_option eo[] = {{"ids", "3,4"}, {"baud", "1000000"},
+                       {"protocol", "1"}};
+  tn_hw_option dop[] = {{"protocol", "1"}};
+  double upr = 1024 / (300 * DEG);
+  tn_dev_channel ch[] = {{3, 512, upr, 0, 1023}, {4, 512, -upr, 0, 1023}};
+  rigdev r;
+  up(&r, "dynamixel", 1000000, eo, 3, dop, 1, ch, 2, NULL);
+  tn_dev_info info;
+  assert_int_equal(tn_dev_ping(r.dev, 3, &info), 0);
+  assert_int_equal(info.model_number, 12);
+  assert_int_equal(tn_dev_set_torque(r.dev, -1, 1), 0);
+  double a[2] = {40 * DEG, -25 * DEG};
+  move_and_converge(&r, a, 2, 0.3 * DEG, 1);
+  tn_dev_status st;
+  assert_int_equal(tn_dev_read_status(r.dev, 1, &st), 0);
+  assert_int_equal(st.error_bits, 0);
+  down(&r);
+  faulty_reads("dynamixel", 1000000, eo, 3, dop, 1, ch, 2, "drop:1");
+  faulty_reads("dynamixel", 1000000, eo, 3, dop, 1, ch, 2, "corrupt:1");
 }
 
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_dynamixel), cmocka_unit_test(test_maestro),
       cmocka_unit_test(test_ssc32),     cmocka_unit_test(test_feetech),
-      cmocka_unit_test(test_lx16a),
+      cmocka_unit_test(test_lx16a),     cmocka_unit_test(test_dynamixel_p1),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
