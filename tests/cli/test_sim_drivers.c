@@ -278,6 +278,59 @@ static void test_lx16a(void **state) {
   faulty_reads("lx16a", 115200, eo, 1, NULL, 0, ch, 2, "corrupt:1");
 }
 
+/* Convergence at the modelled speed (docs/simulator.md, sim/servo.h): the
+ * Feetech STS emulator moves at its hardware speed V = 3400 steps/s when
+ * the goal speed is 0 (what the driver sends), with no acceleration limit,
+ * a first-order lag tau (set to 8 ms here) and a 1 ms integration step.
+ * Such a shaft trails the ramp V t by at most V tau (the lag's steady
+ * state) plus one step of the integrator. Each read is bracketed by host
+ * times: the command reached the emulator after tw0, the reply was taken
+ * after tr0 and before tr1, so the distance lies in
+ *   [V (tr0 - tw1 - tau - step), V (tr1 - tw0)]
+ * widened by one step of quantisation and SCHED of thread wake-up delay
+ * (the endpoint thread stamps a request when it reads it). Samples stop
+ * a lag's worth before arrival. A wrong model speed (unlimited, the
+ * Dynamixel's 5159/s, the SCS family's 3000/s) falls outside. */
+static void test_feetech_speed(void **state) {
+  (void)state;
+  const double v = 3400, tau_s = 0.008, step_s = 0.001, sched_s = 0.010;
+  tn_hw_option eo[] = {{"ids", "1"}, {"tau_ms", "8"}, {"max_acc", "0"}};
+  double upr = 4096 / (2 * M_PI);
+  tn_dev_channel ch[] = {{1, 2048, upr, 0, 4095}};
+  rigdev r;
+  up(&r, "feetech", 1000000, eo, 3, NULL, 0, ch, 1, NULL);
+  assert_int_equal(tn_dev_set_torque(r.dev, -1, 1), 0);
+  /* 2048 -> 3748: 1700 steps, 0.5 s at V */
+  const double dist = 1700;
+  double target = dist / upr;
+  tn_ns tw0 = now_ns();
+  assert_int_equal(tn_dev_write_targets(r.dev, NULL, &target, 1, 0), 0);
+  tn_ns tw1 = now_ns();
+  int samples = 0;
+  for (;;) {
+    double pos;
+    tn_ns tr0 = now_ns();
+    int rc = tn_dev_read_positions(r.dev, NULL, &pos, 1);
+    tn_ns tr1 = now_ns();
+    if (rc != 0)
+      fail_msg("read_positions: %s (%s)", tn_strerror(rc),
+               tn_dev_errmsg(r.dev));
+    double hi_t = (double)(tr1 - tw0) / 1e9;
+    if (v * hi_t > dist - v * tau_s)
+      break;
+    double lo_t = (double)(tr0 - tw1) / 1e9 - tau_s - step_s - sched_s;
+    double moved = pos * upr; /* steps from 2048 */
+    double lo = v * lo_t - 1, hi = v * hi_t + 1;
+    if (moved < lo || moved > hi)
+      fail_msg("at %.1f..%.1f ms: moved %.1f steps, want %.1f..%.1f",
+               (double)(tr0 - tw1) / 1e6, hi_t * 1e3, moved, lo, hi);
+    samples++;
+    pause_ms(20);
+  }
+  assert_true(samples >= 5);
+  down(&r);
+}
+
 /* Protocol 1.0 both ends (an AX-12A: 1024 ticks over 300 deg, 512 at the
  * centre): ping, torque, a move read back, a status read, and the
  * protocol's checksum catching corrupted replies. */
@@ -309,6 +362,7 @@ int main(void) {
       cmocka_unit_test(test_dynamixel), cmocka_unit_test(test_maestro),
       cmocka_unit_test(test_ssc32),     cmocka_unit_test(test_feetech),
       cmocka_unit_test(test_lx16a),     cmocka_unit_test(test_dynamixel_p1),
+      cmocka_unit_test(test_feetech_speed),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
