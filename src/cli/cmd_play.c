@@ -258,11 +258,14 @@ static void print_summary(FILE *f, const summary_in *S) {
     errors_text(&ds.dev, errs, sizeof errs);
     fprintf(f,
             "  device %s (%s): %g Hz%s, %.0f B/s out, %.0f B/s in, bus %.0f "
-            "%% of a tick, watchdog %s; errors: %s%s%s\n",
+            "%% of a tick, watchdog %s; errors: %s; retries %llu (%llu "
+            "without time)%s%s\n",
             S->pd[k].cfg.name, S->pd[k].cfg.driver, ds.rate_hz,
             ds.rate_lowered ? " (lowered by the budget)" : "",
             ds.tx_bytes_per_s, ds.rx_bytes_per_s, ds.budget.load * 100,
             ds.watchdog == 1 ? "armed" : "none", errs,
+            (unsigned long long)ds.retries,
+            (unsigned long long)ds.retries_skipped,
             ds.faulted ? "; FAULT: " : "", ds.faulted ? ds.fault_msg : "");
   }
   fprintf(f, "  %-18s %8s %8s %8s | %7s %7s %7s %7s | %9s %9s\n", "joint",
@@ -335,10 +338,13 @@ static void print_json(FILE *f, const summary_in *S) {
     fputs(", \"bus_load\": ", f);
     json_num(f, ds.budget.load);
     fprintf(f, ", \"watchdog\": %s, \"write_errors\": %llu, "
-               "\"read_errors\": %llu, \"errors\": {",
+               "\"read_errors\": %llu, \"retries\": %llu, "
+               "\"retries_skipped\": %llu, \"errors\": {",
             ds.watchdog == 1 ? "true" : "false",
             (unsigned long long)ds.write_errors,
-            (unsigned long long)ds.read_errors);
+            (unsigned long long)ds.read_errors,
+            (unsigned long long)ds.retries,
+            (unsigned long long)ds.retries_skipped);
     for (int e = 0; e < TN_DEV_ERR_COUNT; e++)
       fprintf(f, "%s\"%s\": %llu", e ? ", " : "", tn_dev_err_kind_name(e),
               (unsigned long long)ds.dev.err[e]);

@@ -558,6 +558,35 @@ static double joint_target(const tn_stream *s, int j, tn_ns t, double *tv) {
   return s->fol[j].x;
 }
 
+/* One write (read = 0) or read-back (read = 1) of a tick, retried once
+ * when it fails with anything but a lost link and the tick has time left
+ * for a second attempt as long as the first took. Targets are absolute, so
+ * sending them twice is harmless; a read is side-effect free. Every failed
+ * attempt counts in write_errors / read_errors; max_errors counts failed
+ * ticks (the retry failed too, or there was no time for one). */
+static int transact(dev_state *d, tn_ns t, int read) {
+  uint64_t *errs = read ? &d->st.read_errors : &d->st.write_errors;
+  tn_ns a = tn_clock_now();
+  int rc = read ? tn_dev_read_positions(d->dev, d->ch, d->pos, d->n)
+                : tn_dev_write_targets(d->dev, d->ch, d->cmd, d->n, 0);
+  if (rc >= 0)
+    return rc;
+  (*errs)++;
+  if (rc == TN_EGONE || rc == TN_ECLOSED)
+    return rc;
+  tn_ns b = tn_clock_now();
+  if (b + (b - a) > t + d->period_ns) {
+    d->st.retries_skipped++;
+    return rc;
+  }
+  d->st.retries++;
+  rc = read ? tn_dev_read_positions(d->dev, d->ch, d->pos, d->n)
+            : tn_dev_write_targets(d->dev, d->ch, d->cmd, d->n, 0);
+  if (rc < 0)
+    (*errs)++;
+  return rc;
+}
+
 static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
   for (int i = 0; i < d->n; i++) {
     int j = d->jidx[i];
@@ -576,9 +605,8 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     s->cmd[j] = s->fol[j].x;
   }
   d->st.ticks++;
-  int rc = tn_dev_write_targets(d->dev, d->ch, d->cmd, d->n, 0);
+  int rc = transact(d, t, 0);
   if (rc < 0) {
-    d->st.write_errors++;
     d->consec++;
     if (rc == TN_EGONE || rc == TN_ECLOSED ||
         d->consec >= s->cfg.safety.max_errors)
@@ -586,9 +614,8 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     return;
   }
   if (d->readback_every > 0 && d->st.ticks % (uint64_t)d->readback_every == 0) {
-    rc = tn_dev_read_positions(d->dev, d->ch, d->pos, d->n);
+    rc = transact(d, t, 1);
     if (rc < 0) {
-      d->st.read_errors++;
       d->consec++;
       if (rc == TN_EGONE || rc == TN_ECLOSED ||
           d->consec >= s->cfg.safety.max_errors)

@@ -47,8 +47,11 @@ typedef enum tn_stream_stop {
 } tn_stream_stop;
 
 /* What a device fault does (the rig's safety.on_fault). A fault is
- * max_errors consecutive failed transactions, or a lost link (TN_EGONE,
- * TN_ECLOSED) at once. */
+ * max_errors consecutive failed ticks, or a lost link (TN_EGONE,
+ * TN_ECLOSED) at once. A failed write or read-back (other than a lost link)
+ * is retried once within its tick when the time left in the tick is at
+ * least what the failed attempt took; the tick fails only when the retry
+ * fails too or there was no time for it. */
 typedef enum tn_stream_fault_policy {
   TN_STREAM_FAULT_STOP,    /* the whole rig stops (stop behaviour) */
   TN_STREAM_FAULT_DISABLE, /* drop that device, the others play on */
@@ -175,7 +178,9 @@ typedef struct tn_stream_device_stats {
   int rate_lowered;      /* 1: the budget lowered it */
   tn_budget_report budget;
   uint64_t ticks;        /* write_targets calls */
-  uint64_t write_errors, read_errors;
+  uint64_t write_errors, read_errors; /* failed attempts, retries included */
+  uint64_t retries;         /* second attempts within the same tick */
+  uint64_t retries_skipped; /* failures with no time left in the tick for one */
   double tx_bytes_per_s, rx_bytes_per_s; /* link counters over duration */
   tn_dev_stats dev;      /* the device's own counters (errors by kind) */
   int watchdog;          /* 1 armed, 0 none, < 0 the arm error */

@@ -689,9 +689,14 @@ static void test_lost_link(void **state) {
   tn_traj_free(r.traj);
 }
 
-/* Reads fail with TN_ECRC on every 4th reply (the link's fault hook). */
+/* Reads fail on every 12th link read (the link's fault hook; a Maestro
+ * read-back of 3 channels is 3 reads, so a retry starts clear of the next
+ * failure), `burst` reads in a row: with TN_ECRC a corrupted reply, with TN_ETIMEOUT a dropped one
+ * (the hook fails the read at once, so the tick has time left for the
+ * retry). burst 1: the streamer's retry reads the next reply, which is good,
+ * so no tick fails; burst 2: the retry fails too and the tick fails. */
 typedef struct crcfault {
-  int reads, injected;
+  int reads, injected, burst, code;
 } crcfault;
 
 static int crc_hook(void *user, tn_link_op op, uint8_t *buf, size_t *len) {
@@ -700,17 +705,18 @@ static int crc_hook(void *user, tn_link_op op, uint8_t *buf, size_t *len) {
   (void)len;
   if (op != TN_LINK_OP_READ)
     return 0;
-  if (++cf->reads % 4 == 0) {
+  if (++cf->reads % 12 < cf->burst || cf->reads % 12 == 0) {
     cf->injected++;
-    return TN_ECRC;
+    return cf->code;
   }
   return 0;
 }
 
-static void crc_run(tn_stream_fault_policy pol, int max_errors, int expect_rc) {
+static void crc_run(tn_stream_fault_policy pol, int max_errors, int burst,
+                    int code, int expect_rc) {
   rigfix r;
   rig_open(&r, NULL, 0.6, 21);
-  crcfault cf = {0, 0};
+  crcfault cf = {0, 0, burst, code};
   tn_link_set_fault(tn_dev_link(r.dev), crc_hook, &cf);
   tn_stream_config c;
   tn_stream_device dv;
@@ -722,22 +728,44 @@ static void crc_run(tn_stream_fault_policy pol, int max_errors, int expect_rc) {
   tn_stream *s;
   assert_int_equal(tn_stream_new(&s, &c, NULL, 0), 0);
   tn_stream_result res;
-  assert_int_equal(tn_stream_run(s, &res), expect_rc);
+  int got_rc = tn_stream_run(s, &res);
   tn_stream_device_stats ds;
   assert_int_equal(tn_stream_device_stats_get(s, 0, &ds), 0);
+  assert_int_equal(got_rc, expect_rc);
   assert_true(cf.injected >= 1);
-  assert_int_equal(ds.dev.err[TN_DEV_ERR_CRC], (uint64_t)cf.injected);
-  assert_int_equal(ds.read_errors, (uint64_t)cf.injected);
+  int kind = code == TN_ECRC ? TN_DEV_ERR_CRC : TN_DEV_ERR_TIMEOUT;
+  /* Every failed attempt is an error, retries included. A dropped reply
+   * may also leave the Maestro driver one late reply behind, which times
+   * out a second read of its own. */
+  if (code == TN_ECRC && !ds.faulted) {
+    assert_int_equal(ds.dev.err[kind], (uint64_t)cf.injected);
+    assert_int_equal(ds.read_errors, (uint64_t)cf.injected);
+  } else if (code == TN_ECRC) {
+    /* after a fault, reads outside the ticks (the stop) may fail too */
+    assert_int_equal(ds.dev.err[kind], (uint64_t)cf.injected);
+    assert_true(ds.read_errors >= 2 && ds.read_errors <= (uint64_t)cf.injected);
+  } else {
+    assert_true(ds.dev.err[kind] >= (uint64_t)cf.injected);
+    assert_true(ds.read_errors >= (expect_rc == 0 ? 5u : 2u));
+  }
+  assert_int_equal(ds.write_errors, 0);
+  /* Each failed first attempt was retried or had no time for it; a failed
+   * retry is not retried again. */
+  assert_true(ds.retries >= 1);
+  if (burst == 1 && code == TN_ECRC)
+    assert_int_equal(ds.retries + ds.retries_skipped, (uint64_t)cf.injected);
   if (expect_rc == 0) {
     assert_int_equal(res.end, TN_STREAM_END_DONE);
-    assert_true(cf.injected >= 10);
-    /* Read-back worked on the other three reads of four: tracked. */
+    assert_true(cf.injected >= 5);
+    /* Read-back worked on the other reads (and on the retries): tracked. */
     tn_stream_joint_stats js;
     tn_stream_joint_stats_get(s, 0, &js);
     assert_true(js.track_n > 0);
   } else {
     assert_int_equal(res.end, TN_STREAM_END_FAULT);
-    assert_int_equal(ds.fault_code, TN_ECRC);
+    assert_int_equal(ds.fault_code, code);
+    /* max_errors 1: the first tick whose retry also failed. */
+    assert_int_equal(ds.retries, 1);
   }
   for (int j = 0; j < NCH; j++)
     check_commands(&r, j, 0.01);
@@ -747,9 +775,18 @@ static void crc_run(tn_stream_fault_policy pol, int max_errors, int expect_rc) {
 
 static void test_crc_errors_policy(void **state) {
   (void)state;
-  crc_run(TN_STREAM_FAULT_STOP, 3, 0);       /* isolated errors: play on */
-  crc_run(TN_STREAM_FAULT_STOP, 1, TN_ESAFETY); /* one is a fault: stop */
-  crc_run(TN_STREAM_FAULT_IGNORE, 1, 0);     /* counted, ignored */
+  /* isolated errors, each saved by its retry: play on, even when a single
+   * failed tick would be a fault */
+  crc_run(TN_STREAM_FAULT_STOP, 3, 1, TN_ECRC, 0);
+  crc_run(TN_STREAM_FAULT_STOP, 1, 1, TN_ECRC, 0);
+  /* a dropped reply mid-read-back leaves the Maestro driver (whose replies
+   * carry no channel) one reply behind until its next timeout, so a retry
+   * can fail once more: max_errors 3 */
+  crc_run(TN_STREAM_FAULT_STOP, 3, 1, TN_ETIMEOUT, 0);
+  /* the retry fails too: one failed tick is a fault */
+  crc_run(TN_STREAM_FAULT_STOP, 1, 2, TN_ECRC, TN_ESAFETY);
+  crc_run(TN_STREAM_FAULT_STOP, 1, 2, TN_ETIMEOUT, TN_ESAFETY);
+  crc_run(TN_STREAM_FAULT_IGNORE, 1, 2, TN_ECRC, 0); /* counted, ignored */
 }
 
 /* The host itself stalls (here: the observe hook blocks 150 ms once, on the
