@@ -88,7 +88,7 @@ typedef struct play_dev {
   tn_hw_option opts[MAX_OPTS];
   tn_hw_device_config emu_cfg; /* for the emulator */
   tn_hw_option emu_opts[MAX_OPTS];
-  char ids[2048], channels_s[24], min_s[24], max_s[24];
+  char ids[2048], channels_s[24], min_s[24], max_s[24], initial_s[24 * 7];
   tn_dev_channel *ch;
   int n_ch;
   tn_dev *dev;
@@ -167,6 +167,24 @@ static void build_emu_cfg(const tn_rig *r, play_dev *p) {
              (long)ceil(fmin(16383, fmax(hi, 8000))));
     add_opt(&p->emu_cfg, p->emu_opts, "min_qus", p->min_s);
     add_opt(&p->emu_cfg, p->emu_opts, "max_qus", p->max_s);
+    /* A hobby PWM servo cannot say where it is, so the soft start ramps
+     * from the rest pose: start the emulated shafts there (through each
+     * channel's calibration), not at the board's centre, or the first pulse
+     * would snap them across faster than any joint limit. */
+    long init[24] = {0};
+    for (int k = 0; k < r->n_channels; k++) {
+      const tn_rig_channel *c = &r->channels[k];
+      if (c->device != p->rig_index || c->channel >= 24)
+        continue;
+      double v = c->zero + c->units_per_rad * r->joints[c->joint].rest_rad;
+      v = v < c->min ? c->min : v > c->max ? c->max : v;
+      init[c->channel] = lround(v);
+    }
+    size_t il = 0;
+    for (long ch = 0; ch < need && il + 8 < sizeof p->initial_s; ch++)
+      il += (size_t)snprintf(p->initial_s + il, sizeof p->initial_s - il,
+                             "%s%ld", ch ? "," : "", init[ch]);
+    add_opt(&p->emu_cfg, p->emu_opts, "initial_qus", p->initial_s);
   }
 }
 

@@ -13,6 +13,7 @@
 #include "core/err.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #define MAX_CH 24
@@ -161,8 +162,22 @@ static int init(tn_emu *e, const tn_hw_device_config *c) {
   p.quantum = 1;
   if ((rc = tn_emu_opt_servo(c, &p)) != 0)
     return rc;
+  /* initial_qus: where each shaft is at power-on, "6000,5900,..." by
+   * channel (0 or missing: the centre). A real hobby servo starts wherever
+   * it was left; a dry run that knows the rest pose can start there. */
+  const char *init_s = tn_hw_config_option(c, "initial_qus");
   for (int ch = 0; ch < m->n_ch; ch++) {
-    int k = tn_emu_add_channel(e, ch, &p);
+    tn_sim_servo_params pc = p;
+    if (init_s && *init_s) {
+      char *end;
+      long v = strtol(init_s, &end, 10);
+      if (end == init_s || v < 0 || v > 16383 || (*end && *end != ','))
+        return TN_EINVAL;
+      if (v > 0)
+        pc.initial = (double)v;
+      init_s = *end ? end + 1 : end;
+    }
+    int k = tn_emu_add_channel(e, ch, &pc);
     if (k < 0)
       return k;
   }

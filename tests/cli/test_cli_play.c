@@ -588,6 +588,63 @@ static void test_play_shared_clips(void **state) {
   free(tmp);
 }
 
+/* A dry run of the bust: the simulated PWM shafts start at the rest pose
+ * the soft start assumes (the Maestro emulator's initial_qus), so in the
+ * first 0.5 s no shaft moves faster than its joint's velocity limit. Before
+ * the fix they started at the board's centre (1500 us) and the first pulse
+ * snapped l_shoulder_pitch 18 deg in one 20 ms frame (900 deg/s against
+ * 250). Tolerance: lateness moves the sample instants by a few ms, and one
+ * device unit of rounding per sample. */
+static void test_play_start_speed(void **state) {
+  (void)state;
+  char rig_path[4096], log_path[4096];
+  snprintf(rig_path, sizeof rig_path, "%s/config/rigs/bust.yaml",
+           tn_test_source_dir());
+  char *tmp = tn_test_tmpdir();
+  snprintf(log_path, sizeof log_path, "%s/start.csv", tmp);
+  tn_rig *r = load_rig(rig_path);
+  char *out = NULL, *err = NULL;
+  int rc = tn_test_tendon(&out, &err, "play", TN_DEMO_CLIP, "--rig", rig_path,
+                          "--sim", "--json", "--to", "1", "--log", log_path,
+                          "--watchdog", "1000", NULL);
+  assert_int_equal(rc, 0);
+  char *text = tn_test_read_file(log_path, NULL);
+  assert_non_null(text);
+  csv c;
+  csv_parse(text, &c);
+  int checked = 0;
+  for (int k = 0; k < r->n_channels; k++) {
+    const tn_rig_channel *ch = &r->channels[k];
+    const tn_rig_joint *j = &r->joints[ch->joint];
+    char name[160];
+    snprintf(name, sizeof name, "%s_pos", j->name);
+    int col = csv_col(&c, name);
+    assert_true(col > 0);
+    double vel = j->vel_rad_s * RAD2DEG;
+    double q = RAD2DEG / fabs(ch->units_per_rad);
+    /* The shaft starts where the rest angle puts it. */
+    assert_true(fabs(cell(&c, 0, col) - j->rest_rad * RAD2DEG) <= q + 1e-3);
+    for (long i = 0; i + 1 < c.nrow && cell(&c, i + 1, 0) <= 0.5; i++) {
+      double dt = cell(&c, i + 1, 0) - cell(&c, i, 0);
+      double v = fabs(cell(&c, i + 1, col) - cell(&c, i, col)) / dt;
+      if (v > vel * 1.25 + 2 * q / dt) {
+        fprintf(stderr, "%s: %.1f deg/s at %.3f s > limit %.1f\n", j->name, v,
+                cell(&c, i, 0), vel);
+        fail();
+      }
+      checked++;
+    }
+  }
+  assert_true(checked >= 11 * 20);
+  csv_free(&c);
+  free(text);
+  free(out);
+  free(err);
+  tn_rig_free(r);
+  tn_test_rmdir(tmp);
+  free(tmp);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_play_usage),
@@ -596,6 +653,7 @@ int main(void) {
       cmocka_unit_test(test_play_device_silent),
       cmocka_unit_test(test_play_crc_noise),
       cmocka_unit_test(test_play_shared_clips),
+      cmocka_unit_test(test_play_start_speed),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
