@@ -645,6 +645,101 @@ static void test_play_start_speed(void **state) {
   free(tmp);
 }
 
+/* One dry run of the head (40 Hz, 1.5 s soft start) on clip seconds 1..3
+ * with extra options; returns the play phase in seconds (duration less the
+ * soft start and the stop, from the JSON summary) and its ticks. */
+static double play_phase(const char *rig_path, const char *opt1,
+                         const char *opt2, double *ticks) {
+  char *out = NULL, *err = NULL;
+  int rc = tn_test_tendon(&out, &err, "play", TN_DEMO_CLIP, "--rig", rig_path,
+                          "--sim", "--json", "--watchdog", "1000", "--from",
+                          "1", "--to", "3", opt1, opt2, NULL);
+  if (rc != 0)
+    fprintf(stderr, "exit %d\n%s\n%s\n", rc, out, err);
+  assert_int_equal(rc, 0);
+  assert_non_null(strstr(out, "\"end\": \"done\""));
+  double dur = json_top(out, "duration_s"), soft = json_top(out, "soft_start_s"),
+         stop = json_top(out, "stop_s");
+  double rate = json_top(out, "rate_hz");
+  *ticks = json_top(out, "ticks") - (soft + stop) * rate;
+  free(out);
+  free(err);
+  return dur - soft - stop;
+}
+
+/* --from/--to play 2 s of the clip; --speed 2 halves that; --loop 2
+ * doubles it and its ticks. Each within two ticks (the play phase ends at
+ * the first tick at or after the end). */
+static void test_play_speed_loop_window(void **state) {
+  (void)state;
+  char rig_path[4096];
+  snprintf(rig_path, sizeof rig_path, "%s/config/rigs/head.yaml",
+           tn_test_source_dir());
+  const double tick = 1.0 / 40;
+  double t1, t2, t3;
+  double p1 = play_phase(rig_path, "--speed", "1", &t1);
+  assert_true(fabs(p1 - 2.0) <= 2 * tick);
+  double p2 = play_phase(rig_path, "--speed", "2", &t2);
+  assert_true(fabs(p2 - 1.0) <= 2 * tick);
+  assert_true(fabs(p2 - p1 / 2) <= 2 * tick);
+  double p3 = play_phase(rig_path, "--loop", "2", &t3);
+  assert_true(fabs(p3 - 4.0) <= 2 * tick);
+  assert_true(fabs(t3 - 2 * t1) <= 3);
+  assert_true(fabs(t2 - t1 / 2) <= 3);
+}
+
+/* --hold-end: after the clip it keeps running (holding the last command)
+ * until SIGINT, then runs the stop behaviour: exit 130, and every tick
+ * between the end of the clip (plus the limiter's settling) and the stop
+ * carries the same command. */
+static void test_play_hold_end(void **state) {
+  (void)state;
+  char rig_path[4096], log_path[4096];
+  snprintf(rig_path, sizeof rig_path, "%s/config/rigs/head.yaml",
+           tn_test_source_dir());
+  char *tmp = tn_test_tmpdir();
+  snprintf(log_path, sizeof log_path, "%s/hold.csv", tmp);
+  char *argv[] = {(char *)tn_test_tendon_bin(), "play", TN_DEMO_CLIP, "--rig",
+                  rig_path, "--sim", "--json", "--from", "1", "--to", "2",
+                  "--hold-end", "--log", log_path, "--watchdog", "1000", NULL};
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  double now = (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+  /* start-up < 1 s, soft start 1.5 s, play 1 s: then 2.5 s of hold */
+  char *out = NULL;
+  double after;
+  int rc = run_with_signal(argv, SIGINT, now + 6.0, now + 30, &out, &after);
+  assert_int_equal(rc, 130);
+  assert_non_null(strstr(out, "\"end\": \"stopped\""));
+  double soft = json_top(out, "soft_start_s"), dur = json_top(out, "duration_s"),
+         stop = json_top(out, "stop_s");
+  /* it ran well past the clip's end */
+  assert_true(dur - stop > soft + 1.0 + 1.5);
+  char *text = tn_test_read_file(log_path, NULL);
+  assert_non_null(text);
+  csv c;
+  csv_parse(text, &c);
+  double h0 = soft + 1.0 + 0.5, h1 = dur - stop - 0.05;
+  long first = -1, n = 0;
+  for (long i = 0; i < c.nrow; i++) {
+    double t = cell(&c, i, 0);
+    if (t < h0 || t > h1)
+      continue;
+    if (first < 0)
+      first = i;
+    for (int col = 1; col < c.ncol; col++)
+      if (strstr(c.names[col], "_cmd"))
+        assert_true(fabs(cell(&c, i, col) - cell(&c, first, col)) < 1e-4);
+    n++;
+  }
+  assert_true(n >= 40); /* > 1 s of holding at 40 Hz */
+  csv_free(&c);
+  free(text);
+  free(out);
+  tn_test_rmdir(tmp);
+  free(tmp);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_play_usage),
@@ -654,6 +749,8 @@ int main(void) {
       cmocka_unit_test(test_play_crc_noise),
       cmocka_unit_test(test_play_shared_clips),
       cmocka_unit_test(test_play_start_speed),
+      cmocka_unit_test(test_play_speed_loop_window),
+      cmocka_unit_test(test_play_hold_end),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
