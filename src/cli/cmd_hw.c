@@ -160,18 +160,10 @@ static int cmd_list(int argc, char **argv) {
 
 /* ---- ping ------------------------------------------------------------------ */
 
-/* Bus servos answer ping for themselves, so each pinged ID becomes a
- * channel whose position can be read. The drivers do not all declare
- * TN_DEV_CAP_BUS_IDS yet; the three bus protocols are known by name so
- * ping reads the servo it asked rather than channel id 0. */
+/* Bus servos (TN_DEV_CAP_BUS_IDS) answer ping for themselves, so each
+ * pinged ID becomes a channel whose position can be read. */
 static int is_bus(const tn_dev_ops *ops) {
-  static const char *const bus_drivers[] = {"dynamixel", "feetech", "lx16a"};
-  if (ops->caps & TN_DEV_CAP_BUS_IDS)
-    return 1;
-  for (size_t i = 0; i < sizeof bus_drivers / sizeof bus_drivers[0]; i++)
-    if (strcmp(ops->name, bus_drivers[i]) == 0)
-      return 1;
-  return 0;
+  return (ops->caps & TN_DEV_CAP_BUS_IDS) != 0;
 }
 
 static int parse_ids(const char *s, int max_id, int *lo, int *hi) {

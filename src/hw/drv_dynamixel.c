@@ -607,7 +607,7 @@ const tn_dev_ops tn_drv_dynamixel = {
                    "1.0 (AX/MX)",
     .caps = TN_DEV_CAP_READ_POS | TN_DEV_CAP_READ_STATUS | TN_DEV_CAP_SPEED |
             TN_DEV_CAP_ACCEL | TN_DEV_CAP_BATCH | TN_DEV_CAP_TORQUE |
-            TN_DEV_CAP_WATCHDOG | TN_DEV_CAP_PING,
+            TN_DEV_CAP_WATCHDOG | TN_DEV_CAP_PING | TN_DEV_CAP_BUS_IDS,
     .priv_size = sizeof(dxl),
     .max_id = TN_DXL2_MAX_ID,
     .max_batch = MAX_BATCH,

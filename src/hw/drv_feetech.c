@@ -339,7 +339,7 @@ const tn_dev_ops tn_drv_feetech = {
                    "big-endian)",
     .caps = TN_DEV_CAP_READ_POS | TN_DEV_CAP_READ_STATUS | TN_DEV_CAP_SPEED |
             TN_DEV_CAP_ACCEL | TN_DEV_CAP_BATCH | TN_DEV_CAP_TORQUE |
-            TN_DEV_CAP_PING,
+            TN_DEV_CAP_PING | TN_DEV_CAP_BUS_IDS,
     .priv_size = sizeof(ft),
     .max_id = TN_FT_MAX_ID,
     .max_batch = MAX_BATCH,

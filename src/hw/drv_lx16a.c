@@ -182,7 +182,7 @@ const tn_dev_ops tn_drv_lx16a = {
     .description = "Hiwonder/LewanSoul LX-16A bus servos (timed moves, one "
                    "frame per joint)",
     .caps = TN_DEV_CAP_READ_POS | TN_DEV_CAP_TORQUE | TN_DEV_CAP_PING |
-            TN_DEV_CAP_MOVE_TIME,
+            TN_DEV_CAP_MOVE_TIME | TN_DEV_CAP_BUS_IDS,
     .priv_size = sizeof(lx),
     .max_id = TN_LX_MAX_ID,
     .max_batch = 1,
