@@ -840,6 +840,24 @@ int tn_stream_start(tn_stream *s) {
   if (s->started)
     return TN_ESTATE;
   start_poses(s);
+  /* Where the device has its own speed limit (Maestro Set Speed, Dynamixel
+   * profile velocity, Feetech goal speed...), set it from each joint's
+   * velocity limit before the first command, so even the first move of a
+   * servo that was not where the soft start assumed (a hobby servo at
+   * power-on) is speed-limited on the device. 10 % above the limit: the
+   * protocol's rounding must never make the device lag the limiter, whose
+   * every step is already within the limit. Best effort: a device that
+   * refuses keeps its own setting. */
+  for (int k = 0; k < s->nd; k++) {
+    dev_state *d = &s->ds[k];
+    if (!d->active || !(tn_dev_caps(d->dev) & TN_DEV_CAP_SPEED))
+      continue;
+    for (int i = 0; i < d->n; i++) {
+      double v = s->joints[d->jidx[i]].lim.vel_rad_s;
+      if (v > 0 && isfinite(v))
+        (void)tn_dev_set_speed(d->dev, d->ch[i], 1.1 * v);
+    }
+  }
   /* Bus servos power up limp (Dynamixel torque off): switch them on after
    * reading where they are, so they hold that pose until the soft start
    * moves them. */

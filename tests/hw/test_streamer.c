@@ -179,6 +179,8 @@ typedef struct mdev {
   int n[24];
   uint16_t cmd[24][MAXCMD];
   int off_after[24];  /* index of the first Set Target 0 (pulses off), -1 */
+  int speed[24];      /* last Set Speed, -1 none */
+  int speed_at[24];   /* Set Targets on that channel before it */
 } mdev;
 
 static void mdev_init(mdev *m, const uint16_t *initial) {
@@ -192,6 +194,7 @@ static void mdev_init(mdev *m, const uint16_t *initial) {
   for (int i = 0; i < 24; i++) {
     m->pos[i] = initial ? initial[i % NCH] : 0;
     m->off_after[i] = -1;
+    m->speed[i] = -1;
   }
 }
 
@@ -217,7 +220,10 @@ static size_t mdev_fn(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
   pthread_mutex_lock(&m->mu);
   m->consumed += need;
   pthread_cond_broadcast(&m->cv);
-  if (rx[0] == 0x84 && rx[1] < 24) {
+  if (rx[0] == 0x87 && rx[1] < 24) {
+    m->speed[rx[1]] = rx[2] | (rx[3] << 7);
+    m->speed_at[rx[1]] = m->n[rx[1]];
+  } else if (rx[0] == 0x84 && rx[1] < 24) {
     int c = rx[1];
     uint16_t v = (uint16_t)(rx[2] | (rx[3] << 7));
     if (v == 0) {
@@ -417,6 +423,12 @@ static void test_play_within_limits(void **state) {
     double upr = fabs(chans[j].units_per_rad);
     assert_true(fabs((double)r.m.cmd[j][0] - initial[j]) <=
                 r.joints[j].lim.acc_rad_s2 * 1e-4 * upr + 1);
+    /* Set Speed (0.25 us per 10 ms) from the joint's velocity limit plus
+     * 10 %, before the first target, and never slower than the limit. */
+    double lim = r.joints[j].lim.vel_rad_s * upr * 0.01;
+    assert_int_equal(r.m.speed_at[j], 0);
+    assert_true(r.m.speed[j] >= lim);
+    assert_true(fabs(r.m.speed[j] - 1.1 * lim) <= 1);
     /* Ramped to rest at the end. */
     long want;
     tn_dev_channel_encode(&chans[j], r.joints[j].rest_rad, &want);
