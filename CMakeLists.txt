@@ -185,7 +185,8 @@ if(TN_TESTS)
       target_compile_definitions(${name} PRIVATE
           TN_TENDON_BIN="$<TARGET_FILE:tendon>" TN_DEMO_CLIP="${TN_DEMO_CLIP}")
       add_test(NAME ${mod}.${name} COMMAND ${name})
-      set_tests_properties(${mod}.${name} PROPERTIES TIMEOUT 300 LABELS ${mod}
+      # The play tests stream in real time (several minutes of playing).
+      set_tests_properties(${mod}.${name} PROPERTIES TIMEOUT 900 LABELS ${mod}
           ENVIRONMENT "TN_SOURCE_DIR=${CMAKE_SOURCE_DIR};TN_BINARY_DIR=${CMAKE_BINARY_DIR}")
     endforeach()
   endforeach()

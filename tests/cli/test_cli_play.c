@@ -201,8 +201,10 @@ static void check_log(const tn_rig *r, const csv *c, const char *json,
 /* The simulated puppet follows the commands within what its servo model
  * allows: a command waits up to one tick (it is read back right after it is
  * sent, before the servo has it) plus one PWM frame, then the lag behind a
- * ramp is vel * tau (3 tau covers the transient), plus the host's lateness,
- * plus two device quanta of rounding. */
+ * ramp is vel * tau (3 tau covers the transient), plus the host's lateness
+ * twice (the streamer's ticks are late, and the emulator's thread that moves
+ * the simulated servo is descheduled by the same load: a loaded CI runner
+ * under ASan showed both), plus two device quanta of rounding. */
 static void check_tracking(const tn_rig *r, const char *json, double dt) {
   double late = json_top(json, "max") * 1e-3; /* late_ms.max: first "max" */
   for (int k = 0; k < r->n_channels; k++) {
@@ -215,7 +217,7 @@ static void check_tracking(const tn_rig *r, const char *json, double dt) {
     /* The model's assumption: the servo itself is faster than the joint. */
     if (max_vel_units > 0)
       assert_true(max_vel_units / upd >= vel_deg);
-    double tol = vel_deg * (dt + period + 3 * tau + late) + 2 / upd + 0.01;
+    double tol = vel_deg * (dt + period + 3 * tau + 2 * late) + 2 / upd + 0.01;
     double got = json_joint(json, j->name, "track_max_deg");
     if (isnan(got))
       continue; /* a joint the clip never moves may have no sample */
@@ -548,21 +550,37 @@ static void test_play_shared_clips(void **state) {
   int n_clips = 0;
   char **clips = tn_test_list_files("bvh", &n_clips);
   assert_non_null(clips);
-  static const char *const rigs[] = {"bust", "humanoid", "two_arm", "head"};
-  int n_jobs = n_clips * 4;
+  /* Every rig in config/rigs. */
+  char dir[2048];
+  snprintf(dir, sizeof dir, "%s/config/rigs", tn_test_source_dir());
+  char rigs[16][4096];
+  int n_rigs = 0;
+  DIR *d = opendir(dir);
+  assert_non_null(d);
+  struct dirent *e;
+  while ((e = readdir(d)) && n_rigs < 16) {
+    size_t l = strlen(e->d_name);
+    if (l > 5 && !strcmp(e->d_name + l - 5, ".yaml"))
+      snprintf(rigs[n_rigs++], sizeof rigs[0], "%s/%s", dir, e->d_name);
+  }
+  closedir(d);
+  assert_true(n_rigs >= 5);
+  int n_jobs = n_clips * n_rigs;
   job *jobs = calloc((size_t)n_jobs, sizeof *jobs);
   char *tmp = tn_test_tmpdir();
   for (int i = 0; i < n_jobs; i++) {
     job *jb = &jobs[i];
-    snprintf(jb->rig, sizeof jb->rig, "%s/config/rigs/%s.yaml",
-             tn_test_source_dir(), rigs[i % 4]);
-    snprintf(jb->clip, sizeof jb->clip, "%s", clips[i / 4]);
+    snprintf(jb->rig, sizeof jb->rig, "%s", rigs[i % n_rigs]);
+    snprintf(jb->clip, sizeof jb->clip, "%s", clips[i / n_rigs]);
     snprintf(jb->log, sizeof jb->log, "%s/%d.csv", tmp, i);
     snprintf(jb->out, sizeof jb->out, "%s/%d.json", tmp, i);
   }
   int next = 0, running = 0, done = 0;
   while (done < n_jobs) {
-    while (running < 6 && next < n_jobs) {
+    /* Four plays at a time: a play mostly sleeps to its deadlines (about
+     * 0.02 s of CPU for 4 s of playing), so this is bound by wall time, not
+     * by CI's two cores; the tracking tolerance allows for the jitter. */
+    while (running < 4 && next < n_jobs) {
       job *jb = &jobs[next++];
       char *argv[] = {(char *)tn_test_tendon_bin(), "play", jb->clip, "--rig",
                       jb->rig, "--sim", "--json", "--to", "2", "--log",
@@ -581,7 +599,7 @@ static void test_play_shared_clips(void **state) {
     running--;
     done++;
   }
-  fprintf(stderr, "played %d shared clips on 4 rigs\n", n_clips);
+  fprintf(stderr, "played %d shared clips on %d rigs\n", n_clips, n_rigs);
   free(jobs);
   tn_test_free_list(clips);
   tn_test_rmdir(tmp);
