@@ -727,12 +727,15 @@ static int crc_hook(void *user, tn_link_op op, uint8_t *buf, size_t *len) {
 static void crc_run(tn_stream_fault_policy pol, int max_errors, int burst,
                     int code, int expect_rc) {
   rigfix r;
-  rig_open(&r, NULL, 0.6, 21);
+  /* 50 Hz for 1.5 s: 20 ms ticks leave a retry room even when a loaded
+   * machine under ASan takes several milliseconds over the failed try (at
+   * 100 Hz CI once skipped a retry and faulted with max_errors 1). */
+  rig_open(&r, NULL, 1.5, 21);
   crcfault cf = {0, 0, burst, code};
   tn_link_set_fault(tn_dev_link(r.dev), crc_hook, &cf);
   tn_stream_config c;
   tn_stream_device dv;
-  base_config(&r, &c, &dv, 100);
+  base_config(&r, &c, &dv, 50);
   dv.readback_every = 1;
   c.safety.on_fault = pol;
   c.safety.max_errors = max_errors;
@@ -780,7 +783,7 @@ static void crc_run(tn_stream_fault_policy pol, int max_errors, int burst,
     assert_int_equal(ds.retries, 1);
   }
   for (int j = 0; j < NCH; j++)
-    check_commands(&r, j, 0.01);
+    check_commands(&r, j, 0.02);
   tn_stream_free(s);
   rig_close(&r);
 }
