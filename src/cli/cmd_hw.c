@@ -416,7 +416,7 @@ static int cmd_move(int argc, char **argv) {
      * is distance / speed. Without a present position the distance is
      * taken from the farther joint limit, so the move is never faster
      * than asked; it may be slower. */
-    double cur = NAN, dist;
+    double cur = (double)NAN, dist;
     if (tn_dev_read_positions(d, NULL, &cur, 1) == 0 && isfinite(cur)) {
       dist = fabs(rad - cur);
     } else {
