@@ -1,7 +1,7 @@
 /* Port and device listing (link_list.h). sysfs facts used: each
  * /sys/class/tty/NAME links to its device; for a USB adapter the device is
  * a USB interface whose ancestor directory holds idVendor, idProduct,
- * manufacturer, product, serial; the legacy 8250 placeholders are the ones
+ * manufacturer, product, serial; the legacy 8250 entries without hardware are the ones
  * bound to the platform driver "serial8250" or, on newer kernels, the ones
  * whose "type" attribute is 0 (no UART). */
 #define TN_LOG_TAG "link.list"

@@ -19,7 +19,7 @@ typedef struct tn_port_info {
 } tn_port_info;
 
 /* Serial ports with real hardware behind them (ttyUSB, ttyACM, board
- * UARTs; not the legacy ttyS placeholders nor virtual consoles), sorted by
+ * UARTs; not the legacy ttyS entries without hardware nor virtual consoles), sorted by
  * path. sysfs_root is "/sys" (tests pass a fake tree). Fills up to cap
  * entries; returns the number found (may exceed cap), or a negative TN_E
  * code when sysfs_root/class/tty cannot be read. */

@@ -71,7 +71,7 @@ static int apply_line(tn_link *l, int fd, const tn_line_settings *s) {
       standard = 1;
     }
   /* A non-standard rate goes in through termios2 after the rest is set;
-   * B38400 is only a placeholder that tcsetattr accepts on every tty. */
+   * B38400 is only a stand-in value that tcsetattr accepts on every tty. */
   if (cfsetispeed(&t, standard ? code : B38400) < 0 ||
       cfsetospeed(&t, standard ? code : B38400) < 0)
     return tn_link_fail(l, TN_EINVAL, errno, "set baud %u on %s", s->baud,

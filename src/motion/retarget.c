@@ -674,7 +674,7 @@ static void source_setup(const tn_clip *src, const int *map,
    * upright performer, and the direction from a trunk joint to the next one
    * is skeleton geometry, not posture. fair1's Hips -> Spine OFFSET leans 34
    * degrees back (the root sits behind the spine), and a Blender head
-   * ("face") ends in a stub pointing at the nose; aligning those onto +Y
+   * ("face") ends in a short link pointing at the nose; aligning those onto +Y
    * read as a constant 38 degree lean and a 136 degree head tilt. The global
    * body alignment gz already stands the trunk up, as the rig side takes the
    * rig's torso as built upright. */
@@ -1153,7 +1153,7 @@ int tn_retarget_puppet(const tn_retarget_rig *rig, const tn_traj *traj,
     sj->n_channels = nc;
   }
   /* End Sites on leaves, a quarter of the incoming link long (or 2 cm), so a
-   * viewer draws the last link with a visible stub. */
+   * viewer draws the last link with a visible short end. */
   for (int k = 0; k < nr; k++) {
     int leaf = 1;
     for (int c = k + 1; c < nr && leaf; c++)
