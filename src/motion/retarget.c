@@ -1162,10 +1162,10 @@ int tn_retarget_puppet(const tn_retarget_rig *rig, const tn_traj *traj,
       continue;
     tn_vec3 off = rig->joints[k].offset;
     double l = tn_v3_len(off);
-    tn_vec3 stub = l > 1e-9 ? tn_v3_scale(off, 0.25) : tn_v3(0, 0.02, 0);
+    tn_vec3 tip = l > 1e-9 ? tn_v3_scale(off, 0.25) : tn_v3(0, 0.02, 0);
     char name[TN_SKEL_MAX_NAME + 1];
     snprintf(name, sizeof name, "%.200s_end", rig->joints[k].name);
-    int idx = tn_skeleton_add(s, name, k, stub);
+    int idx = tn_skeleton_add(s, name, k, tip);
     if (idx < 0) {
       tn_skeleton_free(s);
       return idx;

@@ -20,7 +20,7 @@
  *     bones only, per bone (the bone's rest direction onto the canonical
  *     direction, so A-pose and T-pose arms mean the same thing). Trunk bones
  *     (hips to head) get the global alignment alone: their rest "direction"
- *     is skeleton construction (a pelvis link leaning back, a head stub
+ *     is skeleton construction (a pelvis link leaning back, a short head link
  *     pointing at the nose), not posture.
  *  2. The same per-bone limb alignment is computed for the rig from its own
  *     rest geometry (all joints at their rest angles), so a rig whose arms
