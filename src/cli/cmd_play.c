@@ -8,6 +8,7 @@
 #include "cli/cli.h"
 #include "cli/cli_bvh.h"
 #include "cli/cli_retarget.h"
+#include "cli/cli_sim.h"
 
 #include "core/err.h"
 #include "core/traj.h"
@@ -86,9 +87,7 @@ typedef struct play_dev {
   int rig_index;
   tn_hw_device_config cfg;     /* for the driver */
   tn_hw_option opts[MAX_OPTS];
-  tn_hw_device_config emu_cfg; /* for the emulator */
-  tn_hw_option emu_opts[MAX_OPTS];
-  char ids[2048], channels_s[24], min_s[24], max_s[24], initial_s[24 * 7];
+  tn_cli_emu_config emu;       /* for the emulator */
   tn_dev_channel *ch;
   int n_ch;
   tn_dev *dev;
@@ -115,77 +114,6 @@ static void build_driver_cfg(const tn_rig *r, play_dev *p) {
   }
   p->cfg.options = p->opts;
   p->cfg.n_options = n;
-}
-
-static void add_opt(tn_hw_device_config *c, tn_hw_option *o, const char *k,
-                    const char *v) {
-  if (tn_hw_config_option(c, k) || c->n_options >= MAX_OPTS)
-    return;
-  o[c->n_options].key = k;
-  o[c->n_options].value = v;
-  c->n_options++;
-}
-
-/* Emulator config: all of the rig's options, plus the bus IDs and PWM
- * ranges the channels use (as `tendon sim --rig` does). */
-static void build_emu_cfg(const tn_rig *r, play_dev *p) {
-  tn_rig_device_config(r, p->rig_index, &p->emu_cfg);
-  int n = p->emu_cfg.n_options < MAX_OPTS ? p->emu_cfg.n_options : MAX_OPTS;
-  if (n > 0)
-    memcpy(p->emu_opts, p->emu_cfg.options, (size_t)n * sizeof *p->emu_opts);
-  p->emu_cfg.options = p->emu_opts;
-  p->emu_cfg.n_options = n;
-  size_t len = 0;
-  double lo = (double)INFINITY, hi = -(double)INFINITY;
-  long max_ch = -1;
-  for (int i = 0; i < p->n_ch; i++) {
-    if (len + 16 < sizeof p->ids)
-      len += (size_t)snprintf(p->ids + len, sizeof p->ids - len, "%s%d",
-                              len ? "," : "", p->ch[i].id);
-    lo = fmin(lo, p->ch[i].min);
-    hi = fmax(hi, p->ch[i].max);
-    if (p->ch[i].id > max_ch)
-      max_ch = p->ch[i].id;
-  }
-  const char *drv = p->emu_cfg.driver;
-  if (len && (!strcmp(drv, "dynamixel") || !strcmp(drv, "feetech") ||
-              !strcmp(drv, "lx16a")))
-    add_opt(&p->emu_cfg, p->emu_opts, "ids", p->ids);
-  if (!strcmp(drv, "maestro") && max_ch >= 0) {
-    long boards[] = {6, 12, 18, 24}, need = 24;
-    for (int k = 0; k < 4; k++)
-      if (max_ch < boards[k]) {
-        need = boards[k];
-        break;
-      }
-    snprintf(p->channels_s, sizeof p->channels_s, "%ld", need);
-    add_opt(&p->emu_cfg, p->emu_opts, "channels", p->channels_s);
-    /* The board's own min/max must let the rig's ranges through. */
-    snprintf(p->min_s, sizeof p->min_s, "%ld",
-             (long)floor(fmax(0, fmin(lo, 3968))));
-    snprintf(p->max_s, sizeof p->max_s, "%ld",
-             (long)ceil(fmin(16383, fmax(hi, 8000))));
-    add_opt(&p->emu_cfg, p->emu_opts, "min_qus", p->min_s);
-    add_opt(&p->emu_cfg, p->emu_opts, "max_qus", p->max_s);
-    /* A hobby PWM servo cannot say where it is, so the soft start ramps
-     * from the rest pose: start the emulated shafts there (through each
-     * channel's calibration), not at the board's centre, or the first pulse
-     * would snap them across faster than any joint limit. */
-    long init[24] = {0};
-    for (int k = 0; k < r->n_channels; k++) {
-      const tn_rig_channel *c = &r->channels[k];
-      if (c->device != p->rig_index || c->channel >= 24)
-        continue;
-      double v = c->zero + c->units_per_rad * r->joints[c->joint].rest_rad;
-      v = v < c->min ? c->min : v > c->max ? c->max : v;
-      init[c->channel] = lround(v);
-    }
-    size_t il = 0;
-    for (long ch = 0; ch < need && il + 8 < sizeof p->initial_s; ch++)
-      il += (size_t)snprintf(p->initial_s + il, sizeof p->initial_s - il,
-                             "%s%ld", ch ? "," : "", init[ch]);
-    add_opt(&p->emu_cfg, p->emu_opts, "initial_qus", p->initial_s);
-  }
 }
 
 /* The simulated puppet's shaft positions, for tracking and the log. */
@@ -686,7 +614,12 @@ int tn_cmd_play(int argc, char **argv) {
       i++;
     }
     build_driver_cfg(rig, p);
-    build_emu_cfg(rig, p);
+    /* Emulated PWM shafts start where the streamer assumes them. */
+    if (tn_cli_emu_config_from_rig(rig, p->rig_index, 1, &p->emu) != 0) {
+      fprintf(stderr, "tendon: %s: device '%s': cannot configure its emulator\n",
+              o.rig_path, rig->devices[p->rig_index].name);
+      goto done;
+    }
     p->sim_index = -1;
     npd++;
   }
@@ -719,7 +652,7 @@ int tn_cmd_play(int argc, char **argv) {
     for (int i = 0; i < npd; i++)
       if (pd[i].sim_index != -2) {
         map[n] = i;
-        cfgs[n++] = pd[i].emu_cfg;
+        cfgs[n++] = pd[i].emu.cfg;
       }
     if (n > 0) {
       tn_sim_options so = {.seed = 1, .faults = o.faults,

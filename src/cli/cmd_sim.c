@@ -5,6 +5,7 @@
  * It prints "NAME URI" per device, then "ready", and waits. It does not
  * stream anything itself: point `tendon play` (or any program) at the URIs. */
 #include "cli/cli.h"
+#include "cli/cli_sim.h"
 
 #include "core/err.h"
 #include "core/log.h"
@@ -83,87 +84,6 @@ static void usage(FILE *f) {
       "  --trace DIR     DIR/<device>.trace: timestamped bytes per link\n"
       "  --seed N        seed for the faults (default 0)\n"
       "  --json          print the device lines as JSON objects\n");
-}
-
-typedef struct dev_build {
-  tn_hw_device_config cfg;
-  tn_hw_option opts[MAX_OPTS + 4];
-  char buf[4][64];
-} dev_build;
-
-/* Add key=value to a device's options unless the key is already there. */
-static void add_default(dev_build *b, int k, const char *key,
-                        const char *value) {
-  if (tn_hw_config_option(&b->cfg, key) || b->cfg.n_options >= MAX_OPTS + 4)
-    return;
-  snprintf(b->buf[k], sizeof b->buf[k], "%s", value);
-  b->opts[b->cfg.n_options].key = key;
-  b->opts[b->cfg.n_options].value = b->buf[k];
-  b->cfg.n_options++;
-}
-
-/* A rig device as the emulator wants it: the bus IDs and PWM ranges come
- * from the rig's channels unless the device's options say otherwise. */
-static int build_rig_device(const tn_rig *r, int i, dev_build *b) {
-  int rc = tn_rig_device_config(r, i, &b->cfg);
-  if (rc != 0)
-    return rc;
-  int n = b->cfg.n_options < MAX_OPTS ? b->cfg.n_options : MAX_OPTS;
-  if (n > 0)
-    memcpy(b->opts, b->cfg.options, (size_t)n * sizeof *b->opts);
-  b->cfg.options = b->opts;
-  b->cfg.n_options = n;
-  char ids[4096] = "";
-  size_t len = 0;
-  double lo = HUGE_VAL, hi = -HUGE_VAL;
-  long max_ch = -1;
-  for (int c = 0; c < r->n_channels; c++) {
-    const tn_rig_channel *ch = &r->channels[c];
-    if (ch->device != i)
-      continue;
-    if (len + 16 < sizeof ids)
-      len += (size_t)snprintf(ids + len, sizeof ids - len, "%s%ld",
-                              len ? "," : "", ch->channel);
-    lo = fmin(lo, ch->min);
-    hi = fmax(hi, ch->max);
-    if (ch->channel > max_ch)
-      max_ch = ch->channel;
-  }
-  const char *drv = b->cfg.driver;
-  if (len && (!strcmp(drv, "dynamixel") || !strcmp(drv, "feetech") ||
-              !strcmp(drv, "lx16a"))) {
-    /* The id list can be long; it lives in a static per-device buffer. */
-    static char idbuf[TN_RIG_MAX_DEVICES][4096];
-    snprintf(idbuf[i % TN_RIG_MAX_DEVICES], sizeof idbuf[0], "%s", ids);
-    if (!tn_hw_config_option(&b->cfg, "ids") &&
-        b->cfg.n_options < MAX_OPTS + 4) {
-      b->opts[b->cfg.n_options].key = "ids";
-      b->opts[b->cfg.n_options].value = idbuf[i % TN_RIG_MAX_DEVICES];
-      b->cfg.n_options++;
-    }
-  }
-  if (!strcmp(drv, "maestro") && max_ch >= 0) {
-    /* A board with enough channels, whose own min/max settings let
-     * through the ranges the rig uses (a factory Maestro would clamp
-     * below 992 us). */
-    char v[32];
-    long boards[] = {6, 12, 18, 24};
-    long need = 24;
-    for (int k = 0; k < 4; k++)
-      if (max_ch < boards[k]) {
-        need = boards[k];
-        break;
-      }
-    snprintf(v, sizeof v, "%ld", need);
-    add_default(b, 0, "channels", v);
-    if (isfinite(lo)) {
-      snprintf(v, sizeof v, "%ld", (long)floor(fmax(0, fmin(lo, 3968))));
-      add_default(b, 1, "min_qus", v);
-      snprintf(v, sizeof v, "%ld", (long)ceil(fmin(16383, fmax(hi, 8000))));
-      add_default(b, 2, "max_qus", v);
-    }
-  }
-  return 0;
 }
 
 static int wait_for_signal(void) {
@@ -265,7 +185,7 @@ int tn_cmd_sim(int argc, char **argv) {
   tn_log_set_level(TN_LOG_WARN);
 
   tn_rig *rig = NULL;
-  dev_build *devs = NULL;
+  tn_cli_emu_config *devs = NULL;
   int n_dev = 0;
   int status = TN_EXIT_FAIL;
   tn_hw_option kv[MAX_OPTS + 2];
@@ -294,7 +214,7 @@ int tn_cmd_sim(int argc, char **argv) {
   }
   if (rig) {
     for (int i = 0; i < n_dev; i++) {
-      if (build_rig_device(rig, i, &devs[i]) != 0 ||
+      if (tn_cli_emu_config_from_rig(rig, i, 0, &devs[i]) != 0 ||
           !tn_emu_supported(devs[i].cfg.driver)) {
         status = tn_cli_fail("%s: device '%s': no emulator for driver '%s'",
                              rig_path, rig->devices[i].name,
