@@ -27,6 +27,9 @@ struct tn_dev {
   tn_ns timeout_ns;
   tn_ns interbyte_ns;
   tn_dev_stats stats;
+  tn_ns deadline_cap; /* 0: none */
+  uint32_t pending_faults;
+  int pending_ch;
   char errmsg[192];
   alignas(max_align_t) unsigned char priv[];
 };
@@ -452,6 +455,29 @@ void tn_dev_count_clamped(tn_dev *d) { d->stats.err[TN_DEV_ERR_CLAMPED]++; }
 void tn_dev_set_error_bits(tn_dev *d, uint32_t bits) {
   d->stats.last_error_bits = bits;
 }
+void tn_dev_report_error_bits(tn_dev *d, int ch, uint32_t bits) {
+  d->stats.last_error_bits = bits;
+  uint32_t mask = d->ops->fault_mask ? d->ops->fault_mask : UINT32_MAX;
+  bits &= mask;
+  if (!bits)
+    return;
+  if (!d->pending_faults)
+    d->pending_ch = ch;
+  d->pending_faults |= bits;
+}
+uint32_t tn_dev_faults_take(tn_dev *d, int *channel) {
+  uint32_t b = d->pending_faults;
+  if (channel)
+    *channel = b ? d->pending_ch : -1;
+  d->pending_faults = 0;
+  d->pending_ch = -1;
+  return b;
+}
+tn_ns tn_dev_now(const tn_dev *d) { return tn_link_now(d->link); }
+void tn_dev_set_deadline(tn_dev *d, tn_ns deadline) {
+  d->deadline_cap = deadline > 0 ? deadline : 0;
+}
+tn_ns tn_dev_deadline_get(const tn_dev *d) { return d->deadline_cap; }
 
 /* ---- transactions ---------------------------------------------------------------- */
 

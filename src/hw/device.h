@@ -72,6 +72,9 @@ typedef struct tn_dev_status {
   uint32_t error_bits; /* the protocol's own error bits (Maestro error
                           register, Dynamixel hardware error status) */
   int moving;          /* 1 moving, 0 settled, -1 unknown */
+  int torque;          /* 1 holding (torque or pulses on), 0 limp (torque
+                          off: a shutdown, a reset, a brown-out), -1 the
+                          protocol cannot tell */
 } tn_dev_status;
 
 /* Kinds of error a device counts. */
@@ -120,6 +123,9 @@ typedef struct tn_dev_wire {
 
 enum {
   TN_DEV_WIRE_READBACK = 1u << 0, /* include reading the n positions back */
+  TN_DEV_WIRE_STATUS = 1u << 1,   /* instead: one read_status health poll
+                                     (of one channel on TN_DEV_CAP_BUS_IDS
+                                     devices, of the device otherwise) */
 };
 
 /* ---- the driver table ----------------------------------------------------
@@ -202,6 +208,12 @@ struct tn_dev_ops {
    * NULL when the bit has no meaning. Does not block. */
   const char *(*error_bit_name)(int bit);
 
+  /* The error_bits that mean the device is not doing what it is told
+   * (overload, overheating, voltage, a latched shutdown, a Maestro serial
+   * error, which sends its servos home): a set one is a device fault for
+   * the streamer. 0 means every bit. */
+  uint32_t fault_mask;
+
   /* Optional (TN_ENOTSUP). Ask device/bus ID id (controllers without IDs
    * take id < 0 to mean "the device") who it is. id need not be a channel
    * of the table (scanning); the wrapper passes -1..253, the driver rejects
@@ -267,6 +279,39 @@ int tn_dev_wire_get(const tn_dev *d, int n, unsigned flags, tn_dev_wire *out);
 /* Wire time of tn_dev_wire_get's bytes at the link's byte time, ns (0 when
  * the link has no line rate). */
 tn_ns tn_dev_wire_time_ns(const tn_dev *d, const tn_dev_wire *w);
+/* ---- presence, faults and deadlines (the streamer's side) ----------------
+ * Now on the device's link clock (tn_link_now). */
+tn_ns tn_dev_now(const tn_dev *d);
+/* Cap every blocking call of this device at `deadline` (on the link's
+ * clock; 0 removes the cap): a transaction that would wait past it ends
+ * there with TN_ETIMEOUT. The streamer sets the end of the tick before it
+ * talks to a device, so a slow, silent or flooding peer cannot hold the
+ * streaming thread past its tick, whatever the driver's own timeouts. */
+void tn_dev_set_deadline(tn_dev *d, tn_ns deadline);
+tn_ns tn_dev_deadline_get(const tn_dev *d);
+/* The deadline for a reply of rx_bytes to a request of tx_bytes sent now:
+ * now + the wire time of both at the link's byte time + the device's return
+ * delay + the link's latency + the response margin (tn_dev_timeout_ns),
+ * and never past the cap of tn_dev_set_deadline. Drivers compute every
+ * reply deadline with it. */
+tn_ns tn_dev_reply_deadline(const tn_dev *d, size_t tx_bytes,
+                            size_t rx_bytes);
+/* Presence check before the first command: ask each configured channel
+ * (ping every bus ID on TN_DEV_CAP_BUS_IDS devices) or the controller
+ * (ping(-1): Maestro Get Errors, SSC-32 VER) whether it is there. Returns 0
+ * when all answered; TN_ENOTSUP when the protocol as configured cannot
+ * answer (Maestro in Mini SSC mode: write-only); else the first failure
+ * (TN_ETIMEOUT, TN_ECRC, ...) with msg naming what did not answer, the
+ * port and the baud ("id 7 did not answer a ping on serial:/dev/ttyUSB0 at
+ * 1000000 baud: no reply within 4 ms (wrong port or baud, no power, or no
+ * return line?)"). msg may be NULL. */
+int tn_dev_check(tn_dev *d, char *msg, size_t n);
+/* Device-reported faults since the last call: the error bits (with the
+ * driver's fault_mask applied) that any reply or status read carried,
+ * OR-ed together, and in *channel the channel index they came from first
+ * (-1: the device as a whole). Cleared by the call. */
+uint32_t tn_dev_faults_take(tn_dev *d, int *channel);
+
 /* Write the names of the set bits of bits, comma-separated, into buf
  * ("serial CRC error, serial timeout"); unnamed bits as "bit N". Returns
  * snprintf's length. */
@@ -316,6 +361,10 @@ void tn_dev_count_frame(tn_dev *d);
 void tn_dev_count_reply(tn_dev *d);
 void tn_dev_count_clamped(tn_dev *d);
 void tn_dev_set_error_bits(tn_dev *d, uint32_t bits);
+/* A reply (or status read) of channel index ch (-1: the device) carried
+ * error bits: record them as tn_dev_set_error_bits does, and keep the ones
+ * in the fault mask for tn_dev_faults_take. */
+void tn_dev_report_error_bits(tn_dev *d, int ch, uint32_t bits);
 /* Record a message for tn_dev_errmsg; returns code. */
 #if defined(__GNUC__)
 __attribute__((format(printf, 3, 4)))

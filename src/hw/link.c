@@ -33,6 +33,8 @@ struct tn_link {
   tn_link_err last;
   tn_link_fault_fn fault;
   void *fault_user;
+  const tn_clock *clock;
+  tn_ns latency_ns;
   char uri[TN_LINK_URI_MAX + 64];
   alignas(max_align_t) unsigned char priv[];
 };
@@ -214,6 +216,7 @@ static int open_ops(const tn_link_ops *ops, const tn_link_uri *u,
     return err_set(err, TN_ENOMEM, 0, "out of memory opening '%s'", uri);
   l->ops = ops;
   l->line = line;
+  l->clock = tn_clock_system();
   snprintf(l->uri, sizeof l->uri, "%s", uri);
   tn_ns deadline =
       tn_clock_now() + (timeout_ms > 0 ? timeout_ms : 2000) * TN_NS_PER_MS;
@@ -413,6 +416,17 @@ void tn_link_stats_get(const tn_link *l, tn_link_stats *out) {
 void tn_link_set_fault(tn_link *l, tn_link_fault_fn fn, void *user) {
   l->fault = fn;
   l->fault_user = user;
+}
+void tn_link_set_clock(tn_link *l, const tn_clock *c) {
+  l->clock = c ? c : tn_clock_system();
+}
+const tn_clock *tn_link_clock(const tn_link *l) { return l->clock; }
+tn_ns tn_link_latency_ns(const tn_link *l) { return l->latency_ns; }
+void tn_link_latency_set(tn_link *l, tn_ns latency_ns) {
+  l->latency_ns = latency_ns > 0 ? latency_ns : 0;
+}
+tn_ns tn_link_now(const tn_link *l) {
+  return l->clock->now(l->clock->user);
 }
 void *tn_link_priv(tn_link *l) { return l->priv; }
 void tn_link_line_set_current(tn_link *l, const tn_line_settings *s) {

@@ -9,9 +9,12 @@
  * This layer moves bytes and nothing else: it does not frame, checksum or
  * retry device protocols (that is the drivers' work), and it never prints.
  *
- * Time: every blocking call takes an absolute CLOCK_MONOTONIC deadline
- * (tn_clock_now() + timeout), so a driver's budget for one transaction is
- * spent once however many calls it takes.
+ * Time: every blocking call takes an absolute deadline on the link's clock
+ * (tn_link_now(l) + timeout), so a driver's budget for one transaction is
+ * spent once however many calls it takes. The clock is CLOCK_MONOTONIC for
+ * every OS backend; an in-process backend (an emulator on simulated time)
+ * may be given a manual clock with tn_link_set_clock, and then every
+ * deadline its callers compute is on that clock.
  *
  * Threads: a tn_link is used by one thread at a time; different links are
  * independent. */
@@ -244,6 +247,20 @@ const tn_link_ops *tn_link_get_ops(const tn_link *l);
 const char *tn_link_uri_text(const tn_link *l);
 /* Copy of the counters. */
 void tn_link_stats_get(const tn_link *l, tn_link_stats *out);
+/* The clock deadlines on this link are measured on (tn_clock_system() unless
+ * set). Set it right after open, before any I/O, and only for backends that
+ * do not wait on the OS (an fd backend polls CLOCK_MONOTONIC whatever the
+ * clock says). c is borrowed and must outlive the link; NULL restores the
+ * system clock. */
+void tn_link_set_clock(tn_link *l, const tn_clock *c);
+const tn_clock *tn_link_clock(const tn_link *l);
+/* Now on the link's clock. */
+tn_ns tn_link_now(const tn_link *l);
+/* How late a reply can reach the reader beyond its wire time because of the
+ * transport itself (a USB-serial adapter's latency timer, a network hop),
+ * ns; 0 when the backend knows of none. Reply deadlines add it. Backends
+ * set it at open with tn_link_latency_set. */
+tn_ns tn_link_latency_ns(const tn_link *l);
 /* The last failure on this link (code 0 when none yet). */
 const tn_link_err *tn_link_last_err(const tn_link *l);
 
@@ -278,6 +295,8 @@ int tn_link_fail(tn_link *l, int code, int os_errno, const char *fmt, ...);
 /* Backends that change line settings themselves (set_line) report the new
  * ones here so tn_link_line stays true. */
 void tn_link_line_set_current(tn_link *l, const tn_line_settings *s);
+/* The transport latency tn_link_latency_ns reports. */
+void tn_link_latency_set(tn_link *l, tn_ns latency_ns);
 
 /* Milliseconds from now until deadline for poll(), rounded up, clamped to
  * [0, INT32_MAX]. */
