@@ -1,8 +1,8 @@
 /* The generic half of every emulator: the wire-time model (bytes in and out
  * are timestamped at the configured baud), the reply queue, faults, tracing,
- * channels and option parsing. The protocol backends (emu_*.c) only parse
- * requests and build replies. This file does no I/O of its own beyond the
- * trace FILE the caller hands in. */
+ * channels, their power-on poses and the sampler, and option parsing. The
+ * protocol backends (emu_*.c) only parse requests and build replies. This
+ * file does no I/O of its own beyond the trace FILE the caller hands in. */
 #include "sim/emu_impl.h"
 
 #include "core/alloc.h"
@@ -23,7 +23,13 @@ typedef struct channel {
   tn_sim_servo servo;
   tn_sim_servo_params params;
   int stalled;
+  int placed;              /* an option set the power-on pose */
+  double pose_lo, pose_hi; /* where a drawn power-on pose may fall */
 } channel;
+
+/* Mixed into the seed for power-on poses, so that they and the fault
+ * decisions are independent streams ("pose" in ASCII). */
+#define POSE_SALT UINT64_C(0x706f7365)
 
 struct tn_emu {
   const tn_emu_ops *ops;
@@ -45,6 +51,14 @@ struct tn_emu {
   unsigned char *fired;
   int n_faults;
   tn_sim_rng rng;
+  uint64_t seed;
+  int touched; /* a byte or a later time has been seen: poses are final */
+  /* The sampler (tn_emu_samples_set). */
+  tn_ns smp_period, smp_next;
+  int smp_n, smp_cap;
+  tn_ns *smp_t;
+  double *smp_pos;
+  uint8_t *smp_hold;
   FILE *trace;
   void *priv;
   max_align_t priv_area[]; /* the backend's state (ops->priv_size) */
@@ -72,6 +86,61 @@ static long baud_from_uri(const char *uri) {
   errno = 0;
   long v = strtol(q + 5, &end, 10);
   return end != q + 5 && errno == 0 && v > 0 ? v : 0;
+}
+
+/* Every shaft no option placed goes to a pose drawn from the seed. One
+ * draw per channel whether or not it is used, so placing one channel does
+ * not move the others. */
+static void draw_poses(tn_emu *e) {
+  tn_sim_rng r;
+  tn_sim_rng_seed(&r, e->seed ^ POSE_SALT, e->name);
+  for (int i = 0; i < e->n_ch; i++) {
+    channel *c = &e->ch[i];
+    double u = tn_sim_rng_unit(&r);
+    if (c->placed)
+      continue;
+    double pos = round(c->pose_lo + u * (c->pose_hi - c->pose_lo));
+    tn_sim_servo_place(&c->servo, pos);
+    c->params.initial = c->servo.pos;
+  }
+}
+
+/* pose_range: "lo:hi,lo:hi,..." per channel in channel order. */
+static int opt_pose_range(tn_emu *e, const tn_hw_device_config *cfg) {
+  const char *v = tn_hw_config_option(cfg, "pose_range");
+  if (!v)
+    return 0;
+  const char *s = v;
+  for (int i = 0; *s; i++) {
+    if (i >= e->n_ch)
+      goto bad;
+    if (*s != ',') {
+      char *end;
+      errno = 0;
+      double lo = strtod(s, &end);
+      if (end == s || *end != ':' || errno == ERANGE || !isfinite(lo))
+        goto bad;
+      s = end + 1;
+      double hi = strtod(s, &end);
+      if (end == s || (*end && *end != ',') || errno == ERANGE ||
+          !isfinite(hi) || lo > hi)
+        goto bad;
+      s = end;
+      channel *c = &e->ch[i];
+      c->pose_lo = fmax(lo, c->params.min);
+      c->pose_hi = fmin(hi, c->params.max);
+      if (c->pose_lo > c->pose_hi)
+        goto bad;
+    }
+    if (*s == ',')
+      s++;
+  }
+  return 0;
+bad:
+  TN_LOGE("%s: option pose_range: expected lo:hi per channel (at most %d, "
+          "inside the device's range), got '%s'",
+          e->name, e->n_ch, v);
+  return TN_EINVAL;
 }
 
 int tn_emu_new(tn_emu **out, const tn_hw_device_config *cfg, tn_ns t0) {
@@ -108,6 +177,10 @@ int tn_emu_new(tn_emu **out, const tn_hw_device_config *cfg, tn_ns t0) {
     e->byte_ns = (tn_ns)(10 * TN_NS_PER_S / e->baud);
     rc = ops->init(e, cfg);
   }
+  if (rc == 0)
+    rc = opt_pose_range(e, cfg);
+  if (rc == 0)
+    draw_poses(e);
   if (rc != 0) {
     tn_emu_free(e);
     return rc;
@@ -125,6 +198,9 @@ void tn_emu_free(tn_emu *e) {
   tn_free(e->ch);
   tn_free(e->faults);
   tn_free(e->fired);
+  tn_free(e->smp_t);
+  tn_free(e->smp_pos);
+  tn_free(e->smp_hold);
   tn_free(e->name);
   tn_free(e->driver);
   tn_free(e);
@@ -133,12 +209,28 @@ void tn_emu_free(tn_emu *e) {
 void tn_emu_set_seed(tn_emu *e, uint64_t seed) {
   pthread_mutex_lock(&e->lock);
   tn_sim_rng_seed(&e->rng, seed, e->name);
+  e->seed = seed;
+  if (!e->touched)
+    draw_poses(e);
   pthread_mutex_unlock(&e->lock);
+}
+
+const char *tn_emu_fault_refusal(const tn_emu *e, tn_sim_fault_kind k) {
+  if ((unsigned)k < 32 && (e->ops->no_faults & (1u << k)))
+    return e->ops->no_faults_why ? e->ops->no_faults_why
+                                 : "the device cannot show it";
+  return NULL;
 }
 
 int tn_emu_add_fault(tn_emu *e, const tn_sim_fault *f) {
   if (f->device[0] && strcmp(f->device, e->name) != 0)
     return 0;
+  const char *why = tn_emu_fault_refusal(e, f->kind);
+  if (why) {
+    TN_LOGE("%s (%s): no %s fault: %s", e->name, e->driver,
+            tn_sim_fault_kind_name(f->kind), why);
+    return TN_ENOTSUP;
+  }
   pthread_mutex_lock(&e->lock);
   int rc = 0;
   tn_sim_fault *nf =
@@ -193,8 +285,45 @@ static int is_timed(tn_sim_fault_kind k) {
   return 0;
 }
 
-/* Fire the timed faults due by t, each at its own time, in time order. */
+static void take_sample(tn_emu *e, tn_ns ts) {
+  if (e->smp_n == e->smp_cap) {
+    int cap = e->smp_cap ? e->smp_cap * 2 : 1024;
+    if (cap > TN_EMU_MAX_SAMPLES)
+      cap = TN_EMU_MAX_SAMPLES;
+    size_t cells = (size_t)cap * (size_t)(e->n_ch ? e->n_ch : 1);
+    tn_ns *nt = e->smp_n < cap ? tn_reallocarray(e->smp_t, (size_t)cap,
+                                                 sizeof *nt)
+                               : NULL;
+    if (nt)
+      e->smp_t = nt;
+    double *np = nt ? tn_reallocarray(e->smp_pos, cells, sizeof *np) : NULL;
+    if (np)
+      e->smp_pos = np;
+    uint8_t *nh = np ? tn_realloc(e->smp_hold, cells) : NULL;
+    if (nh)
+      e->smp_hold = nh;
+    if (!nh) {
+      e->smp_period = 0; /* full, or out of memory: stop sampling */
+      return;
+    }
+    e->smp_cap = cap;
+  }
+  size_t base = (size_t)e->smp_n * (size_t)e->n_ch;
+  for (int i = 0; i < e->n_ch; i++) {
+    tn_sim_servo_step(&e->ch[i].servo, ts);
+    e->smp_pos[base + (size_t)i] = e->ch[i].servo.pos;
+    e->smp_hold[base + (size_t)i] = (uint8_t)e->ch[i].servo.enabled;
+  }
+  e->smp_t[e->smp_n++] = ts;
+  e->smp_next += e->smp_period;
+}
+
+/* Bring the device to time t: timed faults and samples due by then, each at
+ * its own time and in time order, with the backend's housekeeping (PWM
+ * frames, watchdogs) run up to each of them first. */
 static void advance(tn_emu *e, tn_ns t) {
+  if (t > e->t0)
+    e->touched = 1;
   for (;;) {
     int best = -1;
     for (int i = 0; i < e->n_faults; i++)
@@ -202,11 +331,21 @@ static void advance(tn_emu *e, tn_ns t) {
           e->t0 + e->faults[i].at_ns <= t &&
           (best < 0 || e->faults[i].at_ns < e->faults[best].at_ns))
         best = i;
-    if (best < 0)
+    tn_ns tf = best >= 0 ? e->t0 + e->faults[best].at_ns : INT64_MAX;
+    tn_ns ts = e->smp_period > 0 && e->smp_next <= t ? e->smp_next
+                                                      : INT64_MAX;
+    if (best < 0 && ts == INT64_MAX)
       break;
+    if (ts < tf) {
+      if (e->ops->tick)
+        e->ops->tick(e, ts);
+      take_sample(e, ts);
+      continue;
+    }
     const tn_sim_fault *f = &e->faults[best];
-    tn_ns tf = e->t0 + f->at_ns;
     e->fired[best] = 1;
+    if (e->ops->tick)
+      e->ops->tick(e, tf);
     if (f->kind == TN_SIM_FAULT_STALL) {
       for (int i = 0; i < e->n_ch; i++)
         if (f->id == TN_SIM_FAULT_ALL_IDS || f->id == e->ch[i].id) {
@@ -226,6 +365,8 @@ int tn_emu_write(tn_emu *e, const uint8_t *data, size_t n, tn_ns t) {
   if (!e || (!data && n))
     return TN_EINVAL;
   pthread_mutex_lock(&e->lock);
+  if (n)
+    e->touched = 1;
   tn_ns start = t > e->rx_wire ? t : e->rx_wire;
   trace(e, start, '>', data, n);
   for (size_t i = 0; i < n; i++) {
@@ -289,6 +430,74 @@ double tn_emu_channel_pos(tn_emu *e, int i, tn_ns t) {
   }
   pthread_mutex_unlock(&e->lock);
   return v;
+}
+
+int tn_emu_channel_holding(tn_emu *e, int i, tn_ns t) {
+  tn_emu_channel_state st;
+  return tn_emu_channel_state_get(e, i, t, &st) == 0 ? st.holding : -1;
+}
+
+int tn_emu_channel_state_get(tn_emu *e, int i, tn_ns t,
+                             tn_emu_channel_state *out) {
+  if (!e || i < 0 || i >= e->n_ch || !out)
+    return TN_EINVAL;
+  pthread_mutex_lock(&e->lock);
+  advance(e, t);
+  channel *c = &e->ch[i];
+  tn_sim_servo_step(&c->servo, t);
+  *out = (tn_emu_channel_state){
+      .pos = c->servo.pos,
+      .vel = c->servo.vel,
+      .goal = c->servo.apply_at >= 0 ? c->servo.commanded : c->servo.goal,
+      .initial = c->params.initial,
+      .holding = c->servo.enabled,
+      .stalled = c->stalled,
+      .moving = tn_sim_servo_moving(&c->servo) && !c->stalled};
+  pthread_mutex_unlock(&e->lock);
+  return 0;
+}
+
+int tn_emu_samples_set(tn_emu *e, tn_ns period_ns) {
+  if (!e || (period_ns != 0 && period_ns < TN_NS_PER_US))
+    return TN_EINVAL;
+  pthread_mutex_lock(&e->lock);
+  e->smp_period = period_ns;
+  if (period_ns > 0) {
+    /* On the emulator's own grid from t0, from now on. */
+    tn_ns k = (e->now - e->t0 + period_ns - 1) / period_ns;
+    e->smp_next = e->t0 + k * period_ns;
+    if (e->smp_n >= TN_EMU_MAX_SAMPLES)
+      e->smp_period = 0;
+  }
+  pthread_mutex_unlock(&e->lock);
+  return 0;
+}
+
+int tn_emu_samples_n(tn_emu *e) {
+  pthread_mutex_lock(&e->lock);
+  int n = e->smp_n;
+  pthread_mutex_unlock(&e->lock);
+  return n;
+}
+
+int tn_emu_sample_get(tn_emu *e, int k, tn_ns *t, double *pos,
+                      uint8_t *holding) {
+  pthread_mutex_lock(&e->lock);
+  int rc = TN_EINVAL;
+  if (k >= 0 && k < e->smp_n) {
+    size_t base = (size_t)k * (size_t)e->n_ch;
+    if (t)
+      *t = e->smp_t[k];
+    for (int i = 0; i < e->n_ch; i++) {
+      if (pos)
+        pos[i] = e->smp_pos[base + (size_t)i];
+      if (holding)
+        holding[i] = e->smp_hold[base + (size_t)i];
+    }
+    rc = 0;
+  }
+  pthread_mutex_unlock(&e->lock);
+  return rc;
 }
 
 /* --- for the backends ---------------------------------------------------- */
@@ -392,11 +601,28 @@ int tn_emu_add_channel(tn_emu *e, int id, const tn_sim_servo_params *p) {
   memset(c, 0, sizeof *c);
   c->id = id;
   c->params = *p;
+  c->placed = !isnan(p->initial);
+  if (!c->placed) /* drawn once init is done (draw_poses) */
+    c->params.initial = 0.5 * (p->min + p->max);
+  c->pose_lo = p->min;
+  c->pose_hi = p->max;
   snprintf(c->name, sizeof c->name, "%s.%d", e->name, id);
-  int rc = tn_sim_servo_init(&c->servo, p, e->now);
+  int rc = tn_sim_servo_init(&c->servo, &c->params, e->now);
   if (rc != 0)
     return rc;
   return e->n_ch++;
+}
+
+void tn_emu_pose_range_set(tn_emu *e, int i, double lo, double hi) {
+  if (i < 0 || i >= e->n_ch)
+    return;
+  channel *c = &e->ch[i];
+  lo = fmax(lo, c->params.min);
+  hi = fmin(hi, c->params.max);
+  if (lo <= hi) {
+    c->pose_lo = lo;
+    c->pose_hi = hi;
+  }
 }
 
 int tn_emu_find_id(const tn_emu *e, int id) {

@@ -4,8 +4,13 @@
  * Ping, Read, Write, Reg Write/Action, Factory Reset, Reboot, Clear,
  * Sync/Bulk Read and Write; status packets after each servo's Return Delay
  * Time, chained on the bus in list order; Status Return Level; hardware
- * error status with the Alert bit and the Shutdown mask; the bus watchdog
- * (address 98), which on expiry stops the servo and turns its torque off.
+ * error status with the Alert bit in every status packet and the Shutdown
+ * mask; the bus watchdog (address 98; e-Manual "Bus Watchdog"): when no
+ * instruction packet reaches a servo within 98 x 20 ms while its torque is
+ * on, it stops where it is at once (profile applied as 0), KEEPS its torque
+ * on and holds, 98 reads 255 (-1), and the goal items (100, 102, 104, 116)
+ * answer Data Range Error until 98 is written 0. Servos power up with
+ * torque off, the shaft at `initial` or at a pose drawn from the seed.
  *
  * Not emulated: current, velocity and PWM operating modes move nothing (the
  * goal is stored), indirect addresses read as zero, control-table backup,
@@ -366,8 +371,15 @@ static int do_write(dxl *d, servo *s, tn_emu *e, unsigned addr,
       return RANGE;
     if (addr <= 7 && addr + n > 7 && tmp.ct[7] > 252)
       return RANGE;
-    if (addr <= 98 && addr + n > 98 && s->ct[98] == 255 && tmp.ct[98] != 0)
-      return RANGE; /* an expired watchdog must be cleared with 0 first */
+    if (addr <= 98 && addr + n > 98 && tmp.ct[98] != 0 &&
+        (s->ct[98] == 255 || tmp.ct[98] > 127))
+      return RANGE; /* 1..127 arm it; an expired one is cleared with 0 */
+    /* After a bus watchdog expiry the goal values are read-only: the
+     * e-Manual's example answers a Goal Velocity write with Data Range
+     * Error until 98 is written 0 (in the same packet counts too). */
+    if (s->ct[98] == 255 && tmp.ct[98] == 255 &&
+        ((addr < 108 && addr + n > 100) || (addr < 120 && addr + n > 116)))
+      return RANGE;
   } else {
     if (addr <= 30 && addr + n >= 32) {
       unsigned g = (unsigned)ct_get(&tmp, 30, 2);
@@ -746,7 +758,10 @@ static void event(tn_emu *e, const tn_sim_fault *f, tn_ns t) {
 }
 
 /* The bus watchdog (2.0, address 98, 20 ms units): no instruction for this
- * servo within the time stops it, turns torque off and reads back 255. */
+ * servo within the time while torque is on, and it stops where it is at
+ * once ("Profile Acceleration(108) and Profile Velocity(112) are applied as
+ * 0"), torque staying on, and 98 reads 255. It is not a torque-off: a rig
+ * that wants its servos limp on host loss cannot get that from here. */
 static void tick(tn_emu *e, tn_ns t) {
   dxl *d = tn_emu_priv(e);
   if (d->proto != 2)
@@ -754,13 +769,12 @@ static void tick(tn_emu *e, tn_ns t) {
   for (int i = 0; i < d->n; i++) {
     servo *s = &d->sv[i];
     uint8_t wd = s->ct[98];
-    if (wd == 0 || wd == 255 || !s->ct[64])
+    if (wd == 0 || wd > 127 || !s->ct[64])
       continue;
     tn_ns limit = s->wd_last + (tn_ns)wd * 20 * TN_NS_PER_MS;
     if (t >= limit) {
       s->ct[98] = 255;
-      s->ct[64] = 0;
-      tn_sim_servo_set_enabled(tn_emu_servo(e, s->ch, limit), limit, 0);
+      tn_sim_servo_stop(tn_emu_servo(e, s->ch, limit), limit);
     }
   }
 }
@@ -790,8 +804,9 @@ static int init(tn_emu *e, const tn_hw_device_config *c) {
     return rc;
   if ((rc = tn_emu_opt_long(c, "return_delay", -1, -1, 254, &rdt)) != 0)
     return rc;
-  double mid = proto == 2 ? 2048 : 512;
-  if ((rc = tn_emu_opt_double(c, "initial", mid, &d->initial)) != 0)
+  /* initial: every servo's power-on position; absent: drawn from the seed
+   * inside the position limits (or pose_range). */
+  if ((rc = tn_emu_opt_double(c, "initial", (double)NAN, &d->initial)) != 0)
     return rc;
   tn_sim_servo_params p;
   tn_sim_servo_params_init(&p, 0, proto == 2 ? 4095 : 1023, d->initial);

@@ -11,7 +11,8 @@
  * EEPROM lock only gates what survives a brown-out, the position-calibrate
  * instruction (0x0B) and torque-enable 128 re-centre the reported position
  * but nothing else. A frame with a bad checksum is dropped without a reply
- * (the doc's expected behaviour). */
+ * (the doc's expected behaviour). Servos power up with torque off and the
+ * shaft at `initial` or at a pose drawn from the seed. */
 #include "sim/emu_impl.h"
 
 #include "core/err.h"
@@ -381,8 +382,9 @@ static int init(tn_emu *e, const tn_hw_device_config *c) {
   /* STS3215 at 12 V: about 3400 steps/s (feetech_scs.md); SCS0009 about
    * 0.1 s per 60 degrees over 1024 steps per 200 degrees. */
   f->hw_vel = f->big_endian ? 3000 : 3400;
-  if ((rc = tn_emu_opt_double(c, "initial", f->big_endian ? 512 : 2048,
-                              &f->initial)) != 0)
+  /* initial: every servo's power-on position; absent: drawn from the seed
+   * (or pose_range). Torque is off at power-on either way. */
+  if ((rc = tn_emu_opt_double(c, "initial", (double)NAN, &f->initial)) != 0)
     return rc;
   int ids[MAX_SERVOS], n;
   if ((rc = tn_emu_opt_ids(c, "1", 0, 253, ids, MAX_SERVOS, &n)) != 0)

@@ -22,6 +22,10 @@ typedef struct tn_emu_ops {
   void (*event)(tn_emu *e, const tn_sim_fault *f, tn_ns t);
   /* Periodic housekeeping up to t (watchdogs). Optional. */
   void (*tick)(tn_emu *e, tn_ns t);
+  /* Fault kinds the device cannot show (bit 1u << kind), refused by
+   * tn_emu_add_fault with no_faults_why. */
+  unsigned no_faults;
+  const char *no_faults_why;
 } tn_emu_ops;
 
 extern const tn_emu_ops tn_emu_maestro_ops;
@@ -44,8 +48,14 @@ tn_ns tn_emu_reply(tn_emu *e, tn_ns t, tn_ns delay_ns, const uint8_t *d,
                   size_t n);
 
 /* Add a channel with servo parameters p (device units) at bus id / channel
- * number id. Returns its index or TN_ENOMEM. */
+ * number id. p->initial NAN means "no option placed this shaft": once init
+ * has returned, emu.c draws its power-on pose from the seed inside the
+ * channel's pose range (default p->min..p->max; tn_emu_pose_range_set; the
+ * pose_range option overrides both). Returns its index or TN_ENOMEM. */
 int tn_emu_add_channel(tn_emu *e, int id, const tn_sim_servo_params *p);
+/* The device's own range for channel i's power-on pose (a Maestro's
+ * min/max pulse, a bus servo's angle limits). */
+void tn_emu_pose_range_set(tn_emu *e, int i, double lo, double hi);
 /* Channel index of id, or -1. */
 int tn_emu_find_id(const tn_emu *e, int id);
 /* The servo of channel i, stepped to t. */

@@ -70,9 +70,8 @@ static void power_on(lx16a *x, servo *s, tn_emu *e, tn_ns t, int keep) {
   s->led_off = 0;
   s->alarm = 0;
   s->temp = 30;
-  tn_sim_servo *m = tn_emu_servo(e, s->ch, t);
-  tn_sim_servo_set_enabled(m, t, 0);
-  s->pos_cmd = (int)lround(m->pos);
+  tn_sim_servo_set_enabled(tn_emu_servo(e, s->ch, t), t, 0);
+  s->pos_cmd = -1; /* no move yet: MOVE_TIME_READ reports the shaft */
   s->time_ms = 0;
   (void)x;
 }
@@ -130,7 +129,7 @@ static void command(tn_emu *e, lx16a *x, servo *s, uint8_t cmd,
       start_move(x, s, e, (int)tn_emu_le16(p), (int)tn_emu_le16(p + 2), t);
     break;
   case 2:
-    put16(r, s->pos_cmd);
+    put16(r, s->pos_cmd >= 0 ? s->pos_cmd : (int)lround(m->pos) - s->offset);
     put16(r + 2, s->time_ms);
     rn = 4;
     break;
@@ -383,8 +382,10 @@ static int init(tn_emu *e, const tn_hw_device_config *c) {
   /* 0.16 s per 60 degrees at 0.24 degrees per unit. */
   x->hw_vel = 60.0 / 0.16 / 0.24;
   x->delay_ns = tn_emu_opt_delay(c, 100 * TN_NS_PER_US);
+  /* initial: every servo's power-on position; absent: drawn from the seed
+   * inside the angle limits 0..1000 (or pose_range), unloaded either way. */
   double initial;
-  if ((rc = tn_emu_opt_double(c, "initial", 500, &initial)) != 0)
+  if ((rc = tn_emu_opt_double(c, "initial", (double)NAN, &initial)) != 0)
     return rc;
   int ids[MAX_SERVOS], n;
   if ((rc = tn_emu_opt_ids(c, "1", 0, 253, ids, MAX_SERVOS, &n)) != 0)
@@ -403,6 +404,7 @@ static int init(tn_emu *e, const tn_hw_device_config *c) {
       return ch;
     s->ch = ch;
     s->id = ids[i];
+    tn_emu_pose_range_set(e, ch, 0, 1000);
     power_on(x, s, e, tn_emu_t0(e), 0);
   }
   x->n = n;

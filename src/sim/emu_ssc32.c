@@ -5,10 +5,17 @@
  * per channel: the board's pulse generator (what QP reports) and the hobby
  * servo on the pin, which sees the pulse once per 20 ms frame.
  *
+ * At power-on and after a brown-out no pin pulses (ssc32.md: a servo gets
+ * no pulse until its first command), offsets are lost, and every servo is
+ * limp wherever its shaft was: initial_us places the shafts, else each is
+ * at a pose drawn from the seed.
+ *
  * Not emulated: discrete/byte outputs drive no model (accepted, the channel
  * stops pulsing), inputs read as released (A..F '1') and 0 V (VA..VH 0),
  * registers (R), baud changes, and mixing command types in one line is
- * accepted rather than refused. */
+ * accepted rather than refused. The board has no watchdog, and a hobby
+ * servo tells it nothing, so overload and overheating cannot be shown
+ * (refused). */
 #include "sim/emu_impl.h"
 
 #include "core/err.h"
@@ -67,12 +74,33 @@ static int init(tn_emu *e, const tn_hw_device_config *c) {
   p.quantum = 1;
   if ((rc = tn_emu_opt_servo(c, &p)) != 0)
     return rc;
+  /* initial_us: each shaft's power-on position by channel, "1500,1400,..."
+   * (0 or missing: drawn from the seed). */
+  const char *init_s = tn_hw_config_option(c, "initial_us");
   /* All 32 pins exist on the board, each with a servo model. */
   for (int ch = 0; ch < N_CH; ch++) {
-    int k = tn_emu_add_channel(e, ch, &p);
+    tn_sim_servo_params pc = p;
+    pc.initial = (double)NAN;
+    if (init_s && *init_s) {
+      long v = 0;
+      const char *next = init_s;
+      if (*init_s != ',') {
+        char *end;
+        v = strtol(init_s, &end, 10);
+        if (end == init_s || v < 0 || v > 3000 || (*end && *end != ','))
+          return TN_EINVAL;
+        next = end;
+      }
+      if (v > 0)
+        pc.initial = (double)v;
+      init_s = *next ? next + 1 : next;
+    }
+    int k = tn_emu_add_channel(e, ch, &pc);
     if (k < 0)
       return k;
   }
+  if (init_s && *init_s)
+    return TN_EINVAL; /* more entries than pins */
   power_on(e, b, tn_emu_t0(e));
   return 0;
 }
@@ -314,4 +342,8 @@ const tn_emu_ops tn_emu_ssc32_ops = {
     .rx_byte = rx_byte,
     .event = event,
     .tick = tick,
+    .no_faults = 1u << TN_SIM_FAULT_OVERLOAD | 1u << TN_SIM_FAULT_OVERHEAT,
+    .no_faults_why = "a PWM board has no sensor for its servos' load or "
+                     "temperature (a hobby servo reports nothing back); "
+                     "stall blocks a shaft, brownout resets the board",
 };

@@ -144,6 +144,21 @@ void tn_sim_servo_set_enabled(tn_sim_servo *s, tn_ns t, int on) {
   s->apply_at = -1;
 }
 
+void tn_sim_servo_place(tn_sim_servo *s, double pos) {
+  double x = clampd(pos, s->p.min, s->p.max);
+  s->p.initial = x;
+  s->goal = s->commanded = s->ref = s->pos = x;
+  s->ref_vel = s->vel = 0;
+  s->apply_at = -1;
+}
+
+void tn_sim_servo_stop(tn_sim_servo *s, tn_ns t) {
+  tn_sim_servo_step(s, t);
+  s->goal = s->commanded = s->ref = s->pos;
+  s->ref_vel = s->vel = 0;
+  s->apply_at = -1;
+}
+
 void tn_sim_servo_set_stalled(tn_sim_servo *s, tn_ns t, int stalled) {
   tn_sim_servo_step(s, t);
   s->stalled = stalled != 0;

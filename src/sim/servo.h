@@ -72,6 +72,14 @@ void tn_sim_servo_set_limits(tn_sim_servo *s, tn_ns t, double max_vel,
  * on holds the present position until a new target arrives. */
 void tn_sim_servo_set_enabled(tn_sim_servo *s, tn_ns t, int on);
 
+/* Put the shaft at pos (clamped to the end stops), at rest, with no motion
+ * pending and every setting kept: where it happens to be at power-on. */
+void tn_sim_servo_place(tn_sim_servo *s, double pos);
+
+/* Stop at time t where the shaft is, at once (no braking ramp), torque
+ * unchanged: a "stop now" command or a watchdog's stop. */
+void tn_sim_servo_stop(tn_sim_servo *s, tn_ns t);
+
 /* Stall at time t: the shaft stops where it is and stays until un-stalled. */
 void tn_sim_servo_set_stalled(tn_sim_servo *s, tn_ns t, int stalled);
 

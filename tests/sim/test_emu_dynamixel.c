@@ -219,7 +219,7 @@ static void test_profile_motion(void **state) {
   make_table();
   /* No lag, so the shaft is the profile: velocity 100 (22.9 rpm = 1563.3
    * ticks/s), acceleration 50 (10728.9 rev/min^2 = 12207 ticks/s^2). */
-  tn_emu *e = sc_emu("dynamixel", "ids=1;baud=1000000;tau_ms=0");
+  tn_emu *e = sc_emu("dynamixel", "ids=1;baud=1000000;tau_ms=0;initial=2048");
   tn_ns t = 0;
   SC_EXPECT(e, &t, "FF FF FD 00 01 09 00 03 70 00 64 00 00 00 F5 39", D8);
   SC_EXPECT(e, &t, "FF FF FD 00 01 09 00 03 6C 00 32 00 00 00 F3 A1", D8);
@@ -241,6 +241,97 @@ static void test_profile_motion(void **state) {
   tn_emu_free(e);
 }
 
+/* The bus watchdog as the e-Manual (control_table_buswatchdog) describes
+ * it: no instruction within 98 x 20 ms while torque is on, and the servo
+ * stops where it is at once, torque staying on; 98 reads -1 (255); writes
+ * to the goal values answer Data Range Error (4) until 98 is written 0. */
+static void test_bus_watchdog(void **state) {
+  (void)state;
+  make_table();
+  tn_emu *e =
+      sc_emu("dynamixel", "ids=1,2;baud=1000000;initial=1000;tau_ms=0");
+  tn_ns t = 0;
+  char req[512], want[512];
+  uint8_t one = 1, ff = 0xFF, zero = 0;
+  char ok[128], range[128];
+  status2(ok, sizeof ok, 1, 0, NULL, 0);
+  status2(range, sizeof range, 1, 4, NULL, 0);
+  assert_string_equal(ok, D8);
+  /* A slow move (profile velocity 20 = 312.7 ticks/s, no acceleration
+   * limit) from 1000 to 3000 under a 100 ms watchdog. */
+  write4(req, sizeof req, 1, 112, 20);
+  SC_EXPECT(e, &t, req, ok);
+  SC_EXPECT(e, &t, "FF FF FD 00 01 06 00 03 40 00 01 DB 66", ok);
+  write1(req, sizeof req, 1, 98, 5);
+  SC_EXPECT(e, &t, req, ok);
+  write4(req, sizeof req, 1, 116, 3000);
+  uint8_t b[64];
+  size_t n = sc_hex(req, b);
+  /* The goal packet (16 bytes at 1 Mbit/s) is complete at t + 160 us: the
+   * last instruction, so the watchdog expires 100 ms after it. */
+  tn_ns t_goal = t;
+  assert_int_equal(tn_emu_write(e, b, n, t_goal), 0);
+  tn_ns t_exp = t_goal + SC_US(160) + SC_MS(100);
+  assert_int_equal(tn_emu_read(e, b, sizeof b, t_goal + SC_MS(5)), 11);
+  double v = 20 * 0.229 * 4096 / 60;
+  /* Still moving just before expiry, stopped at once after it. */
+  double p_before = tn_emu_channel_pos(e, 0, t_exp - SC_MS(2));
+  double p_exp = tn_emu_channel_pos(e, 0, t_exp + SC_MS(1));
+  assert_true(fabs(p_before - (1000 + v * 0.098)) < 3);
+  assert_true(p_exp - p_before < v * 0.004);
+  assert_true(tn_emu_channel_pos(e, 0, t_exp + SC_MS(500)) == p_exp);
+  assert_int_equal(tn_emu_channel_holding(e, 0, t_exp + SC_MS(500)), 1);
+  t = t_exp + SC_MS(500);
+  /* Torque is still on; 98 reads 255 (-1). */
+  read_req(req, sizeof req, 1, 64, 1);
+  status2(want, sizeof want, 1, 0, &one, 1);
+  SC_EXPECT(e, &t, req, want);
+  read_req(req, sizeof req, 1, 98, 1);
+  status2(want, sizeof want, 1, 0, &ff, 1);
+  SC_EXPECT(e, &t, req, want);
+  /* The goal values are read-only: Goal Position, Goal Velocity, Goal PWM
+   * answer Data Range Error and the shaft stays; a profile write is not a
+   * goal value and is taken. */
+  write4(req, sizeof req, 1, 116, 2000);
+  SC_EXPECT(e, &t, req, range);
+  write4(req, sizeof req, 1, 104, 50);
+  SC_EXPECT(e, &t, req, range);
+  uint8_t pwm[4] = {100, 0, 0x10, 0};
+  pkt2(req, sizeof req, 1, 0x03, pwm, 4);
+  SC_EXPECT(e, &t, req, range);
+  write4(req, sizeof req, 1, 112, 0);
+  SC_EXPECT(e, &t, req, ok);
+  assert_true(tn_emu_channel_pos(e, 0, t + SC_MS(300)) == p_exp);
+  t += SC_MS(300);
+  /* Re-arming without clearing first is refused; 0 clears. */
+  write1(req, sizeof req, 1, 98, 50);
+  SC_EXPECT(e, &t, req, range);
+  write1(req, sizeof req, 1, 98, 0);
+  SC_EXPECT(e, &t, req, ok);
+  read_req(req, sizeof req, 1, 98, 1);
+  status2(want, sizeof want, 1, 0, &zero, 1);
+  SC_EXPECT(e, &t, req, want);
+  /* 1..127 arm it, anything else is out of range. */
+  write1(req, sizeof req, 1, 98, 128);
+  SC_EXPECT(e, &t, req, range);
+  /* The goal is writable again and the servo moves (profile velocity 0:
+   * the Velocity Limit, 5159 ticks/s). */
+  write4(req, sizeof req, 1, 116, 2000);
+  SC_EXPECT(e, &t, req, ok);
+  assert_true(fabs(tn_emu_channel_pos(e, 0, t + SC_MS(500)) - 2000) < 0.5);
+  /* Torque off: the watchdog does not count (servo 2 never had torque). */
+  assert_int_equal(tn_emu_channel_holding(e, 1, t), 0);
+  write1(req, sizeof req, 1, 64, 0);
+  SC_EXPECT(e, &t, req, ok);
+  write1(req, sizeof req, 1, 98, 1);
+  SC_EXPECT(e, &t, req, ok);
+  t += SC_MS(200);
+  read_req(req, sizeof req, 1, 98, 1);
+  status2(want, sizeof want, 1, 0, &one, 1);
+  SC_EXPECT(e, &t, req, want);
+  tn_emu_free(e);
+}
+
 static void test_watchdog_and_faults(void **state) {
   (void)state;
   make_table();
@@ -250,18 +341,7 @@ static void test_watchdog_and_faults(void **state) {
   tn_emu_add_fault(e, &f);
   tn_ns t = 0;
   char req[512], want[512];
-  SC_EXPECT(e, &t, "FF FF FD 00 01 06 00 03 40 00 01 DB 66", D8);
-  write1(req, sizeof req, 1, 98, 5); /* 100 ms */
-  SC_EXPECT(e, &t, req, D8);
-  t += SC_MS(150);
-  /* Torque went off and the watchdog reads 255. */
-  uint8_t off = 0, ff = 0xFF;
-  read_req(req, sizeof req, 1, 64, 1);
-  status2(want, sizeof want, 1, 0, &off, 1);
-  SC_EXPECT(e, &t, req, want);
-  read_req(req, sizeof req, 1, 98, 1);
-  status2(want, sizeof want, 1, 0, &ff, 1);
-  SC_EXPECT(e, &t, req, want);
+  uint8_t off = 0;
   /* ID 2 overloads at 0.5 s: Alert bit on every status, error bit 5 in
    * Hardware Error Status, torque off by the default Shutdown mask. */
   t = SC_MS(600);
@@ -285,7 +365,7 @@ static void test_watchdog_and_faults(void **state) {
 static void test_stall_and_brownout(void **state) {
   (void)state;
   make_table();
-  tn_emu *e = sc_emu("dynamixel", "ids=1;baud=1000000");
+  tn_emu *e = sc_emu("dynamixel", "ids=1;baud=1000000;initial=2048");
   tn_sim_fault f;
   assert_int_equal(tn_sim_fault_parse("stall:1@0.2s", &f), 0);
   tn_emu_add_fault(e, &f);
@@ -321,7 +401,7 @@ static void test_stall_and_brownout(void **state) {
 
 static void test_protocol1(void **state) {
   (void)state;
-  tn_emu *e = sc_emu("dynamixel", "protocol=1;ids=0-2;baud=1000000");
+  tn_emu *e = sc_emu("dynamixel", "protocol=1;ids=0-2;baud=1000000;initial=512");
   tn_ns t = 0;
   SC_EXPECT(e, &t, "FF FF 01 02 01 FB", "FF FF 01 02 00 FC");       /* P2 */
   SC_EXPECT(e, &t, "FF FF 01 04 02 2B 01 CC", "FF FF 01 03 00 20 DB"); /* P3 */
@@ -390,6 +470,7 @@ int main(void) {
       cmocka_unit_test(test_table_rules),
       cmocka_unit_test(test_wire_time),
       cmocka_unit_test(test_profile_motion),
+      cmocka_unit_test(test_bus_watchdog),
       cmocka_unit_test(test_watchdog_and_faults),
       cmocka_unit_test(test_stall_and_brownout),
       cmocka_unit_test(test_protocol1),

@@ -14,7 +14,7 @@ static const char *lx(int id, int cmd, const char *params_hex) {
 
 static void test_vectors(void **state) {
   (void)state;
-  tn_emu *e = sc_emu("lx16a", "ids=1,2");
+  tn_emu *e = sc_emu("lx16a", "ids=1,2;initial=500");
   tn_ns t = 0;
   SC_EXPECT(e, &t, "55 55 01 03 1C DF", "55 55 01 05 1C F4 01 E8"); /* L3/L4 */
   SC_EXPECT(e, &t, "55 55 01 07 01 00 00 00 00 F6", ""); /* L2 */
@@ -67,7 +67,7 @@ static void test_negative_and_overheat(void **state) {
 
 static void test_over_pty(void **state) {
   (void)state;
-  tn_emu *e = sc_emu("lx16a", "");
+  tn_emu *e = sc_emu("lx16a", "initial=500");
   tn_sim_endpoint *ep;
   assert_int_equal(tn_sim_endpoint_open_pty(&ep, e, NULL, NULL), 0);
   int fd = sc_open(tn_sim_endpoint_path(ep));

@@ -81,10 +81,11 @@ static void test_crc_mode(void **state) {
   uint8_t q[2] = {0x90, 0x00};
   snprintf(req, sizeof req, "90 00 %02X", crc7(q, 2));
   SC_EXPECT(e, &t, req, "70 17"); /* replies carry no CRC */
-  /* A bad CRC: ignored, error bit 3. */
+  /* A bad CRC: the command is ignored, error bit 3 is set, and like every
+   * error it sends the channels home: factory home is off. */
   SC_EXPECT(e, &t, "84 00 20 1F 00", "");
   snprintf(req, sizeof req, "90 00 %02X", crc7(q, 2));
-  SC_EXPECT(e, &t, req, "70 17");
+  SC_EXPECT(e, &t, req, "00 00");
   uint8_t ge = 0xA1;
   snprintf(req, sizeof req, "A1 %02X", crc7(&ge, 1));
   SC_EXPECT(e, &t, req, "08 00");
@@ -115,7 +116,7 @@ static void test_speed_ramp(void **state) {
 
 static void test_physical_servo(void **state) {
   (void)state;
-  tn_emu *e = sc_emu("maestro", "");
+  tn_emu *e = sc_emu("maestro", "initial_qus=6000");
   uint8_t b[8];
   size_t n = sc_hex("84 00 40 3E", b); /* 8000 at 5 ms */
   tn_emu_write(e, b, n, SC_MS(5));

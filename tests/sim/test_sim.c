@@ -33,11 +33,12 @@ static void test_record_csv(void **state) {
 static void test_sim_over_ptys(void **state) {
   (void)state;
   char *dir = tn_test_tmpdir();
-  tn_hw_option bus_opt[] = {{"ids", "1-2"}, {"baud", "1000000"}};
+  tn_hw_option bus_opt[] = {
+      {"ids", "1-2"}, {"baud", "1000000"}, {"initial", "2048"}};
   tn_hw_option arm_opt[] = {{"channels", "6"}};
   tn_hw_device_config devs[] = {
       {.name = "bus", .driver = "dynamixel", .uri = "sim",
-       .options = bus_opt, .n_options = 2},
+       .options = bus_opt, .n_options = 3},
       {.name = "arms", .driver = "maestro", .uri = "sim",
        .options = arm_opt, .n_options = 1},
   };
@@ -118,7 +119,7 @@ static void test_socketpair_endpoint(void **state) {
   (void)state;
   /* The in-process pair: a socketpair(AF_UNIX, SOCK_STREAM) served by the
    * same thread as a pty, wire-time model included. */
-  tn_emu *e = sc_emu("lx16a", "");
+  tn_emu *e = sc_emu("lx16a", "initial=500");
   tn_sim_endpoint *ep;
   int fd = -1;
   assert_int_equal(tn_sim_endpoint_open_pair(&ep, e, NULL, &fd), 0);
