@@ -8,6 +8,7 @@ int tn_bus_reply_read(tn_dev *d, tn_bus_rx *rx, tn_ns deadline, uint8_t *frame,
                       size_t cap, const char *drv, unsigned id,
                       const char *what) {
   tn_link *l = tn_dev_link(d);
+  tn_ns t0 = tn_dev_now(d);
   int r = tn_bus_rx_frame(rx, l, deadline, tn_dev_interbyte_ns(d), frame, cap);
   if (r >= 0)
     return r;
@@ -15,8 +16,12 @@ int tn_bus_reply_read(tn_dev *d, tn_bus_rx *rx, tn_ns deadline, uint8_t *frame,
     tn_link_flush(l);
     tn_bus_rx_reset(rx);
   }
-  if (r == TN_ETIMEOUT)
-    return tn_dev_fail(d, r, "%s: id %u: no %s within %lld ms", drv, id, what,
-                       (long long)(tn_dev_timeout_ns(d) / TN_NS_PER_MS));
+  if (r == TN_ETIMEOUT) {
+    tn_ns cap_t = tn_dev_deadline_get(d);
+    return tn_dev_fail(d, r, "%s: id %u: no %s within %.1f ms%s", drv, id,
+                       what, (double)(deadline - t0) / 1e6,
+                       cap_t && deadline >= cap_t ? " (the tick's deadline)"
+                                                  : "");
+  }
   return tn_dev_fail(d, r, "%s: id %u: %s", drv, id, tn_strerror(r));
 }

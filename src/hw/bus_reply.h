@@ -16,12 +16,13 @@
 #include <stdint.h>
 
 /* Read the next valid frame for a request to servo id from d's link
- * through rx before deadline (absolute CLOCK_MONOTONIC), with d's
- * inter-byte gap; returns its length. On an error it returns the negative
- * TN_E* code of tn_bus_rx_frame after tn_dev_fail with "<drv>: id <id>: no
- * <what> within <timeout> ms" (TN_ETIMEOUT) or "<drv>: id <id>: <error>";
- * for anything but TN_ETIMEOUT, TN_EGONE and TN_ECLOSED the link's input
- * and rx are flushed first, so stale bytes cannot pass for the next reply. */
+ * through rx before deadline (on the link's clock: tn_dev_reply_deadline),
+ * with d's inter-byte gap; returns its length. On an error it returns the
+ * negative TN_E* code of tn_bus_rx_frame after tn_dev_fail with "<drv>: id
+ * <id>: no <what> within <waited> ms" (TN_ETIMEOUT) or "<drv>: id <id>:
+ * <error>"; for anything but TN_ETIMEOUT, TN_EGONE and TN_ECLOSED the
+ * link's input and rx are flushed first, so stale bytes cannot pass for
+ * the next reply. */
 int tn_bus_reply_read(tn_dev *d, tn_bus_rx *rx, tn_ns deadline, uint8_t *frame,
                       size_t cap, const char *drv, unsigned id,
                       const char *what);

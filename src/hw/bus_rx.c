@@ -9,19 +9,35 @@
 
 #include <string.h>
 
+static void clear_bad(tn_bus_rx *rx) {
+  rx->bad = 0;
+  rx->bad_end = 0;
+  rx->bad_alone = 0;
+}
+
 void tn_bus_rx_init(tn_bus_rx *rx, tn_bus_find_fn find, tn_bus_valid_fn valid) {
   rx->find = find;
   rx->valid = valid;
-  rx->bad = 0;
   rx->n = 0;
+  rx->got = 0;
+  clear_bad(rx);
 }
 
 void tn_bus_rx_reset(tn_bus_rx *rx) {
   rx->n = 0;
-  rx->bad = 0;
+  rx->got = 0;
+  clear_bad(rx);
 }
 
 static void consume(tn_bus_rx *rx, size_t k) {
+  if (rx->bad_end) {
+    if (k >= rx->bad_end) {
+      rx->bad_end = 0;
+      rx->bad_alone = 1;
+    } else {
+      rx->bad_end -= k;
+    }
+  }
   if (k >= rx->n) {
     rx->n = 0;
     return;
@@ -53,8 +69,22 @@ int tn_bus_rx_next(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
     if (rc < 0) {
       /* Resynchronise one byte past the false or damaged header. */
       rx->bad = rc;
+      rx->bad_alone = 0;
+      if (off + fl > rx->bad_end)
+        rx->bad_end = off + fl;
       consume(rx, off + 1);
       continue;
+    }
+    if (rx->bad_end && off < rx->bad_end) {
+      /* Inside the rejected candidate's bytes: that was a false header. */
+      clear_bad(rx);
+    } else if (rx->bad_end || rx->bad_alone) {
+      /* The rejected candidate ended before this frame: a damaged frame
+       * of its own, reported before the frame after it. */
+      int bad = rx->bad;
+      consume(rx, off);
+      clear_bad(rx);
+      return bad;
     }
     consume(rx, off);
     if (fl > cap) {
@@ -67,7 +97,21 @@ int tn_bus_rx_next(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
   }
 }
 
+/* Only the remains of a damaged frame are buffered (or nothing after it). */
+static int only_damage(const tn_bus_rx *rx) {
+  return rx->bad && (rx->bad_alone || (rx->bad_end && rx->n <= rx->bad_end));
+}
+
+static int take_damage(tn_bus_rx *rx) {
+  int bad = rx->bad;
+  rx->n = 0;
+  clear_bad(rx);
+  return bad;
+}
+
 int tn_bus_rx_pause(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
+  if (only_damage(rx))
+    return take_damage(rx);
   size_t i = 1;
   while (i < rx->n) {
     size_t off, fl;
@@ -94,6 +138,8 @@ int tn_bus_rx_pause(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
 }
 
 int tn_bus_rx_gap(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
+  if (only_damage(rx))
+    return take_damage(rx);
   int partial = rx->n > 0;
   while (rx->n) {
     consume(rx, 1);
@@ -108,7 +154,9 @@ int tn_bus_rx_gap(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
 
 int tn_bus_rx_frame(tn_bus_rx *rx, tn_link *link, tn_ns deadline,
                     tn_ns interbyte_ns, uint8_t *frame, size_t cap) {
-  rx->bad = 0;
+  rx->got = 0;
+  if (!rx->bad_end && !rx->bad_alone)
+    rx->bad = 0;
   int r = tn_bus_rx_next(rx, frame, cap);
   if (r != 0)
     return r;
@@ -119,19 +167,18 @@ int tn_bus_rx_frame(tn_bus_rx *rx, tn_link *link, tn_ns deadline,
       return k;
     if (k > 0) {
       rx->n += (size_t)k;
+      rx->got += (size_t)k;
       if ((r = tn_bus_rx_next(rx, frame, cap)) != 0)
         return r;
     }
-    if (k == TN_ETIMEOUT || tn_clock_now() >= deadline) {
+    if (k == TN_ETIMEOUT || tn_link_now(link) >= deadline) {
       r = tn_bus_rx_gap(rx, frame, cap);
-      return r != 0 ? r : TN_ETIMEOUT;
+      return r != 0 ? r : rx->got ? TN_ECRC : TN_ETIMEOUT;
     }
     /* A pause: keep waiting for the rest unless a frame hides behind a
-     * false header, or all there was is a complete frame that failed its
-     * check (waiting cannot mend it). */
+     * false header, or all there is are the remains of a complete frame
+     * that failed its check (waiting cannot mend it). */
     if ((r = tn_bus_rx_pause(rx, frame, cap)) != 0)
       return r;
-    if (rx->n == 0 && rx->bad)
-      return rx->bad;
   }
 }

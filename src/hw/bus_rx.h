@@ -31,6 +31,12 @@ typedef struct tn_bus_rx {
   tn_bus_find_fn find;
   tn_bus_valid_fn valid;
   int bad; /* validator code of the last rejected candidate, or 0 */
+  /* The rejected candidate's end in buf (0 once consumed), and whether it
+   * was consumed without a valid frame inside it: then it was a damaged
+   * frame of its own, not a false header in front of a real one. */
+  size_t bad_end;
+  int bad_alone;
+  size_t got; /* bytes tn_bus_rx_frame has read in this call */
   size_t n;
   uint8_t buf[TN_BUS_RX_CAP];
 } tn_bus_rx;
@@ -46,14 +52,21 @@ void tn_bus_rx_reset(tn_bus_rx *rx);
 size_t tn_bus_rx_feed(tn_bus_rx *rx, const uint8_t *data, size_t n);
 /* The next valid frame among the buffered bytes, copied into frame[0..cap):
  * its length (> 0), 0 when none is complete yet, TN_ELONG when it is larger
- * than cap (it is dropped). Noise and rejected candidates are dropped. */
+ * than cap (it is dropped). Noise and rejected candidates are dropped. A
+ * rejected candidate with a valid frame inside its bytes was a false
+ * header and is skipped silently; one that ended before the next valid
+ * frame began was a damaged frame (a reply whose checksum failed), and its
+ * validator code (TN_ECRC) is returned first, the frame after it on the
+ * next call: a Sync Read's second reply must not pass for the first. */
 int tn_bus_rx_next(tn_bus_rx *rx, uint8_t *frame, size_t cap);
 /* The line paused with a frame incomplete. A pause is no proof the rest
  * will not come (a USB-serial adapter's latency timer splits replies), so
  * nothing is dropped here; but if the incomplete "frame" is noise that
  * looks like a header, a valid frame may lie inside the bytes it claims:
  * that one is returned (length as tn_bus_rx_next, bytes before it dropped),
- * else 0. */
+ * else 0. When all that is left are the bytes of a complete candidate that
+ * failed its check, waiting cannot mend it: its validator code, the
+ * buffer emptied. */
 int tn_bus_rx_pause(tn_bus_rx *rx, uint8_t *frame, size_t cap);
 /* The line went quiet: no more bytes will complete what is buffered. Looks
  * past a false header that wanted more bytes for a valid frame inside them;
@@ -62,14 +75,16 @@ int tn_bus_rx_pause(tn_bus_rx *rx, uint8_t *frame, size_t cap);
  * The buffer is empty afterwards unless a frame was returned. */
 int tn_bus_rx_gap(tn_bus_rx *rx, uint8_t *frame, size_t cap);
 
-/* The next valid frame, reading from link until deadline (absolute
- * CLOCK_MONOTONIC), each read ending at a gap of interbyte_ns; returns its
- * length. Errors: TN_ETIMEOUT (nothing, or only noise, arrived), TN_ESHORT
- * (the start of a frame, not completed by the deadline), the validator's
- * code (a complete candidate failed it and nothing followed it before a
- * gap: waiting longer cannot repair it), TN_ELONG (a frame larger than
- * cap), link errors (TN_EGONE ...). Frames already buffered are returned
- * without reading. */
+/* The next valid frame, reading from link until deadline (absolute, on the
+ * link's clock), each read ending at a gap of interbyte_ns; returns its
+ * length. Errors: TN_ETIMEOUT (nothing arrived), TN_ESHORT (the start of a
+ * frame, not completed by the deadline), the validator's code (a complete
+ * candidate failed it: returned at the next pause, or before the frame
+ * that follows it), TN_ECRC also when bytes arrived but none of them began
+ * a frame by the deadline (a reply whose header was damaged, or a wrong
+ * baud: garbage is corruption, not silence), TN_ELONG (a frame larger
+ * than cap), link errors (TN_EGONE ...). Frames already buffered are
+ * returned without reading. */
 int tn_bus_rx_frame(tn_bus_rx *rx, tn_link *link, tn_ns deadline,
                     tn_ns interbyte_ns, uint8_t *frame, size_t cap);
 

@@ -17,6 +17,17 @@
 
 #define MAX_CHANNELS 256
 
+/* The response margin when the rig gives no timeout_ms: how late beyond
+ * its computed time (wire time of request and reply, the device's return
+ * delay, the transport's latency) a reply may still come. 3 ms covers a
+ * full-speed USB frame (1 ms: a CDC-ACM reply waits for the next IN token)
+ * and the 1-2 ms a host thread may wait for a CPU on a busy machine, while
+ * a failed transaction and its retry still fit a 20 ms tick (50 Hz) beside
+ * the tick's writes: a 20-servo Dynamixel Sync Read at 1 Mbit/s is 3.3 ms
+ * of wire, so try + retry = 2 x 6.3 ms. The old fixed 50 ms outlasted
+ * every tick, so no timeout was ever retried. */
+#define DEFAULT_MARGIN_MS 3
+
 struct tn_dev {
   const tn_dev_ops *ops;
   const tn_hw_device_config *cfg;
@@ -28,6 +39,8 @@ struct tn_dev {
   tn_ns interbyte_ns;
   tn_dev_stats stats;
   tn_ns deadline_cap; /* 0: none */
+  tn_ns return_delay_ns;
+  size_t last_tx_len; /* bytes of the last frame tn_dev_xfer sent */
   uint32_t pending_faults;
   int pending_ch;
   char errmsg[192];
@@ -256,7 +269,8 @@ int tn_dev_open_with(const tn_dev_ops *ops, const tn_hw_device_config *cfg,
   d->caps = ops->caps;
   long v;
   if ((rc = tn_dev_option_int(d, "timeout_ms", 1, 60000,
-                              ops->timeout_ms > 0 ? ops->timeout_ms : 100,
+                              ops->timeout_ms > 0 ? ops->timeout_ms
+                                                  : DEFAULT_MARGIN_MS,
                               &v)) < 0)
     goto fail_dev;
   d->timeout_ns = v * TN_NS_PER_MS;
@@ -358,9 +372,12 @@ int tn_dev_read_status(tn_dev *d, int ch, tn_dev_status *out) {
     return TN_ENOTSUP;
   out->error_bits = 0;
   out->moving = -1;
+  out->torque = -1;
   int rc = count(d, d->ops->read_status(d, ch, out));
   if (rc == 0) {
-    d->stats.last_error_bits = out->error_bits;
+    /* Drivers report each channel's bits as they read them; this catches
+     * what a driver did not attribute (-1: the device). */
+    tn_dev_report_error_bits(d, ch, out->error_bits);
     if (out->error_bits)
       d->stats.err[TN_DEV_ERR_DEVICE]++;
   }
@@ -479,6 +496,152 @@ void tn_dev_set_deadline(tn_dev *d, tn_ns deadline) {
 }
 tn_ns tn_dev_deadline_get(const tn_dev *d) { return d->deadline_cap; }
 
+/* ---- deadlines ---------------------------------------------------------------- */
+
+void tn_dev_return_delay_set(tn_dev *d, tn_ns delay_ns) {
+  d->return_delay_ns = delay_ns > 0 ? delay_ns : 0;
+}
+tn_ns tn_dev_return_delay_ns(const tn_dev *d) { return d->return_delay_ns; }
+
+tn_ns tn_dev_deadline_capped(const tn_dev *d, tn_ns deadline) {
+  return d->deadline_cap && deadline > d->deadline_cap ? d->deadline_cap
+                                                       : deadline;
+}
+
+tn_ns tn_dev_reply_deadline(const tn_dev *d, size_t tx_bytes,
+                            size_t rx_bytes) {
+  tn_ns bt = tn_link_byte_time_ns(d->link);
+  tn_ns t = tn_dev_now(d) + bt * (tn_ns)(tx_bytes + rx_bytes) +
+            d->return_delay_ns + tn_link_latency_ns(d->link) + d->timeout_ns;
+  return tn_dev_deadline_capped(d, t);
+}
+
+/* A write hands its bytes to the OS at once unless the OS buffer is full;
+ * then it may take their wire time, and the margin on top. */
+static tn_ns write_deadline(const tn_dev *d, size_t tx_bytes) {
+  tn_ns bt = tn_link_byte_time_ns(d->link);
+  return tn_dev_deadline_capped(d, tn_dev_now(d) + bt * (tn_ns)tx_bytes +
+                                       tn_link_latency_ns(d->link) +
+                                       d->timeout_ns);
+}
+
+static int no_reply(tn_dev *d, tn_ns waited) {
+  if (d->deadline_cap && tn_dev_now(d) >= d->deadline_cap)
+    return tn_dev_fail(d, TN_ETIMEOUT, "%s: no reply before the tick's "
+                       "deadline (%.1f ms)", tn_link_uri_text(d->link),
+                       (double)waited / 1e6);
+  return tn_dev_fail(d, TN_ETIMEOUT, "%s: no reply within %.1f ms",
+                     tn_link_uri_text(d->link), (double)waited / 1e6);
+}
+
+/* ---- presence check ---------------------------------------------------------- */
+
+static const char *check_hint(int rc) {
+  switch (rc) {
+  case TN_ETIMEOUT:
+    return "wrong port or baud, no power, or no return line?";
+  case TN_ECRC:
+  case TN_EPROTO:
+  case TN_ESHORT:
+  case TN_ELONG:
+    return "something answers but garbled: wrong baud or protocol, or noise "
+           "on the line?";
+  case TN_EBADID:
+    return "another id answered: two servos sharing an id, or ids not as "
+           "the rig says?";
+  case TN_EDEVICE:
+    return "the device answered with an error";
+  default:
+    return "is the device still connected?";
+  }
+}
+
+/* "on serial:/dev/ttyUSB0 at 1000000 baud" (the baud only for links that
+ * have a line). */
+static void where(const tn_dev *d, char *buf, size_t n) {
+  uint32_t baud = tn_link_line(d->link)->baud;
+  if (baud)
+    snprintf(buf, n, "on %s at %u baud", tn_link_uri_text(d->link),
+             (unsigned)baud);
+  else
+    snprintf(buf, n, "on %s", tn_link_uri_text(d->link));
+}
+
+/* A failure of ping rc stops the check at once when no other id could
+ * answer either: the port itself failed. */
+static int port_failed(int rc) {
+  return rc == TN_EGONE || rc == TN_ECLOSED || rc == TN_EIO ||
+         rc == TN_EACCESS || rc == TN_ENOMEM || rc == TN_EINVAL;
+}
+
+int tn_dev_check(tn_dev *d, char *msg, size_t n) {
+  char tmp[8];
+  if (!msg || !n) {
+    msg = tmp;
+    n = sizeof tmp;
+  }
+  msg[0] = '\0';
+  if (!d)
+    return TN_EINVAL;
+  const char *name = d->cfg->name && d->cfg->name[0] ? d->cfg->name
+                                                     : d->ops->name;
+  char at[TN_LINK_URI_MAX + 48];
+  where(d, at, sizeof at);
+  if (!d->ops->ping || !(d->caps & TN_DEV_CAP_PING)) {
+    snprintf(msg, n, "%s: the %s driver as configured cannot ask the device "
+             "whether it is there (a write-only protocol); not checked", name,
+             d->ops->name);
+    return TN_ENOTSUP;
+  }
+  tn_dev_info info;
+  if (!(d->caps & TN_DEV_CAP_BUS_IDS)) {
+    int rc = tn_dev_ping(d, -1, &info);
+    if (rc < 0)
+      snprintf(msg, n, "%s: the %s did not answer %s: %s (%s)", name,
+               d->ops->name, at, d->errmsg[0] ? d->errmsg : tn_strerror(rc),
+               check_hint(rc));
+    return rc;
+  }
+  /* Every id is asked even after one failed, so the message names all the
+   * missing ones: "ids 3, 5" says more about the wiring than "id 3". */
+  int first = 0, missing = 0, first_id = -1;
+  char why[192] = "", ids[96] = "";
+  size_t w = 0;
+  for (int i = 0; i < d->n_ch; i++) {
+    int rc = tn_dev_ping(d, d->ch[i].id, &info);
+    if (rc >= 0)
+      continue;
+    if (!first) {
+      first = rc;
+      first_id = d->ch[i].id;
+      snprintf(why, sizeof why, "%s", d->errmsg[0] ? d->errmsg
+                                                   : tn_strerror(rc));
+    }
+    missing++;
+    if (w < sizeof ids) {
+      int k = snprintf(ids + w, sizeof ids - w, "%s%d", missing > 1 ? ", " : "",
+                       d->ch[i].id);
+      w = k < 0 ? sizeof ids : w + (size_t)k;
+    }
+    if (port_failed(rc))
+      break;
+  }
+  if (!first)
+    return 0;
+  if (w >= sizeof ids)
+    snprintf(ids + sizeof ids - 5, 5, "...");
+  if (missing == 1)
+    snprintf(msg, n, "%s: id %d did not answer a ping %s: %s (%s)", name,
+             first_id, at, why, check_hint(first));
+  else if (missing == d->n_ch)
+    snprintf(msg, n, "%s: none of ids %s answered a ping %s: %s (%s)", name,
+             ids, at, why, check_hint(first));
+  else
+    snprintf(msg, n, "%s: ids %s of %d did not answer a ping %s: %s (%s)",
+             name, ids, d->n_ch, at, why, check_hint(first));
+  return first;
+}
+
 /* ---- transactions ---------------------------------------------------------------- */
 
 int tn_dev_xfer(tn_dev *d, const uint8_t *tx, size_t tx_len, uint8_t *rx,
@@ -486,26 +649,24 @@ int tn_dev_xfer(tn_dev *d, const uint8_t *tx, size_t tx_len, uint8_t *rx,
   int rc;
   if (reply_len && (rc = tn_link_flush(d->link)) < 0)
     return tn_dev_fail(d, rc, "%s", tn_link_last_err(d->link)->msg);
-  tn_ns bt = tn_link_byte_time_ns(d->link);
-  rc = tn_link_write(d->link, tx, tx_len,
-                     tn_clock_now() + d->timeout_ns + bt * (tn_ns)tx_len);
+  rc = tn_link_write(d->link, tx, tx_len, write_deadline(d, tx_len));
   if (rc < 0)
     return tn_dev_fail(d, rc, "%s", tn_link_last_err(d->link)->msg);
   d->stats.frames_tx++;
+  d->last_tx_len = tx_len;
   if (!reply_len)
     return 0;
   /* The command is still on the wire when write returns (the OS buffers
-   * it), so the response clock starts after its last byte would leave. */
-  tn_ns deadline = tn_clock_now() + d->timeout_ns + bt * (tn_ns)tx_len;
+   * it), so the reply's time counts the request's bytes too. */
+  tn_ns t0 = tn_dev_now(d);
+  tn_ns deadline = tn_dev_reply_deadline(d, tx_len, reply_len);
   /* The reply's length is known, so only the deadline ends the wait: a
    * USB-serial adapter (or a loaded host) can split a reply by more than the
    * inter-byte gap, and ending early would call a good reply short. A short
    * reply is still one, found at the deadline. */
   rc = tn_link_read(d->link, rx, reply_len, deadline, 0);
   if (rc == TN_ETIMEOUT)
-    return tn_dev_fail(d, rc, "%s: no reply within %lld ms",
-                       tn_link_uri_text(d->link),
-                       (long long)(d->timeout_ns / TN_NS_PER_MS));
+    return no_reply(d, deadline - t0);
   if (rc < 0)
     return tn_dev_fail(d, rc, "%s", tn_link_last_err(d->link)->msg);
   if ((size_t)rc < reply_len)
@@ -513,8 +674,10 @@ int tn_dev_xfer(tn_dev *d, const uint8_t *tx, size_t tx_len, uint8_t *rx,
                        tn_link_uri_text(d->link), rc, reply_len);
   /* A reply with trailing bytes is a different reply (or two devices
    * answering): look for bytes following within two byte times. */
+  tn_ns bt = tn_link_byte_time_ns(d->link);
   uint8_t extra[64];
-  int x = tn_link_read(d->link, extra, sizeof extra, tn_clock_now() + 2 * bt,
+  int x = tn_link_read(d->link, extra, sizeof extra,
+                       tn_dev_deadline_capped(d, tn_dev_now(d) + 2 * bt),
                        bt > 0 ? 2 * bt : 0);
   if (x > 0) {
     tn_link_flush(d->link);
@@ -527,12 +690,11 @@ int tn_dev_xfer(tn_dev *d, const uint8_t *tx, size_t tx_len, uint8_t *rx,
 }
 
 int tn_dev_read_reply(tn_dev *d, uint8_t *rx, size_t cap) {
-  int rc = tn_link_read(d->link, rx, cap, tn_clock_now() + d->timeout_ns,
-                        d->interbyte_ns);
+  tn_ns t0 = tn_dev_now(d);
+  tn_ns deadline = tn_dev_reply_deadline(d, d->last_tx_len, cap);
+  int rc = tn_link_read(d->link, rx, cap, deadline, d->interbyte_ns);
   if (rc == TN_ETIMEOUT)
-    return tn_dev_fail(d, rc, "%s: no reply within %lld ms",
-                       tn_link_uri_text(d->link),
-                       (long long)(d->timeout_ns / TN_NS_PER_MS));
+    return no_reply(d, deadline - t0);
   if (rc < 0)
     return tn_dev_fail(d, rc, "%s", tn_link_last_err(d->link)->msg);
   return rc;

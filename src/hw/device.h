@@ -387,4 +387,29 @@ int tn_dev_read_reply(tn_dev *d, uint8_t *rx, size_t cap);
 int tn_dev_option_int(tn_dev *d, const char *key, long lo, long hi, long def,
                       long *out);
 
+/* ---- for drivers: turnaround, capped deadlines, torque lost (issue 11) ----
+ * Added with the drivers' side of reply deadlines and device faults.
+ *
+ * The device's own reply turnaround beyond the wire time (Dynamixel Return
+ * Delay Time, the SSC-32's query latency), which tn_dev_reply_deadline adds
+ * to every reply. Drivers set it at open from the protocol's documented
+ * default or the rig's `return_delay_us`; 0 before that. */
+void tn_dev_return_delay_set(tn_dev *d, tn_ns delay_ns);
+tn_ns tn_dev_return_delay_ns(const tn_dev *d);
+/* deadline, or the cap of tn_dev_set_deadline when that comes first: for
+ * the few waits that are not one reply (a servo rebooting, a USB control
+ * transfer), so that no driver waits past the cap. */
+tn_ns tn_dev_deadline_capped(const tn_dev *d, tn_ns deadline);
+/* tn_dev_read_reply waits until tn_dev_reply_deadline(d, bytes of the last
+ * frame tn_dev_xfer sent, cap): that frame is the request it answers. */
+
+/* An error bit every driver may report (in tn_dev_status.error_bits and
+ * tn_dev_report_error_bits) next to its protocol's own, and name with
+ * error_bit_name: a channel the host switched on was found limp (torque
+ * off, pulses off) by a status read, which is how a reset after a
+ * brown-out, a latched shutdown or an alarm that unloads the motor shows.
+ * It is in every driver's fault_mask. */
+#define TN_DEV_FAULT_TORQUE_OFF (UINT32_C(1) << 24)
+#define TN_DEV_FAULT_TORQUE_OFF_BIT 24
+
 #endif

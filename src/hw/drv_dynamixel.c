@@ -43,8 +43,22 @@
 #define WATCHDOG_MAX 127
 /* error_bits bit for a status packet's Alert flag (Protocol 2.0). */
 #define ALERT_BIT 0x80u
+/* Protocol 1.0 error byte bits that say an instruction was refused (the
+ * reply's data is not to be trusted); the others (voltage, angle limit,
+ * overheating, overload) are the servo's state, carried by every status
+ * packet, and reported as device faults without failing the read. */
+#define P1_COMMAND_ERRORS                                                      \
+  (TN_DXL1_ERR_RANGE | TN_DXL1_ERR_CHECKSUM | TN_DXL1_ERR_INSTRUCTION)
 /* How long a rebooting servo may stay silent (X series: well under 1 s). */
 #define REBOOT_WAIT_NS (2 * TN_NS_PER_S)
+/* Return Delay Time as the servos leave the factory: 250 units of 2 us on
+ * the X series, the AX-12A and the MX series alike (e-Manual, address 9 /
+ * 5), unless the rig's return_delay_us says what they are set to. */
+#define FACTORY_RETURN_DELAY_US 500
+/* read_status reads Torque Enable (64) through Hardware Error Status (70)
+ * in one Read: torque, and the error register, for 7 bytes. */
+#define X_STATUS_LEN                                                           \
+  (TN_DXL_X_HARDWARE_ERROR_STATUS - TN_DXL_X_TORQUE_ENABLE + 1)
 
 enum read_mode { READ_SYNC, READ_BULK, READ_SINGLE };
 
@@ -52,6 +66,8 @@ typedef struct dxl {
   int proto; /* 1 or 2 */
   int mx;    /* Protocol 1.0 series: 1 MX, 0 AX */
   int read;  /* enum read_mode */
+  size_t tx_pending; /* bytes of the request the next reply answers */
+  uint8_t torque_on[256]; /* per channel index: the host switched it on */
   tn_bus_rx rx;
   uint8_t tx[TX_CAP];
   uint8_t frame[TN_DXL2_MAX_LEN + TN_DXL2_HEADER_LEN];
@@ -87,19 +103,32 @@ static int request(tn_dev *d, const uint8_t *tx, int n) {
   dxl *s = tn_dev_priv(d);
   tn_link_flush(tn_dev_link(d));
   tn_bus_rx_reset(&s->rx);
+  s->tx_pending = n > 0 ? (size_t)n : 0;
   return send(d, tx, n);
 }
 
+/* The channel index of servo id, -1 when the table has none (a scan). */
+static int channel_of(const tn_dev *d, unsigned id) {
+  for (int i = 0; i < tn_dev_n_channels(d); i++)
+    if (tn_dev_channel_get(d, i)->id == (int)id)
+      return i;
+  return -1;
+}
+
 /* Receive and judge the status packet of servo id carrying n_params data
- * bytes (n_params < 0: any). TN_EDEVICE leaves the packet in s->pk. */
+ * bytes (n_params < 0: any). Each reply gets its own deadline from the
+ * wire (the request's bytes for the first reply after it, then this
+ * reply's), the Return Delay Time and the margin: in a Sync Read each
+ * servo answers after the one before it. TN_EDEVICE leaves the packet in
+ * s->pk. */
 static int status(tn_dev *d, uint8_t id, int n_params) {
   dxl *s = tn_dev_priv(d);
   tn_link *l = tn_dev_link(d);
   size_t expect =
       (s->proto == 2 ? TN_DXL2_MIN_STATUS_LEN : TN_DXL1_MIN_STATUS_LEN) +
       (size_t)(n_params > 0 ? n_params : 0);
-  tn_ns deadline = tn_clock_now() + tn_dev_timeout_ns(d) +
-                   tn_link_byte_time_ns(l) * (tn_ns)expect;
+  tn_ns deadline = tn_dev_reply_deadline(d, s->tx_pending, expect);
+  s->tx_pending = 0;
   int r = tn_bus_reply_read(d, &s->rx, deadline, s->frame, sizeof s->frame,
                             "dynamixel", id, "status packet");
   if (r < 0)
@@ -109,11 +138,17 @@ static int status(tn_dev *d, uint8_t id, int n_params) {
           ? tn_dxl2_reply_decode(s->frame, (size_t)r, id, n_params, &s->pk)
           : tn_dxl1_reply_decode(s->frame, (size_t)r, id, n_params, &s->pk);
   /* The Alert bit rides on every status packet of a servo with a latched
-   * hardware error: report it at once rather than at the next status
-   * read (bit 7, unused by Hardware Error Status). */
+   * hardware error, and a Protocol 1.0 error byte on every status packet
+   * of a servo in trouble: report them at once rather than at the next
+   * status read. */
   if (s->proto == 2 && (rc == 0 || rc == TN_EDEVICE) &&
       (s->pk.error & TN_DXL2_ERR_ALERT))
-    tn_dev_set_error_bits(d, ALERT_BIT);
+    tn_dev_report_error_bits(d, channel_of(d, id), ALERT_BIT);
+  if (s->proto == 1 && rc == TN_EDEVICE) {
+    tn_dev_report_error_bits(d, channel_of(d, id), (uint32_t)s->pk.error << 8);
+    if (!(s->pk.error & P1_COMMAND_ERRORS))
+      rc = 0; /* the servo's state, not a refused instruction */
+  }
   if (rc == 0) {
     tn_dev_count_reply(d);
     return 0;
@@ -209,12 +244,12 @@ static int reboot_if_latched(tn_dev *d, uint8_t id) {
   rc = status(d, id, 0);
   if (rc < 0 && rc != TN_ETIMEOUT)
     return rc;
-  tn_ns end = tn_clock_now() + REBOOT_WAIT_NS;
+  tn_ns end = tn_dev_deadline_capped(d, tn_dev_now(d) + REBOOT_WAIT_NS);
   do {
     rc = request(d, s->tx, tn_dxl2_ping_encode(s->tx, sizeof s->tx, id));
     if (rc == 0)
       rc = status(d, id, 3);
-  } while (rc == TN_ETIMEOUT && tn_clock_now() < end);
+  } while (rc == TN_ETIMEOUT && tn_dev_now(d) < end);
   if (rc < 0)
     return tn_dev_fail(d, rc,
                        "dynamixel: id %u did not come back after "
@@ -255,6 +290,11 @@ static int dxl_open(tn_dev *d) {
                        "(series: mx); AX answers only single reads");
   if ((rc = tn_dev_option_int(d, "return_delay_us", 0, 508, -1, &delay_us)) < 0)
     return rc;
+  /* Written as 2 us units, so the servo's delay is the option rounded
+   * down to even. */
+  tn_dev_return_delay_set(d, (delay_us >= 0 ? delay_us / 2 * 2
+                                            : FACTORY_RETURN_DELAY_US) *
+                                 TN_NS_PER_US);
   if ((rc = tn_dev_option_int(d, "reboot_on_error", 0, 1, 0, &reboot)) < 0)
     return rc;
   if (reboot && s->proto != 2)
@@ -292,11 +332,23 @@ static int dxl_open(tn_dev *d) {
 
 /* ---- commands ------------------------------------------------------------ */
 
+static void torque_mark(tn_dev *d, int ch, int on) {
+  dxl *s = tn_dev_priv(d);
+  int first = ch < 0 ? 0 : ch, last = ch < 0 ? tn_dev_n_channels(d) : ch + 1;
+  for (int i = first; i < last; i++)
+    s->torque_on[i] = (uint8_t)(on != 0);
+}
+
 static int dxl_set_torque(tn_dev *d, int ch, int on) {
   dxl *s = tn_dev_priv(d);
-  return write_each(
+  int rc = write_each(
       d, ch, s->proto == 2 ? TN_DXL_X_TORQUE_ENABLE : TN_DXL_AX_TORQUE_ENABLE,
       1, lit, on ? 1 : 0);
+  /* A Sync Write is never answered: whether the servo took it shows in
+   * read_status, which compares with what was asked here. */
+  if (rc == 0)
+    torque_mark(d, ch, on);
+  return rc;
 }
 
 static int dxl_write_targets(tn_dev *d, const int *ch, const double *angle_rad,
@@ -436,34 +488,46 @@ static int dxl_read_positions(tn_dev *d, const int *ch, double *angle_rad,
   return 0;
 }
 
-static int status_one(tn_dev *d, uint8_t id, tn_dev_status *out) {
+/* The health poll of channel i: one Read. Protocol 2.0: Torque Enable
+ * through Hardware Error Status (64..70), so torque and the latched errors
+ * come together; the status packet's Alert flag is reported by status().
+ * Protocol 1.0 has no error register: the status packet's error byte is
+ * the servo's state, read with Torque Enable (24). Torque found off on a
+ * servo the host switched on is a reset (brown-out: Torque Enable is 0 at
+ * power-up) or a shutdown. Moving is not read (it lies 50 bytes further
+ * on): out->moving stays -1. */
+static int status_one(tn_dev *d, int i, tn_dev_status *out) {
   dxl *s = tn_dev_priv(d);
-  int rc;
+  uint8_t id = (uint8_t)tn_dev_channel_get(d, i)->id;
+  uint32_t bits;
+  int torque, rc;
   if (s->proto == 2) {
-    if ((rc = read_one(d, id, TN_DXL_X_HARDWARE_ERROR_STATUS, 1)) < 0)
+    if ((rc = read_one(d, id, TN_DXL_X_TORQUE_ENABLE, X_STATUS_LEN)) < 0)
       return rc;
-    out->error_bits |= s->pk.params[0];
-    if ((rc = read_one(d, id, TN_DXL_X_MOVING, 1)) < 0)
-      return rc;
+    torque = s->pk.params[0] != 0;
+    bits = s->pk.params[X_STATUS_LEN - 1];
+    if (s->pk.error & TN_DXL2_ERR_ALERT)
+      bits |= ALERT_BIT;
   } else {
-    /* Protocol 1.0 has no error register; the status packet's error byte
-     * is the servo's state, so a set bit is data here, not a failure. */
-    rc = read_one(d, id, TN_DXL_AX_MOVING, 1);
-    if (rc == TN_EDEVICE)
-      rc = 0;
-    if (rc < 0)
+    if ((rc = read_one(d, id, TN_DXL_AX_TORQUE_ENABLE, 1)) < 0)
       return rc;
-    out->error_bits |= (uint32_t)s->pk.error << 8;
+    torque = s->pk.params[0] != 0;
+    bits = (uint32_t)s->pk.error << 8;
   }
-  if (out->moving < 1)
-    out->moving = s->pk.params[0] ? 1 : 0;
+  if (s->torque_on[i] && !torque)
+    bits |= TN_DEV_FAULT_TORQUE_OFF;
+  if (bits)
+    tn_dev_report_error_bits(d, i, bits);
+  out->error_bits |= bits;
+  /* The device as a whole holds only when every servo asked holds. */
+  out->torque = out->torque == 0 ? 0 : torque;
   return 0;
 }
 
 static int dxl_read_status(tn_dev *d, int ch, tn_dev_status *out) {
   int first = ch < 0 ? 0 : ch, last = ch < 0 ? tn_dev_n_channels(d) : ch + 1;
   for (int i = first; i < last; i++) {
-    int rc = status_one(d, (uint8_t)tn_dev_channel_get(d, i)->id, out);
+    int rc = status_one(d, i, out);
     if (rc < 0)
       return rc;
   }
@@ -501,6 +565,8 @@ static const char *dxl_error_bit_name(int bit) {
     return "overload";
   case 14:
     return "instruction";
+  case TN_DEV_FAULT_TORQUE_OFF_BIT:
+    return "torque off (reset, brown-out or shutdown)";
   default:
     return NULL;
   }
@@ -572,6 +638,16 @@ static int dxl_arm_watchdog(tn_dev *d, tn_ns timeout_ns) {
 
 static int dxl_wire(const tn_dev *d, int n, unsigned flags, tn_dev_wire *w) {
   const dxl *s = tn_dev_priv_const(d);
+  if (flags & TN_DEV_WIRE_STATUS) {
+    /* One Read (2.0: 14 bytes, 1.0: 8) and its status packet of 7 bytes
+     * (2.0: 11 + 7) or 1 (1.0: 6 + 1). */
+    w->tx_bytes = s->proto == 2 ? 14 : 8;
+    w->rx_bytes = s->proto == 2 ? TN_DXL2_MIN_STATUS_LEN + X_STATUS_LEN
+                                : TN_DXL1_MIN_STATUS_LEN + 1;
+    w->frames = 1;
+    w->replies = 1;
+    return 0;
+  }
   for (int first = 0; first < n; first += MAX_BATCH) {
     size_t k = (size_t)(n - first < MAX_BATCH ? n - first : MAX_BATCH);
     /* Sync Write of goal positions (stuffing ignored: goal values in
@@ -617,7 +693,8 @@ const tn_dev_ops tn_drv_dynamixel = {
                      .data_bits = 8,
                      .stop_bits = 1,
                      .parity = TN_PARITY_NONE},
-    .timeout_ms = 50,
+    /* The margin beyond wire time and Return Delay (device.c says why 3). */
+    .timeout_ms = 3,
     .options = options,
     .open = dxl_open,
     .set_torque = dxl_set_torque,
@@ -627,6 +704,17 @@ const tn_dev_ops tn_drv_dynamixel = {
     .read_positions = dxl_read_positions,
     .read_status = dxl_read_status,
     .error_bit_name = dxl_error_bit_name,
+    /* X series: input voltage, overheating, motor encoder, electrical
+     * shock, overload, the Alert flag; 1.0: voltage, overheating,
+     * overload; both: torque found off. Angle limit, range, checksum and
+     * instruction errors are about a command, not the servo. */
+    .fault_mask = TN_DXL_HWERR_INPUT_VOLTAGE | TN_DXL_HWERR_OVERHEATING |
+                  TN_DXL_HWERR_MOTOR_ENCODER | TN_DXL_HWERR_ELECTRICAL_SHOCK |
+                  TN_DXL_HWERR_OVERLOAD | ALERT_BIT |
+                  ((uint32_t)(TN_DXL1_ERR_VOLTAGE | TN_DXL1_ERR_OVERHEATING |
+                              TN_DXL1_ERR_OVERLOAD)
+                   << 8) |
+                  TN_DEV_FAULT_TORQUE_OFF,
     .ping = dxl_ping,
     .arm_watchdog = dxl_arm_watchdog,
     .wire = dxl_wire,

@@ -29,10 +29,18 @@
 #define SPEED_MAX 32767
 #define ACC_UNIT 100.0 /* steps/s^2 per unit of register 41 */
 #define ACC_MAX 254
+/* Every status bit feetech_scs.md names (voltage, angle sensor,
+ * temperature, current, overload): each means the servo is not doing what
+ * it is told (most unload the motor, per the Unload conditions at 19). */
+#define FT_ERR_ALL                                                             \
+  (TN_FT_ERR_VOLTAGE | TN_FT_ERR_ENCODER | TN_FT_ERR_TEMPERATURE |             \
+   TN_FT_ERR_CURRENT | TN_FT_ERR_OVERLOAD)
 
 typedef struct ft {
   tn_ft_family fam;
   int sync_read;
+  size_t tx_pending; /* bytes of the request the next reply answers */
+  uint8_t torque_on[256]; /* per channel index: the host switched it on */
   tn_bus_rx rx;
   uint8_t tx[TX_CAP];
   uint8_t frame[TN_FT_HEADER_LEN + 256];
@@ -41,7 +49,8 @@ typedef struct ft {
   tn_ft_packet pk;
 } ft;
 
-static const char *const options[] = {"family", "read", "ids", NULL};
+static const char *const options[] = {"family", "read", "ids",
+                                      "return_delay_us", NULL};
 
 static int valid(const uint8_t *f, size_t n) {
   return tn_ft_checksum(f, n - 1) == f[n - 1] ? 0 : TN_ECRC;
@@ -59,29 +68,40 @@ static int request(tn_dev *d, const uint8_t *tx, int n) {
   ft *s = tn_dev_priv(d);
   tn_link_flush(tn_dev_link(d));
   tn_bus_rx_reset(&s->rx);
+  s->tx_pending = n > 0 ? (size_t)n : 0;
   return send(d, tx, n);
 }
 
-/* Receive and judge servo id's reply with n_params data bytes. */
+/* The channel index of servo id, -1 when the table has none (a scan). */
+static int channel_of(const tn_dev *d, unsigned id) {
+  for (int i = 0; i < tn_dev_n_channels(d); i++)
+    if (tn_dev_channel_get(d, i)->id == (int)id)
+      return i;
+  return -1;
+}
+
+/* Receive and judge servo id's reply with n_params data bytes, by its own
+ * deadline (a Sync Read's servos answer one after another). The status
+ * byte every reply carries is the servo's error state: reported as a
+ * device fault, and not a failure of the read (the data is good). */
 static int reply(tn_dev *d, uint8_t id, int n_params) {
   ft *s = tn_dev_priv(d);
   tn_link *l = tn_dev_link(d);
-  tn_ns deadline =
-      tn_clock_now() + tn_dev_timeout_ns(d) +
-      tn_link_byte_time_ns(l) * (tn_ns)(TN_FT_MIN_REPLY_LEN + n_params);
+  tn_ns deadline = tn_dev_reply_deadline(
+      d, s->tx_pending, (size_t)(TN_FT_MIN_REPLY_LEN + n_params));
+  s->tx_pending = 0;
   int r = tn_bus_reply_read(d, &s->rx, deadline, s->frame, sizeof s->frame,
                             "feetech", id, "reply");
   if (r < 0)
     return r;
   int rc = tn_ft_reply_decode(s->frame, (size_t)r, id, n_params, &s->pk);
+  if (rc == TN_EDEVICE) {
+    tn_dev_report_error_bits(d, channel_of(d, id), s->pk.status);
+    rc = 0;
+  }
   if (rc == 0) {
     tn_dev_count_reply(d);
     return 0;
-  }
-  if (rc == TN_EDEVICE) {
-    tn_dev_set_error_bits(d, s->pk.status);
-    return tn_dev_fail(d, rc, "feetech: id %u: status 0x%02X", id,
-                       s->pk.status);
   }
   tn_link_flush(l);
   tn_bus_rx_reset(&s->rx);
@@ -138,6 +158,12 @@ static int ft_open(tn_dev *d) {
   s->sync_read = rd == 0;
   if ((rc = tn_bus_check_channels(d)) < 0)
     return rc;
+  long delay_us;
+  /* What the servos' Return Delay (7) is set to; the driver does not
+   * write it (EEPROM needs the lock dance). Factory 0 (feetech_scs.md). */
+  if ((rc = tn_dev_option_int(d, "return_delay_us", 0, 508, 0, &delay_us)) < 0)
+    return rc;
+  tn_dev_return_delay_set(d, delay_us * TN_NS_PER_US);
   tn_bus_rx_init(&s->rx, tn_ft_frame_find, valid);
   if (s->fam == TN_FT_SCS)
     tn_dev_caps_set(d, tn_dev_get_ops(d)->caps &
@@ -146,7 +172,12 @@ static int ft_open(tn_dev *d) {
 }
 
 static int ft_set_torque(tn_dev *d, int ch, int on) {
-  return write_each(d, ch, TN_FT_STS_TORQUE_ENABLE, 1, lit, on ? 1 : 0);
+  ft *s = tn_dev_priv(d);
+  int rc = write_each(d, ch, TN_FT_STS_TORQUE_ENABLE, 1, lit, on ? 1 : 0);
+  int first = ch < 0 ? 0 : ch, last = ch < 0 ? tn_dev_n_channels(d) : ch + 1;
+  for (int i = first; rc == 0 && i < last; i++)
+    s->torque_on[i] = (uint8_t)(on != 0);
+  return rc;
 }
 
 static int ft_write_targets(tn_dev *d, const int *ch, const double *angle_rad,
@@ -261,21 +292,28 @@ static int ft_read_positions(tn_dev *d, const int *ch, double *angle_rad,
   return 0;
 }
 
+/* The health poll of one servo: a Read of Torque Enable (40), one byte.
+ * Every reply's status byte is the servo's error state (the Status
+ * register, 65, in the same bits), so the reply carries both: 8 bytes
+ * out, 7 back. Torque found off (0, or 2: damping, which does not hold) on
+ * a servo the host switched on is a reset (a brown-out) or a protection
+ * that unloaded the motor. Moving (66) is not read: out->moving stays -1. */
 static int ft_read_status(tn_dev *d, int ch, tn_dev_status *out) {
   ft *s = tn_dev_priv(d);
   int first = ch < 0 ? 0 : ch, last = ch < 0 ? tn_dev_n_channels(d) : ch + 1;
   for (int i = first; i < last; i++) {
     uint8_t id = (uint8_t)tn_dev_channel_get(d, i)->id;
-    /* Status (65) and Moving (66) in one read. A servo in trouble also
-     * sets its reply's status byte: here that is data, not a failure. */
-    int rc = read_one(d, id, TN_FT_STS_STATUS, 2);
-    if (rc == TN_EDEVICE)
-      rc = 0;
+    int rc = read_one(d, id, TN_FT_STS_TORQUE_ENABLE, 1);
     if (rc < 0)
       return rc;
-    out->error_bits |= s->pk.params[0] | s->pk.status;
-    if (out->moving < 1)
-      out->moving = s->pk.params[1] ? 1 : 0;
+    int torque = s->pk.params[0] == 1;
+    uint32_t bits = s->pk.status;
+    if (s->torque_on[i] && !torque)
+      bits |= TN_DEV_FAULT_TORQUE_OFF;
+    if (bits)
+      tn_dev_report_error_bits(d, i, bits);
+    out->error_bits |= bits;
+    out->torque = out->torque == 0 ? 0 : torque;
   }
   return 0;
 }
@@ -292,6 +330,8 @@ static const char *ft_error_bit_name(int bit) {
     return "current";
   case 5:
     return "overload";
+  case TN_DEV_FAULT_TORQUE_OFF_BIT:
+    return "torque off (reset, brown-out or protection)";
   default:
     return NULL;
   }
@@ -319,6 +359,13 @@ static int ft_ping(tn_dev *d, int id, tn_dev_info *out) {
 
 static int ft_wire(const tn_dev *d, int n, unsigned flags, tn_dev_wire *w) {
   const ft *s = tn_dev_priv_const(d);
+  if (flags & TN_DEV_WIRE_STATUS) {
+    w->tx_bytes = 8; /* Read 40, 1 */
+    w->rx_bytes = TN_FT_MIN_REPLY_LEN + 1;
+    w->frames = 1;
+    w->replies = 1;
+    return 0;
+  }
   for (int first = 0; first < n; first += MAX_BATCH) {
     size_t k = (size_t)(n - first < MAX_BATCH ? n - first : MAX_BATCH);
     w->tx_bytes += 8 + 3 * k; /* Sync Write, L = 2 */
@@ -349,7 +396,8 @@ const tn_dev_ops tn_drv_feetech = {
                      .data_bits = 8,
                      .stop_bits = 1,
                      .parity = TN_PARITY_NONE},
-    .timeout_ms = 50,
+    /* The margin beyond wire time (device.c says why 3). */
+    .timeout_ms = 3,
     .options = options,
     .open = ft_open,
     .set_torque = ft_set_torque,
@@ -359,6 +407,7 @@ const tn_dev_ops tn_drv_feetech = {
     .read_positions = ft_read_positions,
     .read_status = ft_read_status,
     .error_bit_name = ft_error_bit_name,
+    .fault_mask = FT_ERR_ALL | TN_DEV_FAULT_TORQUE_OFF,
     .ping = ft_ping,
     .wire = ft_wire,
 };

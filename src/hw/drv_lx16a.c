@@ -6,9 +6,18 @@
  * the move's duration (the servo has no speed or acceleration setting).
  * Positions are read one servo at a time (POS_READ); torque is LOAD/UNLOAD.
  *
+ * Status: the servo has no error register. LED_ERROR_READ returns the
+ * alarm mask (which conditions flash the LED and unload the motor), not
+ * which alarm is active, so polling it tells nothing. What can be seen is
+ * the effect: an alarm in the mask (over-temperature, over-voltage, locked
+ * rotor) unloads the motor, and so does a reset after a brown-out (the
+ * servo powers up unloaded). read_status therefore reads the load state
+ * (LOAD_OR_UNLOAD_READ), and a servo the host loaded that reads unloaded
+ * is a fault (TN_DEV_FAULT_TORQUE_OFF); which alarm it was, the protocol
+ * cannot say.
+ *
  * Deliberately not here: ID, offset and limit writes (they are saved in the
- * servo), motor (wheel) mode, and a status read: the servo has no error
- * register, only alarm settings. */
+ * servo) and motor (wheel) mode. */
 #include "hw/bus_opts.h"
 #include "hw/bus_reply.h"
 #include "hw/bus_rx.h"
@@ -23,13 +32,14 @@
 
 typedef struct lx {
   int synced;
+  uint8_t torque_on[256]; /* per channel index: the host loaded it */
   tn_bus_rx rx;
   uint8_t tx[TN_LX_MAX_FRAME];
   uint8_t frame[TN_LX_MAX_FRAME];
   tn_lx_packet pk;
 } lx;
 
-static const char *const options[] = {"move", "ids", NULL};
+static const char *const options[] = {"move", "ids", "return_delay_us", NULL};
 
 static int valid(const uint8_t *f, size_t n) {
   return tn_lx_checksum(f, n - 1) == f[n - 1] ? 0 : TN_ECRC;
@@ -48,11 +58,12 @@ static int query(tn_dev *d, uint8_t id, uint8_t cmd, int n_params) {
   tn_link *l = tn_dev_link(d);
   tn_link_flush(l);
   tn_bus_rx_reset(&s->rx);
-  int rc = send(d, tn_lx_read_encode(s->tx, sizeof s->tx, id, cmd));
+  int k = tn_lx_read_encode(s->tx, sizeof s->tx, id, cmd);
+  int rc = send(d, k);
   if (rc < 0)
     return rc;
-  tn_ns deadline = tn_clock_now() + tn_dev_timeout_ns(d) +
-                   tn_link_byte_time_ns(l) * (tn_ns)(6 + 6 + n_params);
+  /* The 6-byte request is still leaving; the reply is 6 + n_params. */
+  tn_ns deadline = tn_dev_reply_deadline(d, (size_t)k, (size_t)(6 + n_params));
   int r = tn_bus_reply_read(d, &s->rx, deadline, s->frame, sizeof s->frame,
                             "lx16a", id, "reply");
   if (r < 0)
@@ -83,6 +94,12 @@ static int lx_open(tn_dev *d) {
     return rc;
   if ((rc = tn_bus_check_channels(d)) < 0)
     return rc;
+  /* lx16a.md states no turnaround; the rig may say what its servos take. */
+  long delay_us;
+  if ((rc = tn_dev_option_int(d, "return_delay_us", 0, 100000, 0,
+                              &delay_us)) < 0)
+    return rc;
+  tn_dev_return_delay_set(d, delay_us * TN_NS_PER_US);
   tn_bus_rx_init(&s->rx, tn_lx_frame_find, valid);
   return 0;
 }
@@ -95,6 +112,7 @@ static int lx_set_torque(tn_dev *d, int ch, int on) {
     int rc = send(d, tn_lx_load_write_encode(s->tx, sizeof s->tx, id, on));
     if (rc < 0)
       return rc;
+    s->torque_on[i] = (uint8_t)(on != 0);
   }
   return 0;
 }
@@ -142,6 +160,33 @@ static int lx_read_positions(tn_dev *d, const int *ch, double *angle_rad,
   return 0;
 }
 
+/* The health poll of one servo: LOAD_OR_UNLOAD_READ, 6 bytes out and 7
+ * back (see the file comment for why not LED_ERROR_READ). */
+static int lx_read_status(tn_dev *d, int ch, tn_dev_status *out) {
+  lx *s = tn_dev_priv(d);
+  int first = ch < 0 ? 0 : ch, last = ch < 0 ? tn_dev_n_channels(d) : ch + 1;
+  for (int i = first; i < last; i++) {
+    uint8_t id = (uint8_t)tn_dev_channel_get(d, i)->id;
+    int rc = query(d, id, TN_LX_LOAD_OR_UNLOAD_READ, 1);
+    if (rc < 0)
+      return rc;
+    int torque = s->pk.params[0] != 0;
+    if (s->torque_on[i] && !torque) {
+      tn_dev_report_error_bits(d, i, TN_DEV_FAULT_TORQUE_OFF);
+      out->error_bits |= TN_DEV_FAULT_TORQUE_OFF;
+    }
+    out->torque = out->torque == 0 ? 0 : torque;
+  }
+  return 0;
+}
+
+static const char *lx_error_bit_name(int bit) {
+  return bit == TN_DEV_FAULT_TORQUE_OFF_BIT
+             ? "unloaded (an alarm: over-temperature, over-voltage or locked "
+               "rotor; or a reset after a brown-out)"
+             : NULL;
+}
+
 static int lx_ping(tn_dev *d, int id, tn_dev_info *out) {
   lx *s = tn_dev_priv(d);
   if (id < 0)
@@ -166,6 +211,13 @@ static int lx_ping(tn_dev *d, int id, tn_dev_info *out) {
 
 static int lx_wire(const tn_dev *d, int n, unsigned flags, tn_dev_wire *w) {
   const lx *s = tn_dev_priv_const(d);
+  if (flags & TN_DEV_WIRE_STATUS) {
+    w->tx_bytes = 6; /* LOAD_OR_UNLOAD_READ */
+    w->rx_bytes = 7;
+    w->frames = 1;
+    w->replies = 1;
+    return 0;
+  }
   w->tx_bytes = 10 * (size_t)n + (s->synced ? 6 : 0);
   w->frames = n + (s->synced ? 1 : 0);
   if (flags & TN_DEV_WIRE_READBACK) {
@@ -181,8 +233,8 @@ const tn_dev_ops tn_drv_lx16a = {
     .name = "lx16a",
     .description = "Hiwonder/LewanSoul LX-16A bus servos (timed moves, one "
                    "frame per joint)",
-    .caps = TN_DEV_CAP_READ_POS | TN_DEV_CAP_TORQUE | TN_DEV_CAP_PING |
-            TN_DEV_CAP_MOVE_TIME | TN_DEV_CAP_BUS_IDS,
+    .caps = TN_DEV_CAP_READ_POS | TN_DEV_CAP_READ_STATUS | TN_DEV_CAP_TORQUE |
+            TN_DEV_CAP_PING | TN_DEV_CAP_MOVE_TIME | TN_DEV_CAP_BUS_IDS,
     .priv_size = sizeof(lx),
     .max_id = TN_LX_MAX_ID,
     .max_batch = 1,
@@ -191,12 +243,16 @@ const tn_dev_ops tn_drv_lx16a = {
                      .data_bits = 8,
                      .stop_bits = 1,
                      .parity = TN_PARITY_NONE},
-    .timeout_ms = 50,
+    /* The margin beyond wire time (device.c says why 3). */
+    .timeout_ms = 3,
     .options = options,
     .open = lx_open,
     .set_torque = lx_set_torque,
     .write_targets = lx_write_targets,
     .read_positions = lx_read_positions,
+    .read_status = lx_read_status,
+    .error_bit_name = lx_error_bit_name,
+    .fault_mask = TN_DEV_FAULT_TORQUE_OFF,
     .ping = lx_ping,
     .wire = lx_wire,
 };

@@ -37,6 +37,8 @@ typedef struct maestro_priv {
   int minissc_offset;
   double neutral_us, range_us;
   int last_target[MAX_IDS]; /* qus, -1 before the first write */
+  uint8_t pulses_on[MAX_IDS]; /* by id: the host's last word was a target */
+  int poll_next;              /* channel index read_status(-1) polls next */
 } maestro_priv;
 
 static const char *const options[] = {"protocol", "device",     "crc",
@@ -142,8 +144,13 @@ static int maestro_open(tn_dev *d) {
       return tn_dev_fail(d, TN_EINVAL, "channel %d: id %d + minissc_offset "
                          "%d is above 254", i, c->id, p->minissc_offset);
   }
+  /* Mini SSC framing is for write-only wiring (an SSC-era host with no
+   * return line): the presence check cannot expect an answer, so no PING
+   * capability. The other commands still go in Compact form. */
   unsigned caps = TN_DEV_CAP_READ_POS | TN_DEV_CAP_READ_STATUS |
-                  TN_DEV_CAP_SPEED | TN_DEV_CAP_ACCEL | TN_DEV_CAP_PING;
+                  TN_DEV_CAP_SPEED | TN_DEV_CAP_ACCEL;
+  if (p->f.protocol != TN_MAESTRO_MINISSC)
+    caps |= TN_DEV_CAP_PING;
   if (p->usb)
     caps |= TN_DEV_CAP_WATCHDOG;
   else if (p->mini && p->f.protocol != TN_MAESTRO_MINISSC)
@@ -204,8 +211,9 @@ static int build_targets(const maestro_priv *p, int batch, const int *ids,
 }
 
 static int usb_ctl(tn_dev *d, const tn_link_setup *s, uint8_t *data) {
+  /* A control transfer has no byte time: the margin (and the cap). */
   int rc = tn_link_control(tn_dev_link(d), s, data,
-                           tn_clock_now() + tn_dev_timeout_ns(d));
+                           tn_dev_reply_deadline(d, 0, 0));
   if (rc < 0)
     return tn_dev_fail(d, rc, "%s", tn_link_last_err(tn_dev_link(d))->msg);
   tn_dev_count_frame(d);
@@ -259,8 +267,10 @@ static int maestro_write_targets(tn_dev *d, const int *ch,
   }
   if (rc < 0)
     return rc;
-  for (int i = 0; i < n; i++)
+  for (int i = 0; i < n; i++) {
     p->last_target[ids[i]] = qus[i];
+    p->pulses_on[ids[i]] = 1;
+  }
   return 0;
 }
 
@@ -351,18 +361,31 @@ static int off_frame(const tn_maestro_framing *f, int ch, int v, uint8_t *out,
   return tn_maestro_set_target(f, ch, v, out, cap);
 }
 
+static void pulses_mark(tn_dev *d, int ch, int on) {
+  maestro_priv *p = tn_dev_priv(d);
+  int lo = ch < 0 ? 0 : ch, hi = ch < 0 ? tn_dev_n_channels(d) : ch + 1;
+  for (int i = lo; i < hi; i++)
+    p->pulses_on[tn_dev_channel_get(d, i)->id] = (uint8_t)(on != 0);
+}
+
 static int maestro_set_torque(tn_dev *d, int ch, int on) {
   maestro_priv *p = tn_dev_priv(d);
-  if (!on)
-    return per_channel(d, ch, 0, off_frame, tn_maestro_usb_set_target);
+  if (!on) {
+    int rc = per_channel(d, ch, 0, off_frame, tn_maestro_usb_set_target);
+    if (rc == 0)
+      pulses_mark(d, ch, 0);
+    return rc;
+  }
   int lo = ch < 0 ? 0 : ch, hi = ch < 0 ? tn_dev_n_channels(d) : ch + 1;
   for (int i = lo; i < hi; i++) {
-    int t = p->last_target[tn_dev_channel_get(d, i)->id];
+    int id = tn_dev_channel_get(d, i)->id;
+    int t = p->last_target[id];
     if (t < 0)
       continue; /* pulses start with the first write_targets */
     int rc = per_channel(d, i, t, off_frame, tn_maestro_usb_set_target);
     if (rc < 0)
       return rc;
+    p->pulses_on[id] = 1;
   }
   return 0;
 }
@@ -460,10 +483,33 @@ static int serial_errors(tn_dev *d, const tn_maestro_framing *f,
   return 0;
 }
 
+/* Torque from a polled position: 0 is "no pulses". A channel the host
+ * gave a target that reads 0 lost its pulses behind the host's back: the
+ * Maestro reset (a brown-out: servos are off at start-up) or a serial
+ * error sent it home to "off". */
+static void torque_from(tn_dev *d, int idx, uint16_t pos_qus,
+                        tn_dev_status *out) {
+  maestro_priv *p = tn_dev_priv(d);
+  out->torque = pos_qus != 0;
+  if (p->pulses_on[tn_dev_channel_get(d, idx)->id] && pos_qus == 0)
+    out->error_bits |= TN_DEV_FAULT_TORQUE_OFF;
+}
+
+/* The health poll, one request and one reply: Get Errors (which also
+ * clears them), Get Position of one channel (ch, or for ch < 0 the next
+ * channel in turn, so every channel is seen over n polls) and, on a Mini,
+ * Get Moving State, sent as one write and answered in order: 4 bytes out
+ * and 5 back in Compact form. Over USB, GET_VARIABLES: the Micro's holds
+ * the servo records too; the Mini's header has none, so torque stays -1
+ * there. Every error bit is a fault: any of them sends the servos home. */
 static int maestro_read_status(tn_dev *d, int ch, tn_dev_status *out) {
   maestro_priv *p = tn_dev_priv(d);
   uint16_t bits = 0;
   int rc;
+  int idx = ch >= 0 ? ch : p->poll_next++ % tn_dev_n_channels(d);
+  if (p->poll_next >= tn_dev_n_channels(d))
+    p->poll_next = 0;
+  int id = tn_dev_channel_get(d, idx)->id;
   if (p->usb) {
     uint8_t buf[TN_MAESTRO_MICRO_HEADER + MAX_IDS * TN_MAESTRO_SERVO_RECORD];
     int got = 0;
@@ -473,38 +519,65 @@ static int maestro_read_status(tn_dev *d, int ch, tn_dev_status *out) {
                                            &bits)) < 0)
       return tn_dev_fail(d, rc, "maestro: variables reply of %d bytes", got);
     out->error_bits = bits;
-    if (p->micro && ch >= 0) {
-      tn_maestro_servo sv;
-      if (tn_maestro_usb_decode_servo(buf, (size_t)got, 1,
-                                      tn_dev_channel_get(d, ch)->id,
-                                      &sv) == 0)
-        out->moving = sv.position_qus != sv.target_qus;
+    tn_maestro_servo sv;
+    if (p->micro &&
+        tn_maestro_usb_decode_servo(buf, (size_t)got, 1, id, &sv) == 0) {
+      out->moving = sv.position_qus != sv.target_qus;
+      torque_from(d, idx, sv.position_qus, out);
     }
-    tn_dev_set_error_bits(d, bits);
+    if (out->error_bits)
+      tn_dev_report_error_bits(d, ch < 0 ? -1 : idx, out->error_bits);
     return 0;
   }
   tn_maestro_framing f = p->f;
   if (f.protocol == TN_MAESTRO_MINISSC)
     f.protocol = TN_MAESTRO_COMPACT;
-  if ((rc = serial_errors(d, &f, &bits)) < 0)
-    return rc;
-  out->error_bits = bits;
-  tn_dev_set_error_bits(d, bits);
-  /* Get Moving State is Mini-only (and unreliable on the Micro). It covers
-   * all channels at once, which is also the best we can say for one. */
-  if (p->mini) {
-    uint8_t tx[8], rx[1];
-    int len = tn_maestro_get_moving(&f, tx, sizeof tx);
-    if (len < 0)
-      return tn_dev_fail(d, len, "maestro: cannot frame Get Moving State");
-    if ((rc = tn_dev_xfer(d, tx, (size_t)len, rx, 1)) < 0)
-      return rc;
-    int moving;
-    if ((rc = tn_maestro_decode_moving(rx, 1, &moving)) < 0)
-      return tn_dev_fail(d, rc, "maestro: moving state 0x%02x", rx[0]);
-    tn_dev_count_reply(d);
-    out->moving = moving;
+  uint8_t tx[24], rx[5];
+  size_t k = 0;
+  int len = tn_maestro_get_errors(&f, tx, sizeof tx);
+  if (len > 0) {
+    k += (size_t)len;
+    len = tn_maestro_get_position(&f, id, tx + k, sizeof tx - k);
   }
+  if (len > 0 && p->mini) {
+    k += (size_t)len;
+    len = tn_maestro_get_moving(&f, tx + k, sizeof tx - k);
+    if (len > 0)
+      k += (size_t)len;
+  } else if (len > 0) {
+    k += (size_t)len;
+  }
+  if (len < 0)
+    return tn_dev_fail(d, len, "maestro: cannot frame the status poll");
+  size_t want = p->mini ? 5 : 4;
+  if ((rc = tn_dev_xfer(d, tx, k, rx, want)) < 0)
+    return rc;
+  tn_dev_count_frame(d); /* xfer counted one; the write held 2 or 3 */
+  if (p->mini)
+    tn_dev_count_frame(d);
+  if ((rc = tn_maestro_decode_errors(rx, 2, &bits)) < 0)
+    return tn_dev_fail(d, rc, "maestro: error register 0x%02x%02x has bits "
+                       "no Maestro sets", rx[1], rx[0]);
+  uint16_t pos;
+  if ((rc = tn_maestro_decode_position(rx + 2, 2, &pos)) < 0)
+    return tn_dev_fail(d, rc, "maestro: channel %d reported position %u, "
+                       "above the 14-bit range", id,
+                       (unsigned)(rx[2] | rx[3] << 8));
+  int moving = -1;
+  if (p->mini && (rc = tn_maestro_decode_moving(rx + 4, 1, &moving)) < 0)
+    return tn_dev_fail(d, rc, "maestro: moving state 0x%02x", rx[4]);
+  tn_dev_count_reply(d);
+  tn_dev_count_reply(d);
+  if (p->mini)
+    tn_dev_count_reply(d);
+  out->error_bits = bits;
+  out->moving = moving;
+  torque_from(d, idx, pos, out);
+  /* The error register is the controller's; torque off is the channel's. */
+  if (bits)
+    tn_dev_report_error_bits(d, -1, bits);
+  if (out->error_bits & TN_DEV_FAULT_TORQUE_OFF)
+    tn_dev_report_error_bits(d, idx, TN_DEV_FAULT_TORQUE_OFF);
   return 0;
 }
 
@@ -552,7 +625,12 @@ static int maestro_go_home(tn_dev *d) {
   int len = tn_maestro_go_home(&f, tx, sizeof tx);
   if (len < 0)
     return tn_dev_fail(d, len, "maestro: cannot frame Go Home");
-  return tn_dev_xfer(d, tx, (size_t)len, NULL, 0);
+  int rc = tn_dev_xfer(d, tx, (size_t)len, NULL, 0);
+  /* Home may be "off" per channel (a stored setting): from here a channel
+   * reading 0 is no surprise. */
+  if (rc == 0)
+    memset(p->pulses_on, 0, sizeof p->pulses_on);
+  return rc;
 }
 
 /* The serial timeout is a stored setting: the Maestro only takes it through
@@ -578,6 +656,8 @@ static int maestro_arm_watchdog(tn_dev *d, tn_ns timeout_ns) {
 }
 
 static const char *maestro_error_bit_name(int bit) {
+  if (bit == TN_DEV_FAULT_TORQUE_OFF_BIT)
+    return "pulses off (reset, brown-out, or sent home)";
   return tn_maestro_error_name(bit);
 }
 
@@ -586,6 +666,26 @@ static int maestro_wire(const tn_dev *d, int n, unsigned flags,
   const maestro_priv *p = tn_dev_priv_const(d);
   if (n < 1 || n > 256)
     return TN_EINVAL;
+  if (flags & TN_DEV_WIRE_STATUS) {
+    if (p->usb) {
+      out->tx_bytes = 8; /* the setup packet */
+      out->rx_bytes = p->micro ? TN_MAESTRO_MICRO_HEADER +
+                                     6 * TN_MAESTRO_SERVO_RECORD
+                               : TN_MAESTRO_MINI_HEADER;
+      out->frames = 1;
+      out->replies = 1;
+      return 0;
+    }
+    /* Get Errors, Get Position, (Mini) Get Moving State in one write. */
+    int pololu = p->f.protocol == TN_MAESTRO_POLOLU, crc = p->f.crc;
+    int per = pololu ? 3 : 1;
+    out->tx_bytes = (size_t)((per + crc) + (per + 1 + crc) +
+                             (p->mini ? per + crc : 0));
+    out->rx_bytes = p->mini ? 5 : 4;
+    out->frames = p->mini ? 3 : 2;
+    out->replies = 1;
+    return 0;
+  }
   int ids[256], qus[256];
   int n_ch = tn_dev_n_channels(d);
   for (int i = 0; i < n; i++) {
@@ -640,7 +740,9 @@ const tn_dev_ops tn_drv_maestro = {
      * limit. */
     .line_default = {.baud = 115200, .data_bits = 8, .stop_bits = 1,
                      .parity = TN_PARITY_NONE},
-    .timeout_ms = 50,
+    /* The margin beyond wire time (device.c says why 3); replies come at
+     * once (maestro.md section 8), so there is no return delay. */
+    .timeout_ms = 3,
     .options = options,
     .open = maestro_open,
     .close = NULL,
@@ -651,6 +753,8 @@ const tn_dev_ops tn_drv_maestro = {
     .read_positions = maestro_read_positions,
     .read_status = maestro_read_status,
     .error_bit_name = maestro_error_bit_name,
+    /* Every error register bit: any of them sends the servos home. */
+    .fault_mask = TN_MAESTRO_ERROR_BITS | TN_DEV_FAULT_TORQUE_OFF,
     .ping = maestro_ping,
     .arm_watchdog = maestro_arm_watchdog,
     .go_home = maestro_go_home,

@@ -15,9 +15,15 @@
 #include <stdio.h>
 #include <string.h>
 
+/* Query replies come "50 us to 5 ms after the CR" (ssc32.md section 2): the
+ * board's turnaround, which every reply deadline adds. */
+#define QUERY_DELAY_NS (5 * TN_NS_PER_MS)
+
 typedef struct ssc32_priv {
   int speed[TN_SSC32_CHANNELS];       /* S field, us/s; 0 = none */
   int last_pw[TN_SSC32_CHANNELS];     /* last pulse sent; 0 = none yet */
+  uint8_t pulses_on[TN_SSC32_CHANNELS]; /* the host's last word: a pulse */
+  int poll_next;                      /* channel index polled next */
   int spaced;                         /* the guide's "#5 P1600" layout */
 } ssc32_priv;
 
@@ -30,6 +36,7 @@ static int ssc32_open(tn_dev *d) {
   if (rc < 0)
     return rc;
   p->spaced = (int)v;
+  tn_dev_return_delay_set(d, QUERY_DELAY_NS);
   return 0;
 }
 
@@ -86,8 +93,10 @@ static int ssc32_write_targets(tn_dev *d, const int *ch,
                                     sizeof line));
   if (rc < 0)
     return rc;
-  for (int i = 0; i < k; i++)
+  for (int i = 0; i < k; i++) {
     p->last_pw[m[i].ch] = m[i].pw_us;
+    p->pulses_on[m[i].ch] = 1;
+  }
   return 0;
 }
 
@@ -127,8 +136,11 @@ static int ssc32_set_torque(tn_dev *d, int ch, int on) {
   if (k == 0)
     return 0;
   char line[TN_SSC32_MAX_LINE];
-  return send_line(d, line, tn_ssc32_group(m, k, 0, p->spaced, line,
-                                           sizeof line));
+  int rc = send_line(d, line, tn_ssc32_group(m, k, 0, p->spaced, line,
+                                             sizeof line));
+  for (int i = 0; rc == 0 && i < k; i++)
+    p->pulses_on[m[i].ch] = (uint8_t)(on != 0);
+  return rc;
 }
 
 static int ssc32_read_positions(tn_dev *d, const int *ch, double *angle_rad,
@@ -154,21 +166,42 @@ static int ssc32_read_positions(tn_dev *d, const int *ch, double *angle_rad,
   return 0;
 }
 
+/* The health poll: QP of one channel (ch, or for ch < 0 the next one in
+ * turn), 4 or 5 bytes out and 1 back. The board reports no errors, but the
+ * pulse it is putting out tells whether it still holds: a channel the host
+ * gave a pulse that reads 0 lost it, which after power-up (a brown-out
+ * reset) is every channel. Q (moving) is not asked: out->moving stays -1,
+ * and one command type per line is the board's rule. */
 static int ssc32_read_status(tn_dev *d, int ch, tn_dev_status *out) {
-  char line[8];
+  ssc32_priv *p = tn_dev_priv(d);
+  int idx = ch >= 0 ? ch : p->poll_next++ % tn_dev_n_channels(d);
+  if (p->poll_next >= tn_dev_n_channels(d))
+    p->poll_next = 0;
+  int id = tn_dev_channel_get(d, idx)->id;
+  char line[16];
   unsigned char rx[1];
-  int len = tn_ssc32_query_moving(line, sizeof line);
+  int len = tn_ssc32_query_pulse(&id, 1, line, sizeof line);
+  if (len < 0)
+    return tn_dev_fail(d, len, "ssc32: cannot format QP");
   int rc = tn_dev_xfer(d, (const uint8_t *)line, (size_t)len, rx, 1);
   if (rc < 0)
     return rc;
-  int moving;
-  if ((rc = tn_ssc32_decode_moving(rx, 1, &moving)) < 0)
-    return tn_dev_fail(d, rc, "ssc32: Q reply 0x%02x is neither '.' nor '+'",
-                       rx[0]);
+  int pw;
+  if ((rc = tn_ssc32_decode_pulses(rx, 1, 1, &pw)) < 0)
+    return tn_dev_fail(d, rc, "ssc32: QP reply holds a pulse under 500 us");
   tn_dev_count_reply(d);
-  out->moving = moving; /* the group's state: the best there is for one */
-  out->error_bits = 0;
+  out->torque = pw != 0;
+  if (p->pulses_on[id] && pw == 0) {
+    out->error_bits |= TN_DEV_FAULT_TORQUE_OFF;
+    tn_dev_report_error_bits(d, idx, TN_DEV_FAULT_TORQUE_OFF);
+  }
   return 0;
+}
+
+static const char *ssc32_error_bit_name(int bit) {
+  return bit == TN_DEV_FAULT_TORQUE_OFF_BIT
+             ? "pulses off (the board reset: a brown-out?)"
+             : NULL;
 }
 
 static int ssc32_ping(tn_dev *d, int id, tn_dev_info *out) {
@@ -219,6 +252,18 @@ static int ssc32_wire(const tn_dev *d, int n, unsigned flags,
   const ssc32_priv *p = tn_dev_priv_const(d);
   if (n < 1 || n > TN_SSC32_CHANNELS)
     return TN_EINVAL;
+  if (flags & TN_DEV_WIRE_STATUS) {
+    /* "QP<ch>\r": 4 bytes for channels 0..9, 5 above; one byte back. */
+    int widest = 0;
+    for (int i = 0; i < tn_dev_n_channels(d); i++)
+      if (tn_dev_channel_get(d, i)->id > widest)
+        widest = tn_dev_channel_get(d, i)->id;
+    out->tx_bytes = widest > 9 ? 5 : 4;
+    out->rx_bytes = 1;
+    out->frames = 1;
+    out->replies = 1;
+    return 0;
+  }
   /* Pulses of four digits and a two-digit group time (the T of a 10..99 ms
    * streaming period), with the speed fields set now. */
   tn_ssc32_move m[TN_SSC32_CHANNELS];
@@ -262,8 +307,9 @@ const tn_dev_ops tn_drv_ssc32 = {
      * needs. */
     .line_default = {.baud = 9600, .data_bits = 8, .stop_bits = 1,
                      .parity = TN_PARITY_NONE},
-    /* Query replies come 50 us..5 ms after the CR. */
-    .timeout_ms = 50,
+    /* The margin beyond wire time and the 5 ms query turnaround (device.c
+     * says why 3). */
+    .timeout_ms = 3,
     .options = options,
     .open = ssc32_open,
     .close = NULL,
@@ -273,7 +319,8 @@ const tn_dev_ops tn_drv_ssc32 = {
     .set_accel = NULL,
     .read_positions = ssc32_read_positions,
     .read_status = ssc32_read_status,
-    .error_bit_name = NULL,
+    .error_bit_name = ssc32_error_bit_name,
+    .fault_mask = TN_DEV_FAULT_TORQUE_OFF,
     .ping = ssc32_ping,
     .arm_watchdog = NULL,
     .go_home = ssc32_go_home,

@@ -181,7 +181,11 @@ const tn_dev_ops tn_drv_template = {
     .max_frame = 16,
     .line_default = {.baud = 115200, .data_bits = 8, .stop_bits = 1,
                      .parity = TN_PARITY_NONE},
-    .timeout_ms = 50,
+    /* The response margin beyond the computed wire time of request and
+     * reply (tn_dev_reply_deadline); device.c says why 3 ms. A device
+     * with a turnaround of its own says so at open with
+     * tn_dev_return_delay_set. */
+    .timeout_ms = 3,
     .options = options,
     .open = template_open,
     .close = NULL,

@@ -21,20 +21,32 @@
 typedef struct hwfx {
   tn_hwtest_pty *p;
   tn_hw_device_config cfg;
-  tn_hw_option opts[6];
+  tn_hw_option opts[8];
   tn_dev *d;
   char msg[256];
 } hwfx;
 
+/* The reply margin (timeout_ms) fixtures give a driver unless the test
+ * names one: the drivers' default (3 ms beyond wire time) is for a device
+ * on a wire, and a responder thread on a loaded 2-core machine may wait
+ * longer than that for a CPU. Tests about the margin itself name theirs. */
+#define HWFX_MARGIN_MS "40"
+
 /* With f->p open and its responder started: open driver `driver` as device
- * `name` on the pty with options kv[0]=kv[1], ... (n_kv pairs, kv must
- * outlive the device) and assert the open returns want (printing the
- * driver's message when it does not). */
+ * `name` on the pty with options kv[0]=kv[1], ... (n_kv pairs, at most 7,
+ * kv must outlive the device; timeout_ms is HWFX_MARGIN_MS unless kv says)
+ * and assert the open returns want (printing the driver's message when it
+ * does not). */
 static inline void hwfx_open_dev(hwfx *f, const char *name, const char *driver,
                                  const char *const *kv, int n_kv,
                                  const tn_dev_channel *ch, int n_ch, int want) {
-  for (int i = 0; i < n_kv; i++)
+  int margin = 0;
+  for (int i = 0; i < n_kv; i++) {
     f->opts[i] = (tn_hw_option){kv[2 * i], kv[2 * i + 1]};
+    margin |= strcmp(kv[2 * i], "timeout_ms") == 0;
+  }
+  if (!margin)
+    f->opts[n_kv++] = (tn_hw_option){"timeout_ms", HWFX_MARGIN_MS};
   f->cfg = (tn_hw_device_config){.name = name,
                                  .driver = driver,
                                  .uri = f->p->uri,

@@ -356,19 +356,31 @@ static void test_p2_ping_status(void **state) {
   assert_string_equal(info.firmware, "38");
   /* No servo 5: a ping times out, which is how a scan tells. */
   assert_int_equal(tn_dev_ping(f.d, 5, &info), TN_ETIMEOUT);
-  /* Hardware error status 0x24 and Moving on servo 2. */
+  /* Hardware error status 0x24 on servo 2, torque on on servo 1. */
   B.table[2][TN_DXL_X_HARDWARE_ERROR_STATUS] = 0x24;
-  B.table[2][TN_DXL_X_MOVING] = 1;
+  B.table[1][TN_DXL_X_TORQUE_ENABLE] = 1;
   tn_dev_status s;
+  tn_hwtest_received_clear(f.p);
   assert_int_equal(tn_dev_read_status(f.d, 1, &s), 0);
+  /* The health poll is one Read of 64..70 (torque .. hardware error). */
+  uint8_t poll[16];
+  int pn = tn_dxl2_read_encode(poll, sizeof poll, 2, TN_DXL_X_TORQUE_ENABLE, 7);
+  assert_int_equal(tn_hwtest_received(f.p, got, sizeof got), pn);
+  assert_memory_equal(got, poll, (size_t)pn);
   assert_int_equal(s.error_bits, 0x24);
-  assert_int_equal(s.moving, 1);
+  assert_int_equal(s.moving, -1); /* not part of the cheap poll */
+  assert_int_equal(s.torque, 0);
   char text[128];
   tn_dev_error_bits_describe(f.d, s.error_bits, text, sizeof text);
   assert_string_equal(text, "overheating, overload");
+  int fch = -2;
+  assert_int_equal(tn_dev_faults_take(f.d, &fch), 0x24);
+  assert_int_equal(fch, 1);
   assert_int_equal(tn_dev_read_status(f.d, 0, &s), 0);
   assert_int_equal(s.error_bits, 0);
-  assert_int_equal(s.moving, 0);
+  assert_int_equal(s.torque, 1);
+  assert_int_equal(tn_dev_faults_take(f.d, &fch), 0);
+  assert_int_equal(fch, -1);
   /* The device as a whole: every servo's bits ORed. */
   B.table[3][TN_DXL_X_HARDWARE_ERROR_STATUS] = TN_DXL_HWERR_INPUT_VOLTAGE;
   assert_int_equal(tn_dev_read_status(f.d, -1, &s), 0);
@@ -744,9 +756,18 @@ static void test_p1_status_and_faults(void **state) {
   char text[64];
   tn_dev_error_bits_describe(f.d, s.error_bits, text, sizeof text);
   assert_string_equal(text, "overheating");
-  /* ... but a position read from an erring servo reports the error. */
+  int fch = -2;
+  assert_int_equal(tn_dev_faults_take(f.d, &fch),
+                   TN_DXL1_ERR_OVERHEATING << 8);
+  assert_int_equal(fch, 1);
+  /* A position read from an erring servo: the data is good (the error
+   * byte is the servo's state, on every status packet), the state is a
+   * device fault of that channel. */
   double r[2];
-  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), TN_EDEVICE);
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), 0);
+  assert_int_equal(tn_dev_faults_take(f.d, &fch),
+                   TN_DXL1_ERR_OVERHEATING << 8);
+  assert_int_equal(fch, 1);
   atomic_store(&B.fault, F_BAD_CRC);
   assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), TN_ECRC);
   atomic_store(&B.fault, F_SILENT);
@@ -756,9 +777,9 @@ static void test_p1_status_and_faults(void **state) {
   assert_true(el >= 100 * TN_NS_PER_MS && el < 100 * TN_NS_PER_MS + SLACK_NS);
   tn_dev_stats st;
   tn_dev_stats_get(f.d, &st);
-  /* One from the status with error bits set (the wrapper counts those),
-   * one from the failed position read. */
-  assert_int_equal(st.err[TN_DEV_ERR_DEVICE], 2);
+  /* One from the status with error bits set (the wrapper counts those);
+   * the position read succeeded. */
+  assert_int_equal(st.err[TN_DEV_ERR_DEVICE], 1);
   assert_int_equal(st.err[TN_DEV_ERR_CRC], 1);
   assert_int_equal(st.err[TN_DEV_ERR_TIMEOUT], 1);
   atomic_store(&B.fault, F_NONE);

@@ -42,7 +42,9 @@ static void answer(bus *b, uint8_t id, const uint8_t *data, size_t n,
   if (faulty(b, id, F_SILENT))
     return;
   uint8_t *out = tx + *tx_len;
-  uint8_t st = faulty(b, id, F_STATUS) ? TN_FT_ERR_OVERLOAD : 0;
+  /* Every reply's status byte is the Status register (65). */
+  uint8_t st = (uint8_t)(b->table[id][TN_FT_STS_STATUS] |
+                         (faulty(b, id, F_STATUS) ? TN_FT_ERR_OVERLOAD : 0));
   uint8_t rid = faulty(b, id, F_WRONG_ID) ? (uint8_t)(id + 1) : id;
   int k = tn_ft_encode(out, cap - *tx_len, rid, st, data, n);
   assert_true(k > 0);
@@ -220,6 +222,7 @@ static void test_scs_big_endian(void **state) {
 
 static void test_ping_status_wire(void **state) {
   (void)state;
+  tn_dev_wire w0;
   fx f;
   fx_open(&f, NULL, 0, CH, 3, 0);
   tn_dev_info info;
@@ -229,17 +232,32 @@ static void test_ping_status_wire(void **state) {
   assert_string_equal(info.firmware, "3.10");
   assert_int_equal(tn_dev_ping(f.d, 6, &info), TN_ETIMEOUT);
   B.table[3][TN_FT_STS_STATUS] = TN_FT_ERR_OVERLOAD | TN_FT_ERR_TEMPERATURE;
-  B.table[3][TN_FT_STS_MOVING] = 1;
+  B.table[1][TN_FT_STS_TORQUE_ENABLE] = 1;
   tn_dev_status s;
+  tn_hwtest_received_clear(f.p);
   assert_int_equal(tn_dev_read_status(f.d, 2, &s), 0);
+  /* The health poll: one Read of Torque Enable (40, 1 byte); the reply's
+   * status byte carries the errors. */
+  uint8_t got[32], want[8];
+  assert_int_equal(tn_hwtest_received(f.p, got, sizeof got), 8);
+  tn_hwtest_hex("FF FF 03 04 02 28 01 CD", want, 8);
+  assert_memory_equal(got, want, 8);
   assert_int_equal(s.error_bits, 0x24);
-  assert_int_equal(s.moving, 1);
+  assert_int_equal(s.moving, -1);
+  assert_int_equal(s.torque, 0);
   char text[96];
   tn_dev_error_bits_describe(f.d, s.error_bits, text, sizeof text);
   assert_string_equal(text, "temperature, overload");
+  int fch = -2;
+  assert_int_equal(tn_dev_faults_take(f.d, &fch), 0x24);
+  assert_int_equal(fch, 2);
   assert_int_equal(tn_dev_read_status(f.d, 0, &s), 0);
   assert_int_equal(s.error_bits, 0);
-  assert_int_equal(s.moving, 0);
+  assert_int_equal(s.torque, 1);
+  assert_int_equal(tn_dev_wire_get(f.d, 1, TN_DEV_WIRE_STATUS, &w0), 0);
+  assert_int_equal(w0.tx_bytes, 8);
+  assert_int_equal(w0.rx_bytes, 7);
+  assert_int_equal(w0.replies, 1);
   /* feetech_scs.md section 5: Sync Write L = 2 is 8 + 3n; 12 servos 44 B. */
   tn_dev_wire w;
   assert_int_equal(tn_dev_wire_get(f.d, 12, 0, &w), 0);
@@ -283,7 +301,28 @@ static void test_faults(void **state) {
   expect_fault(F_BAD_CRC, -1, TN_ECRC, TN_DEV_ERR_CRC);
   expect_fault(F_WRONG_ID, 3, TN_EBADID, TN_DEV_ERR_BADID);
   expect_fault(F_SHORT, 3, TN_ESHORT, TN_DEV_ERR_SHORT);
-  expect_fault(F_STATUS, 2, TN_EDEVICE, TN_DEV_ERR_DEVICE);
+}
+
+/* A status byte on a position reply is the servo's state, not a failed
+ * read: the positions come back, the bits reach the fault queue with the
+ * channel that carried them, and no error kind is counted. */
+static void test_status_byte_is_a_fault(void **state) {
+  (void)state;
+  fx f;
+  fx_open(&f, NULL, 0, CH, 3, 0);
+  atomic_store(&B.fault_id, 2);
+  atomic_store(&B.fault, F_STATUS);
+  double r[3];
+  assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 3), 0);
+  int fch = -2;
+  assert_int_equal(tn_dev_faults_take(f.d, &fch), TN_FT_ERR_OVERLOAD);
+  assert_int_equal(fch, 1);
+  tn_dev_stats st;
+  tn_dev_stats_get(f.d, &st);
+  for (int k = 0; k < TN_DEV_ERR_COUNT; k++)
+    assert_int_equal(st.err[k], 0);
+  assert_int_equal(st.last_error_bits, TN_FT_ERR_OVERLOAD);
+  hwfx_close(&f);
 }
 
 static void test_unplug(void **state) {
@@ -335,6 +374,7 @@ int main(void) {
       cmocka_unit_test(test_scs_big_endian),
       cmocka_unit_test(test_ping_status_wire),
       cmocka_unit_test(test_faults),
+      cmocka_unit_test(test_status_byte_is_a_fault),
       cmocka_unit_test(test_unplug),
       cmocka_unit_test(test_open_checks),
   };

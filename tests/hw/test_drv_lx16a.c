@@ -260,8 +260,11 @@ static void test_faults(void **state) {
 
 static void test_split_reply(void **state) {
   (void)state;
+  /* The split is the adapter's latency: the margin (or the link's
+   * latency) must cover it. */
+  static const char *const kv[] = {"timeout_ms", "50"};
   fx f;
-  fx_open(&f, NULL, 0, CH, 2, 0);
+  fx_open(&f, kv, 1, CH, 2, 0);
   B.sv[2].pos = 123;
   atomic_store(&B.fault, F_SPLIT);
   double r[2];

@@ -384,13 +384,18 @@ static rigdev *rig_open(const char *const *kv, int n_chan) {
   r->pty = tn_hwtest_pty_open(115200);
   assert_non_null(r->pty);
   r->fake.device = 12;
-  int n = 0;
+  int n = 0, margin = 0;
   for (; kv && kv[2 * n]; n++) {
     r->opts[n].key = kv[2 * n];
     r->opts[n].value = kv[2 * n + 1];
     if (!strcmp(kv[2 * n], "crc"))
       r->fake.crc = atoi(kv[2 * n + 1]);
+    margin |= !strcmp(kv[2 * n], "timeout_ms");
   }
+  /* The reply margin: 3 ms by default is for a wire; this device is a
+   * thread that a loaded machine may keep waiting longer. */
+  if (!margin)
+    r->opts[n++] = (tn_hw_option){"timeout_ms", "40"};
   r->cfg = (tn_hw_device_config){.name = "arms",
                                  .driver = "maestro",
                                  .uri = r->pty->uri,
@@ -606,7 +611,8 @@ static void test_driver_faults(void **state) {
   tn_ns dt = tn_clock_now() - t0;
   assert_true(dt >= 39 * TN_NS_PER_MS);
   assert_true(dt < 40 * TN_NS_PER_MS + 500 * TN_NS_PER_MS);
-  assert_non_null(strstr(tn_dev_errmsg(r->dev), "no reply within 40 ms"));
+  /* 40 ms margin + 4 bytes of wire (0.35 ms) at 115200 */
+  assert_non_null(strstr(tn_dev_errmsg(r->dev), "no reply within 40.3 ms"));
   /* short reply */
   r->fake.f = F_SHORT;
   assert_int_equal(tn_dev_read_positions(r->dev, NULL, pos, 1), TN_ESHORT);

@@ -288,15 +288,40 @@ static void test_driver_group_move(void **state) {
   expect_sent(b, "QP5 QP10\r");
   assert_true(fabs(pos[0] - 1.2) < 1e-12);
   assert_true(fabs(pos[1] - 1.2) < 1e-12);
-  /* status */
-  b->fake.moving = 1;
+  /* status: QP of one channel per poll, in turn; both hold */
   tn_dev_status s;
   assert_int_equal(tn_dev_read_status(b->dev, -1, &s), 0);
-  assert_int_equal(s.moving, 1);
-  expect_sent(b, "Q\r");
+  expect_sent(b, "QP5\r");
+  assert_int_equal(s.torque, 1);
+  assert_int_equal(s.error_bits, 0);
+  assert_int_equal(tn_dev_read_status(b->dev, -1, &s), 0);
+  expect_sent(b, "QP10\r");
+  assert_int_equal(s.torque, 1);
+  tn_dev_wire w;
+  assert_int_equal(tn_dev_wire_get(b->dev, 1, TN_DEV_WIRE_STATUS, &w), 0);
+  assert_int_equal(w.tx_bytes, 5); /* "QP10\r" */
+  assert_int_equal(w.rx_bytes, 1);
+  /* The board reset behind the host's back (a brown-out): pulses off on
+   * a channel the host drives is a fault of that channel. */
+  b->fake.pw[10] = 0;
+  assert_int_equal(tn_dev_read_status(b->dev, 1, &s), 0);
+  expect_sent(b, "QP10\r");
+  assert_int_equal(s.torque, 0);
+  assert_int_equal(s.error_bits, TN_DEV_FAULT_TORQUE_OFF);
+  int fch = -2;
+  assert_int_equal(tn_dev_faults_take(b->dev, &fch), TN_DEV_FAULT_TORQUE_OFF);
+  assert_int_equal(fch, 1);
+  char text[96];
+  tn_dev_error_bits_describe(b->dev, s.error_bits, text, sizeof text);
+  assert_non_null(strstr(text, "pulses off"));
   /* torque off: P0 for both; on: the last pulses again */
   assert_int_equal(tn_dev_set_torque(b->dev, -1, 0), 0);
   expect_sent(b, "#5P0#10P0\r");
+  /* ... and limp on purpose is no fault */
+  assert_int_equal(tn_dev_read_status(b->dev, 1, &s), 0);
+  expect_sent(b, "QP10\r");
+  assert_int_equal(s.torque, 0);
+  assert_int_equal(s.error_bits, 0);
   assert_int_equal(tn_dev_set_torque(b->dev, -1, 1), 0);
   expect_sent(b, "#5P2100#10P900\r");
   assert_int_equal(tn_dev_go_home(b->dev), 0);
@@ -310,7 +335,6 @@ static void test_driver_group_move(void **state) {
   assert_int_equal(tn_dev_arm_watchdog(b->dev, TN_NS_PER_S), TN_ENOTSUP);
   /* wire: "#5P1500S750#10P1500T20\r" = 23 bytes; QP adds "QP5 QP10\r" (9)
    * and 2 reply bytes */
-  tn_dev_wire w;
   assert_int_equal(tn_dev_wire_get(b->dev, 2, TN_DEV_WIRE_READBACK, &w), 0);
   assert_int_equal(w.tx_bytes, 23 + 9);
   assert_int_equal(w.rx_bytes, 2);
