@@ -190,6 +190,12 @@ if(TN_TESTS)
           ENVIRONMENT "TN_SOURCE_DIR=${CMAKE_SOURCE_DIR};TN_BINARY_DIR=${CMAKE_BINARY_DIR}")
     endforeach()
   endforeach()
+  # Tests of code that lives in src/cli/ but is not part of libtendon (the
+  # virtual-time bridge joins hw/ and sim/, which only cli/ may do) compile
+  # those cli sources in.
+  if(TARGET test_vsim)
+    target_sources(test_vsim PRIVATE ${CMAKE_SOURCE_DIR}/src/cli/cli_vsim.c)
+  endif()
 endif()
 
 # --- tests against a real Linux kernel in a qemu guest (USB) ---------------

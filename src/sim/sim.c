@@ -12,6 +12,7 @@
 
 #include <errno.h>
 #include <pthread.h>
+#include <stdarg.h>
 #include <string.h>
 #include <time.h>
 
@@ -38,6 +39,68 @@ struct tn_sim {
   pthread_cond_t cv;
 };
 
+#if defined(__GNUC__)
+__attribute__((format(printf, 3, 4)))
+#endif
+static int fail(const tn_sim_options *o, int code, const char *fmt, ...) {
+  if (o && o->err_msg && o->err_msg_size) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(o->err_msg, o->err_msg_size, fmt, ap);
+    va_end(ap);
+  }
+  return code;
+}
+
+/* Attach fault spec f_i to the devices it names (or to every device that
+ * can show it). */
+static int attach_fault(tn_sim *s, const tn_sim_options *o, int fi) {
+  const char *spec = o->faults[fi];
+  tn_sim_fault ft;
+  if (!spec || tn_sim_fault_parse(spec, &ft) != 0)
+    return fail(o, TN_EPARSE,
+                "fault '%s': expected [DEVICE:]KIND[:ARG][@TIME] with KIND "
+                "drop, corrupt, latency, silent, overload, overheat, stall "
+                "or brownout (docs/simulator.md)",
+                spec ? spec : "");
+  const char *kind = tn_sim_fault_kind_name(ft.kind);
+  int hit = 0, shown = 0;
+  const char *why = NULL;
+  for (int i = 0; i < s->n; i++) {
+    tn_emu *e = s->dev[i].emu;
+    if (ft.device[0] && strcmp(ft.device, tn_emu_name(e)) != 0)
+      continue;
+    hit = 1;
+    const char *w = tn_emu_fault_refusal(e, ft.kind);
+    if (w) {
+      why = w;
+      if (ft.device[0])
+        return fail(o, TN_ENOTSUP, "fault '%s': device '%s' (%s) cannot show "
+                    "%s: %s", spec, tn_emu_name(e), tn_emu_driver(e), kind,
+                    w);
+      continue;
+    }
+    int rc = tn_emu_add_fault(e, &ft);
+    if (rc != 0)
+      return fail(o, rc, "fault '%s': %s", spec, tn_strerror(rc));
+    shown = 1;
+  }
+  if (!hit) {
+    char names[512];
+    size_t k = 0;
+    names[0] = '\0';
+    for (int i = 0; i < s->n && k + 2 < sizeof names; i++)
+      k += (size_t)snprintf(names + k, sizeof names - k, "%s%s",
+                            i ? ", " : "", tn_emu_name(s->dev[i].emu));
+    return fail(o, TN_EINVAL, "fault '%s': no device named '%s' (devices: %s)",
+                spec, ft.device, names);
+  }
+  if (!shown)
+    return fail(o, TN_ENOTSUP, "fault '%s': no device can show %s: %s", spec,
+                kind, why ? why : "");
+  return 0;
+}
+
 int tn_sim_new(tn_sim **out, const tn_hw_device_config *devs, int n,
                const tn_sim_options *opt, int *err_index) {
   *out = NULL;
@@ -59,11 +122,20 @@ int tn_sim_new(tn_sim **out, const tn_hw_device_config *devs, int n,
   s->dev = tn_calloc((size_t)n, sizeof *s->dev);
   int rc = s->dev ? 0 : TN_ENOMEM;
   for (int i = 0; rc == 0 && i < n; i++) {
+    const char *nm = devs[i].name ? devs[i].name : devs[i].driver;
     for (int k = 0; k < i; k++)
       if (devs[i].name && devs[k].name && strcmp(devs[i].name, devs[k].name) == 0)
-        rc = TN_EINVAL;
-    if (rc == 0)
+        rc = fail(opt, TN_EINVAL, "device '%s': the name is used twice", nm);
+    if (rc == 0 && !tn_emu_supported(devs[i].driver))
+      rc = fail(opt, TN_ENOTSUP, "device '%s': no emulator for driver '%s'",
+                nm ? nm : "", devs[i].driver ? devs[i].driver : "");
+    if (rc == 0) {
       rc = tn_emu_new(&s->dev[i].emu, &devs[i], s->t0);
+      if (rc != 0)
+        fail(opt, rc, "device '%s' (%s): %s", nm, devs[i].driver,
+             rc == TN_EINVAL ? "bad emulator option (logged)"
+                             : tn_strerror(rc));
+    }
     if (rc != 0) {
       if (err_index)
         *err_index = i;
@@ -74,26 +146,14 @@ int tn_sim_new(tn_sim **out, const tn_hw_device_config *devs, int n,
     s->n_cols += tn_emu_n_channels(s->dev[i].emu);
   }
   for (int f = 0; rc == 0 && f < s->opt.n_faults; f++) {
-    tn_sim_fault ft;
-    if (tn_sim_fault_parse(s->opt.faults[f], &ft) != 0) {
-      rc = TN_EPARSE;
-    } else {
-      int hit = 0;
-      for (int i = 0; rc == 0 && i < s->n; i++) {
-        if (ft.device[0] && strcmp(ft.device, tn_emu_name(s->dev[i].emu)))
-          continue;
-        hit = 1;
-        rc = tn_emu_add_fault(s->dev[i].emu, &ft);
-      }
-      if (rc == 0 && !hit)
-        rc = TN_EINVAL;
-    }
+    rc = attach_fault(s, &s->opt, f);
     if (rc != 0 && err_index)
       *err_index = f;
   }
   if (rc == 0 && s->opt.record_hz > 0) {
     if (s->opt.record_hz > 10000) {
-      rc = TN_EINVAL;
+      rc = fail(opt, TN_EINVAL, "record rate %g Hz: at most 10000",
+                s->opt.record_hz);
     } else {
       const char **names = tn_calloc((size_t)s->n_cols + 1, sizeof *names);
       if (!names) {

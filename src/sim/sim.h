@@ -30,13 +30,21 @@ typedef struct tn_sim_options {
   double record_hz;          /* 0 = no recording; else samples per second */
   const char *trace_dir;     /* NULL = no traces; else DIR/<device>.trace */
   const tn_clock *clock;     /* NULL = system clock (must be real time) */
+  char *err_msg;             /* optional: on failure, what went wrong, e.g.
+                                "fault 'head:overload:3@1s': device 'head'
+                                (maestro) cannot show overload: ..." */
+  size_t err_msg_size;
 } tn_sim_options;
 
 /* Build the emulators for devs[0..n) (configs are copied by the emulators;
- * names must be unique). Returns 0, TN_EINVAL (bad option, unknown device
- * name in a fault, duplicate names), TN_EPARSE (bad fault spec),
- * TN_ENOTSUP (a driver without an emulator), TN_ENOMEM. *err_index, when
- * not NULL, gets the device (or for TN_EPARSE the fault) index at fault. */
+ * names must be unique). Returns 0, TN_EINVAL (bad option, duplicate names,
+ * or a fault naming no device), TN_EPARSE (bad fault spec), TN_ENOTSUP (a
+ * driver without an emulator, or a fault kind its device cannot show: named
+ * for that device, or named for no device and shown by none), TN_ENOMEM.
+ * A fault without a device goes to every device that can show it.
+ * *err_index, when not NULL, gets the device index, or for a fault's error
+ * (TN_EPARSE, and TN_EINVAL/TN_ENOTSUP with opt->err_msg starting
+ * "fault") the fault's index; opt->err_msg says which in words. */
 int tn_sim_new(tn_sim **out, const tn_hw_device_config *devs, int n,
                const tn_sim_options *opt, int *err_index);
 void tn_sim_free(tn_sim *s);
