@@ -1,9 +1,11 @@
 /* The streaming thread and its bookkeeping (streamer.h). One thread wakes at
- * the earliest device deadline, advances the playback phase (soft start,
- * play, hold at the end, stop behaviour), runs each due device's joints
- * through the limiter and sends one batch per device. Deliberately not here:
- * the limiter's arithmetic (safety.c), the budget's (budget.c), protocol
- * bytes (the drivers), anything about rigs or the simulator. */
+ * the earliest device deadline (and at least every WAKE_NS to look at the
+ * stop flag), advances the playback phase (park, soft start, play, hold at
+ * the end, stop), runs each due device's joints through the limiter, sends
+ * one batch per device, reads back and polls health in the tick's spare
+ * time, and turns what comes back into faults. Deliberately not here: the
+ * limiter's arithmetic (safety.c), the budget's (budget.c), protocol bytes
+ * (the drivers), anything about rigs or the simulator. */
 #include "hw/streamer.h"
 
 #include "core/alloc.h"
@@ -20,11 +22,37 @@
 #include <time.h>
 
 #define MAX_DEVICES 64
+#define DEG (3.14159265358979323846 / 180.0)
 /* Settled means within this of the stop target and this slow (rad, rad/s):
  * the follower lands exactly, so only rounding is left. */
 #define SETTLE_EPS 1e-9
+/* The longest the thread sleeps without looking at the stop flag, and the
+ * longest one tick may spend talking to its devices: a signal is acted on
+ * within 100 ms at any rate, and a slow, silent or flooding device cannot
+ * hold the thread past its tick. */
+#define WAKE_NS (50 * TN_NS_PER_MS)
+#define TICK_CAP_NS (100 * TN_NS_PER_MS)
+/* Start positions: at most this many reads per device to find two alike,
+ * each bounded; the presence check's own bound. */
+#define START_READS 4
+#define START_CAP_NS (300 * TN_NS_PER_MS)
+#define CHECK_CAP_NS (2 * TN_NS_PER_S)
+/* Two start reads agree within this (plus three device units): a limp arm
+ * may sag a little between them, a corrupt byte moves it by far more. */
+#define START_AGREE_RAD (1.0 * DEG)
+/* After the stop's commands have settled, read-backs may take this long to
+ * show the servos there, within this tolerance. */
+#define CONFIRM_S 1.0
+#define REACH_TOL_RAD (2.0 * DEG)
+/* Health polls about this often where the device has them. */
+#define POLL_HZ 10.0
+/* The lowest rate: below it a stop would wait most of a second for its
+ * first command. */
+#define MIN_RATE_HZ 1.0
+#define MAX_WINDOW 8192
 
 typedef enum phase {
+  PH_PARK,
   PH_SOFT,
   PH_PLAY,
   PH_HOLD_END,
@@ -32,57 +60,101 @@ typedef enum phase {
   PH_DONE,
 } phase;
 
+/* A device's own state in the show: playing with the rest, performing its
+ * stop (the whole rig's, or its own under on_fault disable), or finished. */
+typedef enum dmode {
+  DM_PLAY,
+  DM_STOP,
+  DM_IDLE,
+} dmode;
+
 typedef struct dev_state {
   tn_dev *dev;
   tn_ns period_ns;
   double period_s;
   tn_ns next;
-  int n;        /* joints on this device */
-  int *jidx;    /* n joint indexes */
-  int *ch;      /* n channel indexes */
-  double *cmd;  /* n */
-  double *pos;  /* n */
-  int active;
+  int n;            /* joints on this device */
+  int *jidx;        /* n joint indexes */
+  int *ch;          /* n channel indexes */
+  double *cmd;      /* n */
+  double *pos;      /* n, the last read-back */
+  double *rb_last;  /* n, the last believed read-back (NaN: none) */
+  tn_ns *rb_last_t; /* n, when */
+  double *ang_lo, *ang_hi; /* n, the channel's device range as angles */
+  double *unit_rad; /* n, one device unit as an angle */
+  int active;       /* has joints: part of the show */
+  dmode mode;
+  int in_fault;     /* faulted: its errors make no further faults */
   int consec;
+  uint8_t *win;     /* failed ticks in the error window (ring) */
+  int win_n, win_pos, win_fail;
   int readback_every;
+  int readback_asked; /* the caller asked for read-back */
+  int status_every, status_count, status_rr;
+  tn_ns poll_ns;    /* one health poll that is answered, its reply
+                       included: the room it needs in a tick */
+  tn_ns rb_ns;      /* the same for one read-back */
+  long stop_ticks, stop_bound, confirm_ticks, confirm_max;
+  int cmd_settled;
+  int last_write_ok;
+  tn_ns last_write_t; /* the last tick a write got out */
+  int expect_holding; /* outputs are on: a limp status is a fault */
+  tn_ns wd_ns;      /* the device watchdog armed, 0 none */
   tn_stream_device_stats st;
 } dev_state;
 
 struct tn_stream {
   tn_stream_config cfg;
+  const tn_clock *clk;
   tn_stream_joint *joints;
   tn_stream_device *devices;
   int nj, nd;
   dev_state *ds;
   tn_safety_follower *fol;
-  double *p0, *q0, *stop_target, *cmd, *pos, *track_sq;
+  double *p0, *q0, *stop_target, *cmd, *pos, *rb, *track_sq, *track_lim;
+  double *fm_pos;
+  tn_ns *fm_t, *track_since;
   tn_stream_joint_stats *jst;
   double *log_t, *log_cmd, *log_pos;
   long log_cap, log_n, log_dropped;
   uint64_t hist[TN_STREAM_HIST_BINS];
   /* playback in trajectory time */
   double from_s, to_s, seg_s, speed, play_total_s; /* total < 0: forever */
-  double soft_s;
-  tn_ns t0, play_t0, stop_t0, last_tick;
-  tn_ns stop_bound_ns;
+  double park_s, soft_s;
+  /* t0 is the first tick (the log's origin, never moved); the phase
+   * origins move forward by a stall so playback resumes where it paused. */
+  tn_ns t0, soft_t0, play_t0, stop_t0, last_tick;
+  tn_ns min_period;
   phase ph;
   tn_stream_end end;
+  int hurried;
   double cpu_sum_us;
   pthread_t th;
   int started, joined;
   volatile sig_atomic_t stop_req;
+  char errmsg[256];
   tn_stream_result res;
 };
 
 static const char *const stop_names[] = {"hold", "ramp_to_rest", "relax"};
 static const char *const end_names[] = {"done", "stopped", "fault",
                                         "watchdog"};
+static const char *const start_names[] = {"readback", "no_readback", "off",
+                                          "failed"};
+static const char *const reach_names[] = {"none", "confirmed", "commanded",
+                                          "not_reached"};
 
 const char *tn_stream_stop_name(tn_stream_stop s) {
   return (unsigned)s < 3 ? stop_names[s] : "unknown";
 }
 const char *tn_stream_end_name(tn_stream_end e) {
   return (unsigned)e < 4 ? end_names[e] : "unknown";
+}
+const char *tn_stream_start_name(tn_stream_start_kind k) {
+  return (unsigned)k < 4 ? start_names[k] : "unknown";
+}
+const char *tn_stream_reach_name(tn_stream_reach r) {
+  return (unsigned)r < 4 ? reach_names[r] : "unknown";
 }
 
 void tn_stream_config_init(tn_stream_config *c) {
@@ -93,6 +165,12 @@ void tn_stream_config_init(tn_stream_config *c) {
   c->safety.watchdog_ms = 250;
   c->safety.on_fault = TN_STREAM_FAULT_STOP;
   c->safety.max_errors = 3;
+  c->safety.error_rate = 0.05;
+  c->safety.error_window_s = 1;
+  c->safety.tracking_rad = 20 * DEG;
+  c->safety.tracking_s = 0.25;
+  c->safety.park_s = 0.5;
+  c->safety.readback_margin_rad = 5 * DEG;
   c->play.speed = 1;
   c->play.loops = 1;
   c->play.to_s = -1;
@@ -111,6 +189,8 @@ static int fail(char *errmsg, size_t errlen, const char *fmt, ...) {
   }
   return TN_EINVAL;
 }
+
+static tn_ns clk_now(const tn_stream *s) { return s->clk->now(s->clk->user); }
 
 /* ---- trajectory sampling ------------------------------------------------ */
 
@@ -214,6 +294,11 @@ static double clampd(double x, double lo, double hi) {
   return x < lo ? lo : x > hi ? hi : x;
 }
 
+static const char *dev_name(const dev_state *d) {
+  const tn_hw_device_config *c = tn_dev_config(d->dev);
+  return c && c->name ? c->name : "?";
+}
+
 void tn_stream_free(tn_stream *s) {
   if (!s)
     return;
@@ -224,10 +309,17 @@ void tn_stream_free(tn_stream *s) {
   }
   if (s->ds)
     for (int k = 0; k < s->nd; k++) {
-      tn_free(s->ds[k].jidx);
-      tn_free(s->ds[k].ch);
-      tn_free(s->ds[k].cmd);
-      tn_free(s->ds[k].pos);
+      dev_state *d = &s->ds[k];
+      tn_free(d->jidx);
+      tn_free(d->ch);
+      tn_free(d->cmd);
+      tn_free(d->pos);
+      tn_free(d->rb_last);
+      tn_free(d->rb_last_t);
+      tn_free(d->ang_lo);
+      tn_free(d->ang_hi);
+      tn_free(d->unit_rad);
+      tn_free(d->win);
     }
   tn_free(s->ds);
   tn_free(s->joints);
@@ -238,7 +330,12 @@ void tn_stream_free(tn_stream *s) {
   tn_free(s->stop_target);
   tn_free(s->cmd);
   tn_free(s->pos);
+  tn_free(s->rb);
   tn_free(s->track_sq);
+  tn_free(s->track_lim);
+  tn_free(s->fm_pos);
+  tn_free(s->fm_t);
+  tn_free(s->track_since);
   tn_free(s->jst);
   tn_free(s->log_t);
   tn_free(s->log_cmd);
@@ -253,6 +350,27 @@ static void *alloc_n(size_t n, size_t size, int *bad) {
   if (!p)
     *bad = 1;
   return p;
+}
+
+/* Zero means "the default" for the settings where zero means nothing. */
+static void safety_defaults(tn_stream_safety *sf) {
+  if (sf->error_rate == 0)
+    sf->error_rate = 0.05;
+  if (sf->error_window_s == 0)
+    sf->error_window_s = 1;
+  if (sf->tracking_rad == 0)
+    sf->tracking_rad = 20 * DEG;
+  if (sf->tracking_s == 0)
+    sf->tracking_s = 0.25;
+  if (sf->readback_margin_rad == 0)
+    sf->readback_margin_rad = 5 * DEG;
+}
+
+/* The budget of device k at rate, into d->st.budget. */
+static int run_budget(tn_stream *s, dev_state *d, int k, double rate) {
+  const tn_stream_device *dv = &s->devices[k];
+  return tn_budget_check(d->dev, d->n, d->readback_every > 0, rate,
+                         dv->turnaround_ns, s->cfg.max_load, &d->st.budget);
 }
 
 int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
@@ -274,15 +392,27 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
   if (cfg->n_devices < 1 || cfg->n_devices > MAX_DEVICES)
     return fail(errmsg, errlen, "stream: %d devices (1..%d)", cfg->n_devices,
                 MAX_DEVICES);
-  if (!(cfg->rate_hz > 0) || cfg->rate_hz > 100000)
-    return fail(errmsg, errlen, "stream: rate %g Hz (0..100000)",
-                cfg->rate_hz);
-  const tn_stream_safety *sf = &cfg->safety;
-  if (!(sf->soft_start_s >= 0) || !isfinite(sf->soft_start_s) ||
-      sf->watchdog_ms < 0 || sf->max_errors < 1)
-    return fail(errmsg, errlen, "stream: bad safety settings (soft start "
-                                "%g s, watchdog %d ms, max errors %d)",
-                sf->soft_start_s, sf->watchdog_ms, sf->max_errors);
+  if (!(cfg->rate_hz >= MIN_RATE_HZ) || cfg->rate_hz > 100000)
+    return fail(errmsg, errlen,
+                "stream: rate %g Hz (%g..100000: below %g Hz a stop would "
+                "wait most of a tick for its first command)",
+                cfg->rate_hz, MIN_RATE_HZ, MIN_RATE_HZ);
+  tn_stream_safety sf = cfg->safety;
+  safety_defaults(&sf);
+  if (!(sf.soft_start_s >= 0) || !isfinite(sf.soft_start_s) ||
+      sf.watchdog_ms < 0 || sf.max_errors < 1 || !(sf.park_s >= 0) ||
+      !isfinite(sf.park_s) || !(sf.error_rate > 0 && sf.error_rate <= 1) ||
+      !(sf.error_window_s > 0 && sf.error_window_s <= 3600) ||
+      !(sf.tracking_s > 0 && sf.tracking_s <= 3600) ||
+      !(sf.readback_margin_rad > 0) || !isfinite(sf.readback_margin_rad) ||
+      isnan(sf.tracking_rad))
+    return fail(errmsg, errlen,
+                "stream: bad safety settings (soft start %g s, park %g s, "
+                "watchdog %d ms, max errors %d, error rate %g over %g s, "
+                "tracking %g rad for %g s)",
+                sf.soft_start_s, sf.park_s, sf.watchdog_ms, sf.max_errors,
+                sf.error_rate, sf.error_window_s, sf.tracking_rad,
+                sf.tracking_s);
   const tn_stream_play *pl = &cfg->play;
   double speed = pl->speed == 0 ? 1 : pl->speed;
   if (!(speed > 0) || !isfinite(speed) || pl->loops < 0 ||
@@ -302,6 +432,8 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
   if (!s)
     return TN_ENOMEM;
   s->cfg = *cfg;
+  s->cfg.safety = sf;
+  s->clk = cfg->clock ? cfg->clock : tn_clock_system();
   s->nj = cfg->n_joints;
   s->nd = cfg->n_devices;
   s->from_s = pl->from_s;
@@ -320,7 +452,12 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
   s->stop_target = alloc_n(nj, sizeof(double), &bad);
   s->cmd = alloc_n(nj, sizeof(double), &bad);
   s->pos = alloc_n(nj, sizeof(double), &bad);
+  s->rb = alloc_n(nj, sizeof(double), &bad);
   s->track_sq = alloc_n(nj, sizeof(double), &bad);
+  s->track_lim = alloc_n(nj, sizeof(double), &bad);
+  s->fm_pos = alloc_n(nj, sizeof(double), &bad);
+  s->fm_t = alloc_n(nj, sizeof(tn_ns), &bad);
+  s->track_since = alloc_n(nj, sizeof(tn_ns), &bad);
   s->jst = alloc_n(nj, sizeof *s->jst, &bad);
   if (bad) {
     tn_stream_free(s);
@@ -336,11 +473,16 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
     if (!dv->dev)
       rc = fail(errmsg, errlen, "stream: device %d is not open", k);
     else if (!(dv->rate_hz >= 0) || dv->rate_hz > 100000 ||
+             (dv->rate_hz > 0 && dv->rate_hz < MIN_RATE_HZ) ||
              dv->readback_every < 0 || dv->turnaround_ns < 0)
       rc = fail(errmsg, errlen, "stream: device %d: bad rate or read-back", k);
+    else if (tn_link_clock(tn_dev_link_const(dv->dev)) != s->clk)
+      rc = fail(errmsg, errlen,
+                "stream: device %d's link runs on another clock than the "
+                "stream (tn_link_set_clock)", k);
   }
   for (int j = 0; j < s->nj && !rc; j++) {
-    const tn_stream_joint *jt = &s->joints[j];
+    tn_stream_joint *jt = &s->joints[j];
     const char *nm = jt->name ? jt->name : "?";
     if (tn_safety_limits_check(&jt->lim))
       rc = fail(errmsg, errlen, "joint '%s': limits need min <= max and "
@@ -358,17 +500,28 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
              jt->channel >= tn_dev_n_channels(s->devices[jt->device].dev))
       rc = fail(errmsg, errlen, "joint '%s': channel %d, device has %d", nm,
                 jt->channel, tn_dev_n_channels(s->devices[jt->device].dev));
+    else if (isnan(jt->track_rad))
+      rc = fail(errmsg, errlen, "joint '%s': tracking limit is NaN", nm);
     for (int i = 0; i < j && !rc; i++)
       if (s->joints[i].device == jt->device &&
           s->joints[i].channel == jt->channel)
         rc = fail(errmsg, errlen, "joints '%s' and '%s' share a channel",
                   s->joints[i].name ? s->joints[i].name : "?", nm);
+    if (rc)
+      break;
+    /* A park pose outside the limits is no park pose: rest instead. */
+    if (!(jt->park_rad >= jt->lim.min_rad && jt->park_rad <= jt->lim.max_rad))
+      jt->park_rad = jt->rest_rad;
+    s->track_lim[j] = jt->track_rad > 0   ? jt->track_rad
+                      : jt->track_rad < 0 ? -1
+                                          : sf.tracking_rad;
   }
   if (rc) {
     tn_stream_free(s);
     return rc;
   }
   /* Per-device joint lists and the budget. */
+  s->min_period = INT64_MAX;
   for (int k = 0; k < s->nd && !rc; k++) {
     dev_state *d = &s->ds[k];
     const tn_stream_device *dv = &s->devices[k];
@@ -376,10 +529,16 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
     for (int j = 0; j < s->nj; j++)
       if (s->joints[j].device == k)
         d->n++;
-    d->jidx = alloc_n((size_t)d->n, sizeof(int), &bad);
-    d->ch = alloc_n((size_t)d->n, sizeof(int), &bad);
-    d->cmd = alloc_n((size_t)d->n, sizeof(double), &bad);
-    d->pos = alloc_n((size_t)d->n, sizeof(double), &bad);
+    size_t n = (size_t)d->n;
+    d->jidx = alloc_n(n, sizeof(int), &bad);
+    d->ch = alloc_n(n, sizeof(int), &bad);
+    d->cmd = alloc_n(n, sizeof(double), &bad);
+    d->pos = alloc_n(n, sizeof(double), &bad);
+    d->rb_last = alloc_n(n, sizeof(double), &bad);
+    d->rb_last_t = alloc_n(n, sizeof(tn_ns), &bad);
+    d->ang_lo = alloc_n(n, sizeof(double), &bad);
+    d->ang_hi = alloc_n(n, sizeof(double), &bad);
+    d->unit_rad = alloc_n(n, sizeof(double), &bad);
     if (bad) {
       rc = TN_ENOMEM;
       break;
@@ -389,26 +548,31 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
       if (s->joints[j].device == k) {
         d->jidx[i] = j;
         d->ch[i] = s->joints[j].channel;
+        const tn_dev_channel *c = tn_dev_channel_get(d->dev, d->ch[i]);
+        double a = tn_dev_channel_decode(c, c->min);
+        double b = tn_dev_channel_decode(c, c->max);
+        d->ang_lo[i] = fmin(a, b);
+        d->ang_hi[i] = fmax(a, b);
+        d->unit_rad[i] = 1 / fabs(c->units_per_rad);
+        d->rb_last[i] = (double)NAN;
         i++;
       }
     double rate = dv->rate_hz > 0 ? dv->rate_hz : cfg->rate_hz;
+    d->readback_asked = dv->readback_every > 0;
     d->readback_every = dv->readback_every;
-    if (d->readback_every &&
-        !(tn_dev_caps(d->dev) & TN_DEV_CAP_READ_POS))
+    if (d->readback_every && !(tn_dev_caps(d->dev) & TN_DEV_CAP_READ_POS))
       d->readback_every = 0;
     d->active = d->n > 0;
+    d->mode = d->active ? DM_PLAY : DM_IDLE;
     if (d->n > 0) {
-      int br = tn_budget_check(d->dev, d->n, d->readback_every > 0, rate,
-                               dv->turnaround_ns, cfg->max_load,
-                               &d->st.budget);
-      if (br) {
+      if (run_budget(s, d, k, rate)) {
         rc = fail(errmsg, errlen, "device %d: the driver cannot size a batch "
                                   "of %d channels", k, d->n);
         break;
       }
       if (!d->st.budget.fits) {
         if (cfg->budget == TN_STREAM_BUDGET_REFUSE ||
-            !(d->st.budget.max_rate_hz >= 1)) {
+            !(d->st.budget.max_rate_hz >= MIN_RATE_HZ)) {
           if (errmsg && errlen)
             snprintf(errmsg, errlen, "%s", d->st.budget.text);
           rc = TN_EBUDGET;
@@ -416,12 +580,62 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
         }
         rate = floor(d->st.budget.max_rate_hz * 10) / 10;
         d->st.rate_lowered = 1;
+        /* The report describes the rate the device will run at. */
+        if (run_budget(s, d, k, rate)) {
+          rc = TN_EINVAL;
+          break;
+        }
       }
     }
     d->st.rate_hz = rate;
     d->period_ns = (tn_ns)llround(1e9 / rate);
     d->period_s = (double)d->period_ns * 1e-9;
+    if (d->active && d->period_ns < s->min_period)
+      s->min_period = d->period_ns;
+    /* The error window in ticks (the two rules are independent: a
+     * window's share can fault before max_errors in a row do). */
+    double w = ceil(sf.error_window_s * rate);
+    d->win_n = w < 1 ? 1 : w > MAX_WINDOW ? MAX_WINDOW : (int)w;
+    d->win = alloc_n((size_t)d->win_n, 1, &bad);
+    if (bad) {
+      rc = TN_ENOMEM;
+      break;
+    }
+    /* Health polls about POLL_HZ, never more often than every tick. */
+    if (dv->status_every > 0)
+      d->status_every = dv->status_every;
+    else if (dv->status_every == 0 &&
+             (tn_dev_caps(d->dev) & TN_DEV_CAP_READ_STATUS))
+      d->status_every = (int)fmax(1, floor(rate / POLL_HZ));
+    else
+      d->status_every = 0;
+    /* The room a read-back or a poll needs in a tick when it is answered:
+     * its bytes, and per reply the device's turnaround, the link's latency
+     * and the caller's; one more millisecond for the host. Without that
+     * room (another device's timeouts used the tick) it waits for the next
+     * tick rather than failing for want of time. */
+    if (d->n > 0) {
+      tn_ns per_reply = tn_dev_return_delay_ns(d->dev) +
+                        tn_link_latency_ns(tn_dev_link_const(d->dev)) +
+                        dv->turnaround_ns;
+      tn_dev_wire w0, w1;
+      if (tn_dev_wire_get(d->dev, d->n, 0, &w0) == 0 &&
+          tn_dev_wire_get(d->dev, d->n, TN_DEV_WIRE_READBACK, &w1) == 0) {
+        tn_dev_wire r = {w1.tx_bytes - w0.tx_bytes, w1.rx_bytes - w0.rx_bytes,
+                         w1.frames - w0.frames, w1.replies - w0.replies};
+        d->rb_ns = tn_dev_wire_time_ns(d->dev, &r) +
+                   (tn_ns)(r.replies > 0 ? r.replies : 1) * per_reply +
+                   TN_NS_PER_MS;
+      }
+      if (d->status_every &&
+          tn_dev_wire_get(d->dev, 1, TN_DEV_WIRE_STATUS, &w1) == 0)
+        d->poll_ns = tn_dev_wire_time_ns(d->dev, &w1) +
+                     (tn_ns)(w1.replies > 0 ? w1.replies : 1) * per_reply +
+                     TN_NS_PER_MS;
+    }
   }
+  if (s->min_period == INT64_MAX)
+    s->min_period = TN_NS_PER_MS;
   if (!rc && cfg->log_capacity > 0) {
     size_t rows = (size_t)cfg->log_capacity, cells;
     if (rows > (size_t)1 << 40 || tn_mul_size(rows, nj, &cells) != 0 ||
@@ -441,14 +655,16 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
     tn_stream_free(s);
     return rc;
   }
-  /* How long a stop behaviour may take before it is called unsettled. */
+  /* How many ticks a stop may take before it is called unsettled, and how
+   * long its arrival may take to show in the read-backs. */
   for (int j = 0; j < s->nj; j++) {
-    const dev_state *d = &s->ds[s->joints[j].device];
-    tn_ns b = (tn_ns)tn_safety_settle_ticks(&s->joints[j].lim, d->period_s) *
-              d->period_ns;
-    if (b > s->stop_bound_ns)
-      s->stop_bound_ns = b;
+    dev_state *d = &s->ds[s->joints[j].device];
+    long b = tn_safety_settle_ticks(&s->joints[j].lim, d->period_s);
+    if (b > d->stop_bound)
+      d->stop_bound = b;
   }
+  for (int k = 0; k < s->nd; k++)
+    s->ds[k].confirm_max = (long)ceil(CONFIRM_S / s->ds[k].period_s);
   *out = s;
   return 0;
 }
@@ -461,8 +677,50 @@ const tn_budget_report *tn_stream_budget(const tn_stream *s, int device) {
 
 /* ---- the thread --------------------------------------------------------- */
 
-static int stop_requested(const tn_stream *s) {
-  return s->stop_req || (s->cfg.stop_flag && *s->cfg.stop_flag);
+static int stop_level(const tn_stream *s) {
+  int f = s->cfg.stop_flag ? (int)*s->cfg.stop_flag : 0;
+  int r = (int)s->stop_req;
+  return f > r ? f : r;
+}
+
+/* The stop target of joint j under the stop policy (hold: where braking at
+ * the acceleration limit ends; ramp: rest). */
+static double stop_target_of(const tn_stream *s, int j, int hurry) {
+  const tn_stream_joint *jt = &s->joints[j];
+  if (s->cfg.safety.stop == TN_STREAM_STOP_RAMP_TO_REST && !hurry)
+    return clampd(jt->rest_rad, jt->lim.min_rad, jt->lim.max_rad);
+  return tn_safety_stop_point(&s->fol[j], &jt->lim);
+}
+
+/* A bounded attempt at torque off, for relax: the device may be the one
+ * that faulted, so it gets its deadline and a second try, not more. */
+static void relax_device(tn_stream *s, dev_state *d) {
+  int rc = TN_ETIMEOUT;
+  for (int a = 0; a < 2 && rc < 0; a++) {
+    tn_dev_set_deadline(d->dev, clk_now(s) + TICK_CAP_NS);
+    rc = tn_dev_set_torque(d->dev, -1, 0);
+    tn_dev_set_deadline(d->dev, 0);
+    if (rc == TN_EGONE || rc == TN_ECLOSED)
+      break;
+  }
+  d->st.reach = rc == 0 ? TN_STREAM_REACH_COMMANDED : TN_STREAM_REACH_NOT_REACHED;
+  d->expect_holding = 0;
+  d->mode = DM_IDLE;
+}
+
+/* Device d begins its stop (the rig's, or its own under disable). */
+static void device_begin_stop(tn_stream *s, dev_state *d) {
+  if (d->mode != DM_PLAY)
+    return;
+  if (s->cfg.safety.stop == TN_STREAM_STOP_RELAX) {
+    relax_device(s, d);
+    return;
+  }
+  for (int i = 0; i < d->n; i++)
+    s->stop_target[d->jidx[i]] = stop_target_of(s, d->jidx[i], s->hurried);
+  d->mode = DM_STOP;
+  d->stop_ticks = d->confirm_ticks = 0;
+  d->cmd_settled = 0;
 }
 
 static void enter_stop(tn_stream *s, tn_ns t, tn_stream_end why) {
@@ -470,50 +728,85 @@ static void enter_stop(tn_stream *s, tn_ns t, tn_stream_end why) {
     return;
   s->end = why;
   s->stop_t0 = t;
-  for (int j = 0; j < s->nj; j++) {
-    const tn_stream_joint *jt = &s->joints[j];
-    s->stop_target[j] =
-        s->cfg.safety.stop == TN_STREAM_STOP_RAMP_TO_REST
-            ? clampd(jt->rest_rad, jt->lim.min_rad, jt->lim.max_rad)
-            : tn_safety_stop_point(&s->fol[j], &jt->lim);
-  }
-  if (s->cfg.safety.stop == TN_STREAM_STOP_RELAX) {
-    /* Best effort on every device, the faulted ones too: a servo that
-     * still listens should not keep pushing. */
-    for (int k = 0; k < s->nd; k++)
-      if (s->ds[k].n > 0)
-        (void)tn_dev_set_torque(s->ds[k].dev, -1, 0);
-    s->ph = PH_DONE;
-    return;
-  }
-  s->ph = PH_STOP;
+  /* Every device performs the stop, the faulted one included: it gets the
+   * stop's commands every tick within its deadline, and a device that
+   * never answers is reported as not reached. */
+  for (int k = 0; k < s->nd; k++)
+    device_begin_stop(s, &s->ds[k]);
+  s->ph = s->cfg.safety.stop == TN_STREAM_STOP_RELAX ? PH_DONE : PH_STOP;
 }
 
-static void device_fault(tn_stream *s, dev_state *d, int code, tn_ns t) {
+/* A second stop request: the shortest stop the limits allow (braking now,
+ * at the acceleration limit), never no stop. */
+static void hurry_stop(tn_stream *s) {
+  if (s->hurried)
+    return;
+  s->hurried = 1;
+  for (int k = 0; k < s->nd; k++) {
+    dev_state *d = &s->ds[k];
+    if (d->mode != DM_STOP)
+      continue;
+    for (int i = 0; i < d->n; i++)
+      s->stop_target[d->jidx[i]] = stop_target_of(s, d->jidx[i], 1);
+    d->cmd_settled = 0;
+  }
+}
+
+static int any_playing(const tn_stream *s) {
+  for (int k = 0; k < s->nd; k++)
+    if (s->ds[k].mode == DM_PLAY)
+      return 1;
+  return 0;
+}
+
+/* The joint of device d on channel index ch, for messages. */
+static const char *joint_on(const tn_stream *s, const dev_state *d, int ch) {
+  for (int i = 0; i < d->n; i++)
+    if (d->ch[i] == ch)
+      return s->joints[d->jidx[i]].name ? s->joints[d->jidx[i]].name : "?";
+  return NULL;
+}
+
+#if defined(__GNUC__)
+__attribute__((format(printf, 6, 7)))
+#endif
+static void device_fault(tn_stream *s, dev_state *d, int code, uint32_t bits,
+                         tn_ns t, const char *fmt, ...) {
   d->st.faulted++;
   d->st.fault_code = code;
-  const char *m = tn_dev_errmsg(d->dev);
-  snprintf(d->st.fault_msg, sizeof d->st.fault_msg, "%s%s%s",
-           tn_strerror(code), m && *m ? ": " : "", m ? m : "");
-  s->res.faults++;
-  if (s->res.msg[0] == '\0') {
-    const tn_hw_device_config *c = tn_dev_config(d->dev);
-    snprintf(s->res.msg, sizeof s->res.msg, "device '%s' fault: %s",
-             c && c->name ? c->name : "?", d->st.fault_msg);
+  d->st.fault_bits = bits;
+  d->st.fault_at_s = (double)(t - s->t0) * 1e-9;
+  if (d->st.fault_at_s < 0)
+    d->st.fault_at_s = 0;
+  if (fmt) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(d->st.fault_msg, sizeof d->st.fault_msg, fmt, ap);
+    va_end(ap);
+  } else {
+    const char *m = tn_dev_errmsg(d->dev);
+    snprintf(d->st.fault_msg, sizeof d->st.fault_msg, "%s%s%s",
+             tn_strerror(code), m && *m ? ": " : "", m ? m : "");
   }
+  s->res.faults++;
+  if (s->res.msg[0] == '\0')
+    snprintf(s->res.msg, sizeof s->res.msg, "device '%s' fault: %s",
+             dev_name(d), d->st.fault_msg);
   switch (s->cfg.safety.on_fault) {
   case TN_STREAM_FAULT_IGNORE:
     d->consec = 0;
+    memset(d->win, 0, (size_t)d->win_n);
+    d->win_fail = 0;
     return;
   case TN_STREAM_FAULT_DISABLE:
-    d->active = 0;
-    for (int k = 0; k < s->nd; k++)
-      if (s->ds[k].active)
-        return;
-    enter_stop(s, t, TN_STREAM_END_FAULT);
+    d->in_fault = 1;
+    d->st.disabled = 1;
+    device_begin_stop(s, d);
+    if (!any_playing(s))
+      enter_stop(s, t, TN_STREAM_END_FAULT);
     return;
   case TN_STREAM_FAULT_STOP:
-    d->active = 0;
+    d->in_fault = 1;
     enter_stop(s, t, TN_STREAM_END_FAULT);
     return;
   }
@@ -523,14 +816,19 @@ static void device_fault(tn_stream *s, dev_state *d, int code, tn_ns t) {
  * velocity. */
 static double joint_target(const tn_stream *s, int j, tn_ns t, double *tv) {
   const tn_stream_joint *jt = &s->joints[j];
+  const dev_state *d = &s->ds[jt->device];
   *tv = 0;
+  if (d->mode != DM_PLAY)
+    return s->stop_target[j];
   switch (s->ph) {
+  case PH_PARK:
+    return s->p0[j];
   case PH_SOFT: {
     double T = s->soft_s;
-    double tau = clampd((double)(t - s->t0) * 1e-9 / T, 0, 1);
-    double d = s->q0[j] - s->p0[j];
-    *tv = d * (6 * tau - 6 * tau * tau) / T;
-    return s->p0[j] + d * (3 * tau * tau - 2 * tau * tau * tau);
+    double tau = clampd((double)(t - s->soft_t0) * 1e-9 / T, 0, 1);
+    double dd = s->q0[j] - s->p0[j];
+    *tv = dd * (6 * tau - 6 * tau * tau) / T;
+    return s->p0[j] + dd * (3 * tau * tau - 2 * tau * tau * tau);
   }
   case PH_PLAY: {
     if (jt->traj_index < 0)
@@ -558,36 +856,152 @@ static double joint_target(const tn_stream *s, int j, tn_ns t, double *tv) {
   return s->fol[j].x;
 }
 
-/* One write (read = 0) or read-back (read = 1) of a tick, retried once
- * when it fails with anything but a lost link and the tick has time left
+enum { OP_WRITE, OP_READ, OP_POLL };
+
+static int plausible(const tn_stream *s, const dev_state *d, int i, double v,
+                     tn_ns t);
+
+/* A read-back is one read whose every value the joint could have produced;
+ * one that is not counts its lies and fails with TN_ERANGE, so it is
+ * retried like a lost reply. */
+static int read_checked(tn_stream *s, dev_state *d) {
+  int rc = tn_dev_read_positions(d->dev, d->ch, d->pos, d->n);
+  if (rc < 0)
+    return rc;
+  tn_ns now = clk_now(s);
+  int lies = 0;
+  for (int i = 0; i < d->n; i++)
+    if (!isnan(d->pos[i]) && !plausible(s, d, i, d->pos[i], now))
+      lies++;
+  if (!lies)
+    return 0;
+  d->st.readback_rejected += (uint64_t)lies;
+  return tn_dev_fail(d->dev, TN_ERANGE,
+                     "%d read-back%s outside what the joint can do (the "
+                     "channel's range, its limits, its speed)",
+                     lies, lies == 1 ? "" : "s");
+}
+
+static int attempt(tn_stream *s, dev_state *d, int op, int poll_ch,
+                   tn_dev_status *st) {
+  switch (op) {
+  case OP_WRITE:
+    return tn_dev_write_targets(d->dev, d->ch, d->cmd, d->n, 0);
+  case OP_READ:
+    return read_checked(s, d);
+  default:
+    return tn_dev_read_status(d->dev, poll_ch, st);
+  }
+}
+
+/* One write, read-back or health poll of a tick, retried once when it
+ * fails with anything but a lost link and the tick's deadline leaves room
  * for a second attempt as long as the first took. Targets are absolute, so
- * sending them twice is harmless; a read is side-effect free. Every failed
- * attempt counts in write_errors / read_errors; max_errors counts failed
- * ticks (the retry failed too, or there was no time for one). */
-static int transact(dev_state *d, tn_ns t, int read) {
-  uint64_t *errs = read ? &d->st.read_errors : &d->st.write_errors;
-  tn_ns a = tn_clock_now();
-  int rc = read ? tn_dev_read_positions(d->dev, d->ch, d->pos, d->n)
-                : tn_dev_write_targets(d->dev, d->ch, d->cmd, d->n, 0);
-  if (rc >= 0)
+ * sending them twice is harmless; reads are side-effect free. Every failed
+ * attempt is counted; the caller counts failed ticks. */
+static int transact(tn_stream *s, dev_state *d, int op, int poll_ch,
+                    tn_dev_status *st) {
+  uint64_t *errs = op == OP_WRITE  ? &d->st.write_errors
+                   : op == OP_READ ? &d->st.read_errors
+                                   : &d->st.polls_failed;
+  tn_ns a = clk_now(s);
+  int rc = attempt(s, d, op, poll_ch, st);
+  if (rc >= 0 || rc == TN_ENOTSUP)
     return rc;
   (*errs)++;
   if (rc == TN_EGONE || rc == TN_ECLOSED)
     return rc;
-  tn_ns b = tn_clock_now();
-  if (b + (b - a) > t + d->period_ns) {
+  tn_ns b = clk_now(s), cap = tn_dev_deadline_get(d->dev);
+  if (cap > 0 && b + (b - a) > cap) {
     d->st.retries_skipped++;
     return rc;
   }
   d->st.retries++;
-  rc = read ? tn_dev_read_positions(d->dev, d->ch, d->pos, d->n)
-            : tn_dev_write_targets(d->dev, d->ch, d->cmd, d->n, 0);
+  rc = attempt(s, d, op, poll_ch, st);
   if (rc < 0)
     (*errs)++;
   return rc;
 }
 
+/* Arm (or re-arm) device d's own watchdog. Re-arming writes 0 first: a
+ * Dynamixel whose bus watchdog tripped refuses goals until it is cleared. */
+static void arm_device_watchdog(tn_stream *s, dev_state *d, int rearm) {
+  if (!d->wd_ns)
+    return;
+  tn_dev_set_deadline(d->dev, clk_now(s) + TICK_CAP_NS);
+  if (rearm)
+    (void)tn_dev_arm_watchdog(d->dev, 0);
+  int rc = tn_dev_arm_watchdog(d->dev, d->wd_ns);
+  tn_dev_set_deadline(d->dev, 0);
+  if (!rearm)
+    d->st.watchdog = rc == 0 ? 1 : rc;
+}
+
+/* A read-back the joint could have produced: inside the channel's range
+ * and the joint's limits (each with its margin), and, when there is an
+ * earlier believed value, no farther from it than the joint's speed allows
+ * (with the same margin). */
+static int plausible(const tn_stream *s, const dev_state *d, int i, double v,
+                     tn_ns t) {
+  const tn_stream_joint *jt = &s->joints[d->jidx[i]];
+  double m = s->cfg.safety.readback_margin_rad;
+  double u = 3 * d->unit_rad[i];
+  if (!isfinite(v) || v < d->ang_lo[i] - u || v > d->ang_hi[i] + u ||
+      v < jt->lim.min_rad - m || v > jt->lim.max_rad + m)
+    return 0;
+  if (isfinite(d->rb_last[i])) {
+    double dt = (double)(t - d->rb_last_t[i]) * 1e-9;
+    if (dt < 0)
+      dt = 0;
+    if (fabs(v - d->rb_last[i]) > 1.5 * jt->lim.vel_rad_s * dt + m + u)
+      return 0;
+  }
+  return 1;
+}
+
+/* Record one tick's outcome in d's error budget; 1 when it makes a fault. */
+static int count_tick(tn_stream *s, dev_state *d, int failed) {
+  uint8_t old = d->win[d->win_pos];
+  d->win[d->win_pos] = (uint8_t)(failed != 0);
+  d->win_pos = (d->win_pos + 1) % d->win_n;
+  d->win_fail += (failed != 0) - old;
+  if (!failed) {
+    d->consec = 0;
+    return 0;
+  }
+  d->st.ticks_failed++;
+  d->consec++;
+  return d->consec >= s->cfg.safety.max_errors ||
+         (double)d->win_fail > s->cfg.safety.error_rate * d->win_n;
+}
+
+static void describe_bits(const dev_state *d, uint32_t bits, char *buf,
+                          size_t n) {
+  tn_dev_error_bits_describe(d->dev, bits, buf, n);
+}
+
+/* "id 3 (r_elbow)" or "the device". */
+static void where(const tn_stream *s, const dev_state *d, int ch, char *buf,
+                  size_t n) {
+  const tn_dev_channel *c = ch >= 0 ? tn_dev_channel_get(d->dev, ch) : NULL;
+  const char *jn = c ? joint_on(s, d, ch) : NULL;
+  if (!c)
+    snprintf(buf, n, "the device");
+  else if (tn_dev_caps(d->dev) & TN_DEV_CAP_BUS_IDS)
+    snprintf(buf, n, "id %d%s%s%s", c->id, jn ? " (" : "", jn ? jn : "",
+             jn ? ")" : "");
+  else
+    snprintf(buf, n, "channel %d%s%s%s", c->id, jn ? " (" : "", jn ? jn : "",
+             jn ? ")" : "");
+}
+
+/* Device d's part of the tick at nominal time t: commands through the
+ * limiter, one write, then in the tick's spare time a read-back and a
+ * health poll; what came back decides faults. */
 static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
+  tn_ns cap = t + (d->period_ns < TICK_CAP_NS ? d->period_ns : TICK_CAP_NS);
+  int stopping = d->mode == DM_STOP;
+  int counting = !stopping && (s->ph == PH_PLAY || s->ph == PH_HOLD_END);
   for (int i = 0; i < d->n; i++) {
     int j = d->jidx[i];
     double tv;
@@ -595,7 +1009,7 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     unsigned f = tn_safety_follower_step(&s->fol[j], &s->joints[j].lim, r, tv,
                                          d->period_s);
     tn_stream_joint_stats *js = &s->jst[j];
-    if (s->ph == PH_PLAY || s->ph == PH_HOLD_END) {
+    if (counting) {
       js->pos_limited += (f & TN_SAFETY_POS) != 0;
       js->vel_limited += (f & TN_SAFETY_VEL) != 0;
       js->acc_limited += (f & TN_SAFETY_ACC) != 0;
@@ -604,43 +1018,194 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     d->cmd[i] = s->fol[j].x;
     s->cmd[j] = s->fol[j].x;
   }
+  tn_dev_set_deadline(d->dev, cap);
   d->st.ticks++;
-  int rc = transact(d, t, 0);
+  int failed = 0, code = 0;
+  int rc = transact(s, d, OP_WRITE, -1, NULL);
+  d->last_write_ok = rc >= 0;
   if (rc < 0) {
-    d->consec++;
-    if (rc == TN_EGONE || rc == TN_ECLOSED ||
-        d->consec >= s->cfg.safety.max_errors)
-      device_fault(s, d, rc, t);
+    failed = 1;
+    code = rc;
+  } else {
+    /* Writes were failing for longer than the device's watchdog: it may
+     * have tripped (a Dynamixel then refuses goals): clear and re-arm. */
+    if (d->wd_ns && d->last_write_t && t - d->last_write_t > d->wd_ns)
+      arm_device_watchdog(s, d, 1);
+    d->last_write_t = t;
+    d->expect_holding = 1;
+  }
+  int gone = rc == TN_EGONE || rc == TN_ECLOSED;
+  /* Read back when asked, and while a stop waits for its confirmation. */
+  int rb_due = !failed && (tn_dev_caps(d->dev) & TN_DEV_CAP_READ_POS) &&
+               ((d->readback_every > 0 &&
+                 d->st.ticks % (uint64_t)d->readback_every == 0) ||
+                (stopping && d->cmd_settled));
+  int rb_ok = 0;
+  if (rb_due && clk_now(s) + d->rb_ns > cap) {
+    d->st.readbacks_skipped++;
+    rb_due = 0;
+  }
+  if (rb_due) {
+    rc = transact(s, d, OP_READ, -1, NULL);
+    gone |= rc == TN_EGONE || rc == TN_ECLOSED;
+    if (rc < 0) {
+      failed = 1;
+      code = rc;
+    } else {
+      tn_ns now = clk_now(s);
+      for (int i = 0; i < d->n; i++) {
+        int j = d->jidx[i];
+        double v = d->pos[i];
+        if (isnan(v))
+          continue; /* the device says this output has no position */
+        d->rb_last[i] = v;
+        d->rb_last_t[i] = now;
+        s->rb[j] = v;
+        s->pos[j] = v;
+      }
+      rb_ok = 1;
+    }
+  }
+  /* The health poll, when due and the tick has room for it and a retry. */
+  if (!failed && d->status_every > 0 && d->mode != DM_IDLE &&
+      ++d->status_count >= d->status_every) {
+    if (clk_now(s) + d->poll_ns <= cap) {
+      d->status_count = 0;
+      int pch = (tn_dev_caps(d->dev) & TN_DEV_CAP_BUS_IDS)
+                    ? d->ch[d->status_rr++ % d->n]
+                    : -1;
+      tn_dev_status st;
+      d->st.polls++;
+      rc = transact(s, d, OP_POLL, pch, &st);
+      gone |= rc == TN_EGONE || rc == TN_ECLOSED;
+      if (rc == TN_ENOTSUP) {
+        d->status_every = 0;
+      } else if (rc < 0) {
+        failed = 1;
+        code = rc;
+      } else {
+        const tn_dev_ops *ops = tn_dev_get_ops(d->dev);
+        uint32_t mask = ops->fault_mask ? ops->fault_mask : UINT32_MAX;
+        if (st.error_bits & mask)
+          tn_dev_report_error_bits(d->dev, pch, st.error_bits);
+        if (st.torque == 0 && d->expect_holding && !d->in_fault) {
+          char w[96];
+          where(s, d, pch, w, sizeof w);
+          tn_dev_set_deadline(d->dev, 0);
+          device_fault(s, d, TN_EDEVICE, 0, t,
+                       "%s is limp (torque off): a reset, a brown-out or a "
+                       "shutdown", w);
+          return;
+        }
+      }
+    } else {
+      d->st.polls_skipped++;
+    }
+  }
+  tn_dev_set_deadline(d->dev, 0);
+  /* Error bits that any reply carried. */
+  int fch;
+  uint32_t bits = tn_dev_faults_take(d->dev, &fch);
+  if (bits && !d->in_fault) {
+    char w[96], b[160];
+    where(s, d, fch, w, sizeof w);
+    describe_bits(d, bits, b, sizeof b);
+    device_fault(s, d, TN_EDEVICE, bits, t, "%s reports %s", w, b);
     return;
   }
-  if (d->readback_every > 0 && d->st.ticks % (uint64_t)d->readback_every == 0) {
-    rc = transact(d, t, 1);
-    if (rc < 0) {
-      d->consec++;
-      if (rc == TN_EGONE || rc == TN_ECLOSED ||
-          d->consec >= s->cfg.safety.max_errors)
-        device_fault(s, d, rc, t);
-      return;
+  int fault = count_tick(s, d, failed);
+  if (!d->in_fault && (gone || fault)) {
+    if (!gone && d->consec < s->cfg.safety.max_errors) {
+      char m[160];
+      snprintf(m, sizeof m, "%s", tn_dev_errmsg(d->dev));
+      device_fault(s, d, code, 0, t,
+                   "%d of the last %d ticks failed (limit %.0f %% over %g "
+                   "s); last: %s%s%s",
+                   d->win_fail, d->win_n, s->cfg.safety.error_rate * 100,
+                   s->cfg.safety.error_window_s, tn_strerror(code),
+                   m[0] ? ": " : "", m);
+    } else {
+      device_fault(s, d, code, 0, t, NULL);
     }
-    for (int i = 0; i < d->n; i++)
-      s->pos[d->jidx[i]] = d->pos[i];
+    if (d->mode == DM_IDLE)
+      return;
   }
-  d->consec = 0;
-}
-
-static int settled(const tn_stream *s) {
-  for (int k = 0; k < s->nd; k++) {
-    const dev_state *d = &s->ds[k];
-    if (!d->active)
-      continue;
+  /* A lost link cannot be retried into a stop: the device is out of reach
+   * (the OS says so), and every further write would fail the same way. */
+  if (gone && d->mode == DM_STOP) {
+    d->st.reach = TN_STREAM_REACH_NOT_REACHED;
+    d->mode = DM_IDLE;
+    return;
+  }
+  /* A joint that cannot follow: stalled, overloaded, limp, or a
+   * calibration that does not match the servo. */
+  if (counting && rb_ok && !d->in_fault) {
     for (int i = 0; i < d->n; i++) {
       int j = d->jidx[i];
-      if (fabs(s->fol[j].x - s->stop_target[j]) > SETTLE_EPS ||
-          fabs(s->fol[j].v) > SETTLE_EPS)
-        return 0;
+      double lim = s->track_lim[j];
+      if (!(lim > 0) || !isfinite(s->rb[j]))
+        continue;
+      double e = fabs(s->cmd[j] - s->rb[j]);
+      if (e <= lim) {
+        s->track_since[j] = 0;
+        continue;
+      }
+      if (!s->track_since[j])
+        s->track_since[j] = t;
+      else if ((double)(t - s->track_since[j]) * 1e-9 >=
+               s->cfg.safety.tracking_s) {
+        device_fault(s, d, TN_ESAFETY, 0, t,
+                     "joint '%s' is %.1f deg from its command for %.2f s "
+                     "(limit %.1f deg): stalled, overloaded, limp or "
+                     "miscalibrated",
+                     s->joints[j].name ? s->joints[j].name : "?", e / DEG,
+                     (double)(t - s->track_since[j]) * 1e-9, lim / DEG);
+        return;
+      }
     }
   }
-  return 1;
+  if (d->mode != DM_STOP)
+    return;
+  /* The stop: commands until they settle, then the read-back's word. */
+  d->stop_ticks++;
+  if (!d->cmd_settled) {
+    int ok = 1;
+    for (int i = 0; i < d->n && ok; i++) {
+      int j = d->jidx[i];
+      ok = fabs(s->fol[j].x - s->stop_target[j]) <= SETTLE_EPS &&
+           fabs(s->fol[j].v) <= SETTLE_EPS;
+    }
+    d->cmd_settled = ok;
+    if (ok && !(tn_dev_caps(d->dev) & TN_DEV_CAP_READ_POS)) {
+      d->st.reach = d->last_write_ok ? TN_STREAM_REACH_COMMANDED
+                                     : TN_STREAM_REACH_NOT_REACHED;
+      d->mode = DM_IDLE;
+    }
+    if (!ok && d->stop_ticks > d->stop_bound) {
+      d->st.reach = TN_STREAM_REACH_NOT_REACHED;
+      d->mode = DM_IDLE;
+    }
+    return;
+  }
+  int there = rb_ok;
+  for (int i = 0; i < d->n && there; i++) {
+    int j = d->jidx[i];
+    there = isfinite(s->rb[j]) &&
+            fabs(s->rb[j] - s->stop_target[j]) <= REACH_TOL_RAD;
+  }
+  if (rb_ok)
+    for (int i = 0; i < d->n; i++) {
+      int j = d->jidx[i];
+      if (isfinite(s->rb[j]))
+        s->jst[j].stop_error_rad = fabs(s->rb[j] - s->stop_target[j]);
+    }
+  if (there) {
+    d->st.reach = TN_STREAM_REACH_CONFIRMED;
+    d->mode = DM_IDLE;
+  } else if (++d->confirm_ticks > d->confirm_max) {
+    d->st.reach = TN_STREAM_REACH_NOT_REACHED;
+    d->mode = DM_IDLE;
+  }
 }
 
 static tn_ns cpu_now(void) {
@@ -650,34 +1215,75 @@ static tn_ns cpu_now(void) {
   return (tn_ns)ts.tv_sec * TN_NS_PER_S + ts.tv_nsec;
 }
 
-static void sleep_until(tn_ns t) {
-  struct timespec ts = {.tv_sec = (time_t)(t / TN_NS_PER_S),
-                        .tv_nsec = (long)(t % TN_NS_PER_S)};
-  while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR)
-    ;
+/* Stop requests: the first begins the stop, a later one hurries it. */
+static void handle_requests(tn_stream *s, tn_ns t) {
+  int lvl = stop_level(s);
+  if (!lvl)
+    return;
+  if (s->ph == PH_PARK || s->ph == PH_SOFT || s->ph == PH_PLAY ||
+      s->ph == PH_HOLD_END) {
+    enter_stop(s, t, TN_STREAM_END_STOPPED);
+    if (lvl >= 2)
+      hurry_stop(s);
+  } else if (s->ph == PH_STOP && lvl >= 2) {
+    hurry_stop(s);
+  }
+}
+
+/* After the host was away for `late` (a stall, SIGSTOP, a swap storm):
+ * no catching up. Playback resumes where it paused, each device's next
+ * deadline is its first one in the future, and device watchdogs that may
+ * have expired meanwhile are cleared and re-armed. */
+static void reestablish_time(tn_stream *s, tn_ns now, tn_ns late) {
+  if (s->ph == PH_PARK || s->ph == PH_SOFT) {
+    s->soft_t0 += late;
+    s->play_t0 += late;
+  } else if (s->ph == PH_PLAY) {
+    s->play_t0 += late;
+  }
+  double st = (double)late * 1e-9;
+  if (st > s->res.stall_max_s)
+    s->res.stall_max_s = st;
+  for (int k = 0; k < s->nd; k++) {
+    dev_state *d = &s->ds[k];
+    if (d->mode == DM_IDLE)
+      continue;
+    if (d->next + d->period_ns <= now) {
+      tn_ns m = (now - d->next) / d->period_ns;
+      d->next += m * d->period_ns;
+      s->res.missed += (uint64_t)m;
+    }
+    if (d->wd_ns && late >= d->wd_ns)
+      arm_device_watchdog(s, d, 1);
+  }
 }
 
 static void *stream_thread(void *arg) {
   tn_stream *s = arg;
   const tn_ns wd = (tn_ns)s->cfg.safety.watchdog_ms * TN_NS_PER_MS;
-  tn_ns first = INT64_MAX;
-  for (int k = 0; k < s->nd; k++)
-    if (s->ds[k].active && s->ds[k].period_ns < first)
-      first = s->ds[k].period_ns;
-  if (first == INT64_MAX)
-    first = TN_NS_PER_MS;
   /* One period of lead so the first deadline is not already late, unless
    * the caller chose the start (to run beside another clock). */
-  tn_ns now0 = tn_clock_now();
-  s->t0 = s->cfg.start_at_ns > now0 ? s->cfg.start_at_ns : now0 + first;
-  s->play_t0 = s->t0 + (tn_ns)llround(s->soft_s * 1e9);
-  s->ph = s->soft_s > 0 ? PH_SOFT : PH_PLAY;
+  tn_ns now0 = clk_now(s);
+  s->t0 = s->cfg.start_at_ns > now0 ? s->cfg.start_at_ns
+                                    : now0 + s->min_period;
+  s->soft_t0 = s->t0 + (tn_ns)llround(s->park_s * 1e9);
+  s->play_t0 = s->soft_t0 + (tn_ns)llround(s->soft_s * 1e9);
+  s->ph = s->park_s > 0 ? PH_PARK : s->soft_s > 0 ? PH_SOFT : PH_PLAY;
+  s->last_tick = s->t0;
   for (int k = 0; k < s->nd; k++)
     s->ds[k].next = s->t0;
-  int any = 0;
-  for (int k = 0; k < s->nd; k++)
-    any |= s->ds[k].active;
-  if (!any) {
+  /* Where everything is before the first command, for the first-move
+   * speed: the start read-backs, and what the caller can observe. */
+  for (int j = 0; j < s->nj; j++)
+    s->pos[j] = s->jst[j].start_readback ? s->p0[j] : (double)NAN;
+  if (s->cfg.observe)
+    s->cfg.observe(s->cfg.observe_user, now0, s->pos);
+  for (int j = 0; j < s->nj; j++)
+    if (isfinite(s->pos[j])) {
+      s->fm_pos[j] = s->pos[j];
+      s->fm_t[j] = now0;
+    }
+  if (!any_playing(s)) {
     s->end = TN_STREAM_END_FAULT;
     snprintf(s->res.msg, sizeof s->res.msg, "no device has a joint to play");
     s->ph = PH_DONE;
@@ -685,31 +1291,55 @@ static void *stream_thread(void *arg) {
   while (s->ph != PH_DONE) {
     tn_ns D = INT64_MAX;
     for (int k = 0; k < s->nd; k++)
-      if (s->ds[k].active && s->ds[k].next < D)
+      if (s->ds[k].mode != DM_IDLE && s->ds[k].next < D)
         D = s->ds[k].next;
-    if (D == INT64_MAX)
+    if (D == INT64_MAX) {
+      /* Every device is done: the stop is complete (or, with every device
+       * disabled, begins and ends here). */
+      if (s->ph != PH_STOP)
+        enter_stop(s, s->last_tick, TN_STREAM_END_FAULT);
       break;
-    sleep_until(D);
-    tn_ns now = tn_clock_now();
+    }
+    /* Sleep to the deadline, looking at the stop flag at least every
+     * WAKE_NS: a stop request is acted on at once (its first command goes
+     * out at the deadline, so command spacing stays one period). */
+    tn_ns now;
+    for (;;) {
+      now = clk_now(s);
+      if (now >= D)
+        break;
+      int lvl = stop_level(s);
+      if (lvl && (s->ph < PH_STOP || (lvl >= 2 && !s->hurried))) {
+        handle_requests(s, now);
+        if (s->ph == PH_DONE)
+          break;
+      }
+      tn_ns until = D < now + WAKE_NS ? D : now + WAKE_NS;
+      s->clk->sleep_until(s->clk->user, until);
+    }
+    if (s->ph == PH_DONE)
+      break;
     tn_ns c0 = cpu_now();
     tn_ns late = now - D;
     s->hist[hist_bin(late)]++;
     if (late > s->res.late_max_ns)
       s->res.late_max_ns = late;
     s->res.ticks++;
-    s->last_tick = D;
 
     /* Phase changes happen at wake-ups, before any device ticks. */
-    if (wd > 0 && late > wd && s->ph != PH_STOP) {
-      if (s->res.msg[0] == '\0')
-        snprintf(s->res.msg, sizeof s->res.msg,
-                 "host watchdog: a tick was %.1f ms late (limit %d ms)",
-                 (double)late * 1e-6, s->cfg.safety.watchdog_ms);
-      enter_stop(s, D, TN_STREAM_END_WATCHDOG);
+    if (late >= s->min_period) {
+      if (wd > 0 && late > wd && s->ph < PH_STOP) {
+        if (s->res.msg[0] == '\0')
+          snprintf(s->res.msg, sizeof s->res.msg,
+                   "host watchdog: a tick was %.1f ms late (limit %d ms)",
+                   (double)late * 1e-6, s->cfg.safety.watchdog_ms);
+        enter_stop(s, D, TN_STREAM_END_WATCHDOG);
+      }
+      reestablish_time(s, now, late);
     }
-    if ((s->ph == PH_SOFT || s->ph == PH_PLAY || s->ph == PH_HOLD_END) &&
-        stop_requested(s))
-      enter_stop(s, D, TN_STREAM_END_STOPPED);
+    handle_requests(s, D);
+    if (s->ph == PH_PARK && D >= s->soft_t0)
+      s->ph = s->soft_s > 0 ? PH_SOFT : PH_PLAY;
     if (s->ph == PH_SOFT && D >= s->play_t0)
       s->ph = PH_PLAY;
     if (s->ph == PH_PLAY && s->play_total_s >= 0 &&
@@ -721,20 +1351,23 @@ static void *stream_thread(void *arg) {
     }
     if (s->ph == PH_DONE)
       break;
+    s->last_tick = D;
 
-    for (int j = 0; j < s->nj; j++)
+    for (int j = 0; j < s->nj; j++) {
       s->pos[j] = (double)NAN;
+      s->rb[j] = (double)NAN;
+    }
     for (int k = 0; k < s->nd; k++) {
       dev_state *d = &s->ds[k];
       /* A fault under relax ends the run inside this loop: after torque
        * off, nothing more may be sent (a target would switch it on). */
       if (s->ph == PH_DONE)
         break;
-      if (!d->active || d->next > now)
+      if (d->mode == DM_IDLE || d->next > now)
         continue;
       /* A late host skips deadlines rather than sending a burst; the
-       * limiter still steps once per command, so every command-to-command
-       * change stays within the limits. */
+       * limiter steps once per command, so every command-to-command change
+       * stays within the limits. */
       while (d->next + d->period_ns <= now) {
         d->next += d->period_ns;
         s->res.missed++;
@@ -742,15 +1375,34 @@ static void *stream_thread(void *arg) {
       device_tick(s, d, d->next);
       d->next += d->period_ns;
     }
+    tn_ns tobs = clk_now(s);
     if (s->cfg.observe)
-      s->cfg.observe(s->cfg.observe_user, now, s->pos);
+      s->cfg.observe(s->cfg.observe_user, tobs, s->pos);
+    /* The first move: how fast each joint actually went while parking and
+     * in the soft start. For a servo whose start was unknown the move to
+     * its first command is its own, at its own speed; this says how fast. */
+    if (s->ph == PH_PARK || s->ph == PH_SOFT)
+      for (int j = 0; j < s->nj; j++) {
+        double p = s->pos[j];
+        if (!isfinite(p))
+          continue;
+        if (s->fm_t[j] && tobs > s->fm_t[j]) {
+          double v = fabs(p - s->fm_pos[j]) /
+                     ((double)(tobs - s->fm_t[j]) * 1e-9);
+          double *fm = &s->jst[j].first_move_rad_s;
+          if (isnan(*fm) || v > *fm)
+            *fm = v;
+        }
+        s->fm_pos[j] = p;
+        s->fm_t[j] = tobs;
+      }
     /* Tracking counts while playing: the soft start's first command is a
      * jump for a servo that cannot report where it is, and saying so in
      * the tracking error would hide how well the clip is followed. */
     int tracking = s->ph == PH_PLAY || s->ph == PH_HOLD_END;
     for (int j = 0; tracking && j < s->nj; j++) {
       double p = s->pos[j];
-      if (!isfinite(p))
+      if (!isfinite(p) || s->ds[s->joints[j].device].mode != DM_PLAY)
         continue;
       double e = fabs(s->cmd[j] - p);
       tn_stream_joint_stats *js = &s->jst[j];
@@ -768,52 +1420,111 @@ static void *stream_thread(void *arg) {
     } else if (s->log_cap > 0) {
       s->log_dropped++;
     }
-    if (s->ph == PH_STOP) {
-      if (settled(s)) {
-        s->res.stop_settled = 1;
-        s->ph = PH_DONE;
-      } else if (D - s->stop_t0 > s->stop_bound_ns) {
-        s->ph = PH_DONE;
-      }
-    }
     tn_ns c1 = cpu_now();
     double us = (double)(c1 - c0) * 1e-3;
     s->cpu_sum_us += us;
     if (us > s->res.cpu_max_us)
       s->res.cpu_max_us = us;
   }
-  if (s->ph == PH_DONE && s->stop_t0 == 0)
-    s->stop_t0 = s->last_tick;
+  s->ph = PH_DONE;
   return NULL;
 }
 
 /* ---- control ------------------------------------------------------------ */
 
-static void start_poses(tn_stream *s) {
-  for (int j = 0; j < s->nj; j++) {
-    s->p0[j] = s->joints[j].rest_rad;
-    s->jst[j].start_readback = 0;
+/* Start positions of device d's joints, read back and checked: a value is
+ * believed when it lies inside the channel's range and the joint's limits
+ * (each with its margin) and a second read agrees with it; up to
+ * START_READS reads look for two alike. Joints left undecided start from
+ * their park pose. */
+static void read_start(tn_stream *s, dev_state *d, double *got, int *kind) {
+  double prev[TN_TRAJ_MAX_JOINTS];
+  for (int i = 0; i < d->n; i++) {
+    kind[i] = -1;
+    prev[i] = (double)NAN;
   }
+  int undecided = d->n;
+  for (int r = 0; r < START_READS && undecided > 0; r++) {
+    tn_dev_set_deadline(d->dev, clk_now(s) + START_CAP_NS);
+    int rc = tn_dev_read_positions(d->dev, d->ch, d->pos, d->n);
+    tn_dev_set_deadline(d->dev, 0);
+    if (rc < 0) {
+      d->st.read_errors++;
+      for (int i = 0; i < d->n; i++)
+        prev[i] = (double)NAN;
+      if (rc == TN_EGONE || rc == TN_ECLOSED)
+        break;
+      continue;
+    }
+    for (int i = 0; i < d->n; i++) {
+      if (kind[i] >= 0)
+        continue;
+      double v = d->pos[i];
+      if (isnan(v)) {
+        kind[i] = TN_STREAM_START_OFF;
+        undecided--;
+        continue;
+      }
+      if (!plausible(s, d, i, v, 0)) {
+        d->st.readback_rejected++;
+        prev[i] = (double)NAN;
+        continue;
+      }
+      if (isfinite(prev[i]) &&
+          fabs(v - prev[i]) <= START_AGREE_RAD + 3 * d->unit_rad[i]) {
+        kind[i] = TN_STREAM_START_READBACK;
+        got[i] = v;
+        undecided--;
+      } else {
+        prev[i] = v;
+      }
+    }
+  }
+  for (int i = 0; i < d->n; i++)
+    if (kind[i] < 0)
+      kind[i] = TN_STREAM_START_FAILED;
+}
+
+static void start_poses(tn_stream *s) {
+  double got[TN_TRAJ_MAX_JOINTS];
+  int kind[TN_TRAJ_MAX_JOINTS];
+  tn_ns now = clk_now(s);
   for (int k = 0; k < s->nd; k++) {
     dev_state *d = &s->ds[k];
-    if (!d->active || !(tn_dev_caps(d->dev) & TN_DEV_CAP_READ_POS))
+    if (!d->active)
       continue;
-    if (tn_dev_read_positions(d->dev, d->ch, d->pos, d->n) != 0)
-      continue;
-    for (int i = 0; i < d->n; i++)
-      if (isfinite(d->pos[i])) {
-        s->p0[d->jidx[i]] = d->pos[i];
-        s->jst[d->jidx[i]].start_readback = 1;
+    if (tn_dev_caps(d->dev) & TN_DEV_CAP_READ_POS) {
+      read_start(s, d, got, kind);
+    } else {
+      for (int i = 0; i < d->n; i++)
+        kind[i] = TN_STREAM_START_NO_READBACK;
+    }
+    for (int i = 0; i < d->n; i++) {
+      int j = d->jidx[i];
+      tn_stream_joint_stats *js = &s->jst[j];
+      js->start = (tn_stream_start_kind)kind[i];
+      js->start_readback = kind[i] == TN_STREAM_START_READBACK;
+      s->p0[j] = js->start_readback ? got[i] : s->joints[j].park_rad;
+      if (js->start_readback) {
+        d->rb_last[i] = got[i];
+        d->rb_last_t[i] = now;
+        s->res.n_start_readback++;
+      } else {
+        s->res.n_start_unknown++;
+        if (kind[i] == TN_STREAM_START_FAILED)
+          s->res.n_start_failed++;
       }
+    }
   }
   double T = s->cfg.safety.soft_start_s;
   for (int j = 0; j < s->nj; j++) {
     const tn_stream_joint *jt = &s->joints[j];
     tn_safety_follower_init(&s->fol[j], &jt->lim, s->p0[j]);
-    /* A read-back outside the range starts from the nearest limit. */
+    /* A read-back a little outside the range starts from the limit. */
     s->p0[j] = s->fol[j].x;
     s->jst[j].start_rad = s->p0[j];
-    s->res.n_start_readback += s->jst[j].start_readback;
+    s->jst[j].first_move_rad_s = (double)NAN;
+    s->jst[j].stop_error_rad = (double)NAN;
     double q = jt->traj_index >= 0
                    ? tn_stream_sample(s->cfg.traj, jt->traj_index, s->from_s,
                                       NULL)
@@ -823,15 +1534,41 @@ static void start_poses(tn_stream *s) {
     /* The smoothstep's peak speed is 1.5 d / T and its peak acceleration
      * 6 d / T^2: stretch the ramp until both fit, so the limiter has
      * nothing to correct and every joint arrives together. */
-    double d = fabs(s->q0[j] - s->p0[j]);
-    double tv = 1.5 * d / jt->lim.vel_rad_s;
-    double ta = sqrt(6 * d / jt->lim.acc_rad_s2);
+    double dd = fabs(s->q0[j] - s->p0[j]);
+    double tv = 1.5 * dd / jt->lim.vel_rad_s;
+    double ta = sqrt(6 * dd / jt->lim.acc_rad_s2);
     if (tv > T)
       T = tv;
     if (ta > T)
       T = ta;
   }
   s->soft_s = T;
+  s->park_s = s->res.n_start_unknown > 0 ? s->cfg.safety.park_s : 0;
+}
+
+/* Every device answers before anything is commanded. */
+static int check_devices(tn_stream *s) {
+  for (int k = 0; k < s->nd; k++) {
+    dev_state *d = &s->ds[k];
+    if (!d->active)
+      continue;
+    if (s->devices[k].no_check)
+      continue;
+    char m[224];
+    m[0] = '\0';
+    tn_dev_set_deadline(d->dev, clk_now(s) + CHECK_CAP_NS);
+    int rc = tn_dev_check(d->dev, m, sizeof m);
+    tn_dev_set_deadline(d->dev, 0);
+    if (rc == TN_ENOTSUP)
+      continue;
+    d->st.check = rc == 0 ? 1 : rc;
+    if (rc < 0) {
+      snprintf(s->errmsg, sizeof s->errmsg, "device '%s': %s", dev_name(d),
+               m[0] ? m : tn_strerror(rc));
+      return rc;
+    }
+  }
+  return 0;
 }
 
 int tn_stream_start(tn_stream *s) {
@@ -839,32 +1576,42 @@ int tn_stream_start(tn_stream *s) {
     return TN_EINVAL;
   if (s->started)
     return TN_ESTATE;
+  s->errmsg[0] = '\0';
+  int rc = check_devices(s);
+  if (rc < 0)
+    return rc;
   start_poses(s);
   /* Where the device has its own speed limit (Maestro Set Speed, Dynamixel
    * profile velocity, Feetech goal speed...), set it from each joint's
    * velocity limit before the first command, so even the first move of a
-   * servo that was not where the soft start assumed (a hobby servo at
-   * power-on) is speed-limited on the device. 10 % above the limit: the
-   * protocol's rounding must never make the device lag the limiter, whose
-   * every step is already within the limit. Best effort: a device that
-   * refuses keeps its own setting. */
+   * servo whose start was unknown (a hobby servo at power-on) is
+   * speed-limited on the device. 10 % above the limit: the protocol's
+   * rounding must never make the device lag the limiter, whose every step
+   * is already within the limit. Best effort: a device that refuses keeps
+   * its own setting. */
   for (int k = 0; k < s->nd; k++) {
     dev_state *d = &s->ds[k];
     if (!d->active || !(tn_dev_caps(d->dev) & TN_DEV_CAP_SPEED))
       continue;
+    tn_dev_set_deadline(d->dev, clk_now(s) + START_CAP_NS);
     for (int i = 0; i < d->n; i++) {
       double v = s->joints[d->jidx[i]].lim.vel_rad_s;
       if (v > 0 && isfinite(v))
         (void)tn_dev_set_speed(d->dev, d->ch[i], 1.1 * v);
     }
+    tn_dev_set_deadline(d->dev, 0);
   }
   /* Bus servos power up limp (Dynamixel torque off): switch them on after
    * reading where they are, so they hold that pose until the soft start
    * moves them. */
   for (int k = 0; k < s->nd; k++) {
     dev_state *d = &s->ds[k];
-    if (d->active && (tn_dev_caps(d->dev) & TN_DEV_CAP_TORQUE))
-      (void)tn_dev_set_torque(d->dev, -1, 1);
+    if (d->active && (tn_dev_caps(d->dev) & TN_DEV_CAP_TORQUE)) {
+      tn_dev_set_deadline(d->dev, clk_now(s) + START_CAP_NS);
+      if (tn_dev_set_torque(d->dev, -1, 1) == 0)
+        d->expect_holding = 1;
+      tn_dev_set_deadline(d->dev, 0);
+    }
   }
   tn_ns wd = (tn_ns)s->cfg.safety.watchdog_ms * TN_NS_PER_MS;
   for (int k = 0; k < s->nd; k++) {
@@ -872,8 +1619,10 @@ int tn_stream_start(tn_stream *s) {
     if (!d->active || wd <= 0 ||
         !(tn_dev_caps(d->dev) & TN_DEV_CAP_WATCHDOG))
       continue;
-    int rc = tn_dev_arm_watchdog(d->dev, wd);
-    d->st.watchdog = rc == 0 ? 1 : rc;
+    d->wd_ns = wd;
+    arm_device_watchdog(s, d, 0);
+    if (d->st.watchdog != 1)
+      d->wd_ns = 0;
   }
   pthread_attr_t attr;
   pthread_attr_init(&attr);
@@ -909,16 +1658,21 @@ int tn_stream_start(tn_stream *s) {
     prc = pthread_create(&s->th, &attr, stream_thread, s);
   }
   pthread_attr_destroy(&attr);
-  if (prc != 0)
+  if (prc != 0) {
+    snprintf(s->errmsg, sizeof s->errmsg, "cannot start the streaming "
+             "thread: %s", strerror(prc));
     return TN_EIO;
+  }
   s->res.rt_active = rt;
   s->started = 1;
   return 0;
 }
 
+const char *tn_stream_errmsg(const tn_stream *s) { return s ? s->errmsg : ""; }
+
 void tn_stream_request_stop(tn_stream *s) {
-  if (s)
-    s->stop_req = 1;
+  if (s && s->stop_req < 100)
+    s->stop_req++;
 }
 
 int tn_stream_wait(tn_stream *s, tn_stream_result *res) {
@@ -927,22 +1681,40 @@ int tn_stream_wait(tn_stream *s, tn_stream_result *res) {
   if (!s->joined) {
     pthread_join(s->th, NULL);
     s->joined = 1;
+    /* The devices' own watchdogs only guard a running stream: a held pose
+     * must not drop when the host goes quiet afterwards. */
     for (int k = 0; k < s->nd; k++) {
       dev_state *d = &s->ds[k];
-      /* The devices' own watchdogs only guard a running stream: a held
-       * pose must not drop when the host goes quiet afterwards. */
-      if (d->st.watchdog == 1 && (!d->st.faulted || d->active))
-        (void)tn_dev_arm_watchdog(d->dev, 0);
+      if (!d->wd_ns)
+        continue;
+      tn_dev_set_deadline(d->dev, clk_now(s) + TICK_CAP_NS);
+      (void)tn_dev_arm_watchdog(d->dev, 0);
+      tn_dev_set_deadline(d->dev, 0);
     }
     tn_stream_result *r = &s->res;
     r->end = s->end;
     r->duration_s = (double)(s->last_tick - s->t0) * 1e-9;
     if (r->duration_s < 0)
       r->duration_s = 0;
+    r->park_s = s->park_s;
     r->soft_start_s = s->soft_s;
-    r->stop_s = s->stop_t0 ? (double)(s->last_tick - s->stop_t0) * 1e-9 : 0;
-    if (s->cfg.safety.stop == TN_STREAM_STOP_RELAX && s->stop_t0)
-      r->stop_settled = 1;
+    r->stop_s = s->stop_t0 && s->last_tick > s->stop_t0
+                    ? (double)(s->last_tick - s->stop_t0) * 1e-9
+                    : 0;
+    r->stop_hurried = s->hurried;
+    r->stop_settled = s->stop_t0 != 0;
+    int disabled = 0, unestablished = 0;
+    for (int k = 0; k < s->nd; k++) {
+      dev_state *d = &s->ds[k];
+      if (!d->active)
+        continue;
+      if (s->cfg.safety.stop != TN_STREAM_STOP_RELAX && !d->cmd_settled)
+        r->stop_settled = 0;
+      disabled += d->st.disabled;
+      if (d->readback_asked)
+        for (int i = 0; i < d->n; i++)
+          unestablished += s->jst[d->jidx[i]].start == TN_STREAM_START_FAILED;
+    }
     r->late_p50_ns = hist_pct(s, 0.50, r->late_max_ns);
     r->late_p99_ns = hist_pct(s, 0.99, r->late_max_ns);
     r->cpu_mean_us = r->ticks ? s->cpu_sum_us / (double)r->ticks : 0;
@@ -960,15 +1732,33 @@ int tn_stream_wait(tn_stream *s, tn_stream_result *res) {
       d->st.tx_bytes_per_s = (double)ls.bytes_tx / dur;
       d->st.rx_bytes_per_s = (double)ls.bytes_rx / dur;
     }
+    r->complete = s->end == TN_STREAM_END_DONE && r->faults == 0 &&
+                  disabled == 0 && unestablished == 0;
     switch (s->end) {
     case TN_STREAM_END_DONE:
-      r->status = 0;
-      if (r->msg[0] == '\0')
+      if (r->complete) {
+        r->status = 0;
         snprintf(r->msg, sizeof r->msg, "played to the end");
+      } else {
+        r->status = TN_ESAFETY;
+        char first[200];
+        snprintf(first, sizeof first, "%.199s", r->msg);
+        if (r->faults)
+          snprintf(r->msg, sizeof r->msg, "played to the end, but with %d "
+                   "fault%s%s%s", r->faults, r->faults == 1 ? "" : "s",
+                   first[0] ? "; first: " : "", first);
+        else
+          snprintf(r->msg, sizeof r->msg,
+                   "played to the end, but the start position of %d joint%s "
+                   "could not be read back (they started from their park "
+                   "pose)",
+                   unestablished, unestablished == 1 ? "" : "s");
+      }
       break;
     case TN_STREAM_END_STOPPED:
       r->status = TN_EINTR;
-      snprintf(r->msg, sizeof r->msg, "stopped on request");
+      if (r->faults == 0)
+        snprintf(r->msg, sizeof r->msg, "stopped on request");
       break;
     case TN_STREAM_END_FAULT:
     case TN_STREAM_END_WATCHDOG:

@@ -542,8 +542,8 @@ static void test_stop_random(void **state) {
 /* ---- faults ---------------------------------------------------------------- */
 
 /* A device that stops answering mid-play (read-back on): after max_errors
- * timeouts, a fault; the other device ramps to rest (or, under relax, gets
- * pulses off and nothing after them); non-zero result. */
+ * timeouts, a fault; both devices, the quiet one included, ramp to rest (or,
+ * under relax, get pulses off and nothing after them); non-zero result. */
 static void quiet_run(tn_stream_stop how) {
   rigfix a, b;
   rig_open(&a, NULL, 1.5, 11);
@@ -582,19 +582,27 @@ static void quiet_run(tn_stream_stop how) {
   assert_int_equal(ds.faulted, 1);
   assert_int_equal(ds.fault_code, TN_ETIMEOUT);
   assert_true(ds.dev.err[TN_DEV_ERR_TIMEOUT] >= 2);
-  /* The quiet device got nothing after the fault's tick. */
+  /* The quiet device still listens: it got the stop too, beyond the
+   * fault's tick, and ended where the other one did (it never answers
+   * again, so its arrival is not confirmed). */
   rig_sync(&a);
-  assert_int_equal(a.m.n[0], 20 + 1); /* the second timeout faults */
+  assert_true(a.m.n[0] > 20 + 1 || how == TN_STREAM_STOP_RELAX);
+  assert_int_equal(ds.reach, how == TN_STREAM_STOP_RELAX
+                                 ? TN_STREAM_REACH_COMMANDED
+                                 : TN_STREAM_REACH_NOT_REACHED);
   for (int j = 0; j < NCH; j++) {
-    check_commands(&a, j, 0.02);
-    int n = check_commands(&b, j, 0.02);
-    if (how == TN_STREAM_STOP_RELAX) {
-      assert_int_equal(b.m.off_after[j], n);
-    } else {
-      long want;
-      tn_dev_channel_encode(&chans[j], b.joints[j].rest_rad, &want);
-      assert_int_equal(b.m.cmd[j][n - 1], want);
-      assert_int_equal(b.m.off_after[j], -1);
+    rigfix *both[2] = {&a, &b};
+    for (int k = 0; k < 2; k++) {
+      rigfix *r = both[k];
+      int n = check_commands(r, j, 0.02);
+      if (how == TN_STREAM_STOP_RELAX) {
+        assert_int_equal(r->m.off_after[j], n);
+      } else {
+        long want;
+        tn_dev_channel_encode(&chans[j], r->joints[j].rest_rad, &want);
+        assert_int_equal(r->m.cmd[j][n - 1], want);
+        assert_int_equal(r->m.off_after[j], -1);
+      }
     }
   }
   tn_stream_free(s);
@@ -737,6 +745,9 @@ static void crc_run(tn_stream_fault_policy pol, int max_errors, int burst,
   tn_stream_device dv;
   base_config(&r, &c, &dv, 50);
   dv.readback_every = 1;
+  /* Only the read-backs' reads meet the injected failures. */
+  dv.status_every = -1;
+  dv.no_check = 1;
   c.safety.on_fault = pol;
   c.safety.max_errors = max_errors;
   c.safety.soft_start_s = 0;
@@ -746,6 +757,10 @@ static void crc_run(tn_stream_fault_policy pol, int max_errors, int burst,
   int got_rc = tn_stream_run(s, &res);
   tn_stream_device_stats ds;
   assert_int_equal(tn_stream_device_stats_get(s, 0, &ds), 0);
+  if (got_rc != expect_rc)
+    fprintf(stderr, "crc_run(%d, %d, %d, %d): %s; %llu failed ticks\n", pol,
+            max_errors, burst, code, res.msg,
+            (unsigned long long)ds.ticks_failed);
   assert_int_equal(got_rc, expect_rc);
   assert_true(cf.injected >= 1);
   int kind = code == TN_ECRC ? TN_DEV_ERR_CRC : TN_DEV_ERR_TIMEOUT;
@@ -769,7 +784,13 @@ static void crc_run(tn_stream_fault_policy pol, int max_errors, int burst,
   assert_true(ds.retries >= 1);
   if (burst == 1 && code == TN_ECRC)
     assert_int_equal(ds.retries + ds.retries_skipped, (uint64_t)cf.injected);
-  if (expect_rc == 0) {
+  if (pol == TN_STREAM_FAULT_IGNORE) {
+    /* Played to the end, every fault counted, and the result says so. */
+    assert_int_equal(res.end, TN_STREAM_END_DONE);
+    assert_false(res.complete);
+    assert_true(res.faults >= 2);
+    assert_non_null(strstr(res.msg, "played to the end, but with"));
+  } else if (expect_rc == 0) {
     assert_int_equal(res.end, TN_STREAM_END_DONE);
     assert_true(cf.injected >= 5);
     /* Read-back worked on the other reads (and on the retries): tracked. */
@@ -801,7 +822,8 @@ static void test_crc_errors_policy(void **state) {
   /* the retry fails too: one failed tick is a fault */
   crc_run(TN_STREAM_FAULT_STOP, 1, 2, TN_ECRC, TN_ESAFETY);
   crc_run(TN_STREAM_FAULT_STOP, 1, 2, TN_ETIMEOUT, TN_ESAFETY);
-  crc_run(TN_STREAM_FAULT_IGNORE, 1, 2, TN_ECRC, 0); /* counted, ignored */
+  /* counted, ignored, and still not a success */
+  crc_run(TN_STREAM_FAULT_IGNORE, 1, 2, TN_ECRC, TN_ESAFETY);
 }
 
 /* The host itself stalls (here: the observe hook blocks 150 ms once, on the
