@@ -126,11 +126,11 @@ static int opt_pose_range(tn_emu *e, const tn_hw_device_config *cfg) {
           !isfinite(hi) || lo > hi)
         goto bad;
       s = end;
+      /* Clamped into the end stops: a rig range past them (a multi-turn
+       * setting) still gives a pose the shaft can have. */
       channel *c = &e->ch[i];
-      c->pose_lo = fmax(lo, c->params.min);
-      c->pose_hi = fmin(hi, c->params.max);
-      if (c->pose_lo > c->pose_hi)
-        goto bad;
+      c->pose_lo = fmin(fmax(lo, c->params.min), c->params.max);
+      c->pose_hi = fmin(fmax(hi, c->params.min), c->params.max);
     }
     if (*s == ',')
       s++;
@@ -617,11 +617,9 @@ void tn_emu_pose_range_set(tn_emu *e, int i, double lo, double hi) {
   if (i < 0 || i >= e->n_ch)
     return;
   channel *c = &e->ch[i];
-  lo = fmax(lo, c->params.min);
-  hi = fmin(hi, c->params.max);
   if (lo <= hi) {
-    c->pose_lo = lo;
-    c->pose_hi = hi;
+    c->pose_lo = fmin(fmax(lo, c->params.min), c->params.max);
+    c->pose_hi = fmin(fmax(hi, c->params.min), c->params.max);
   }
 }
 
