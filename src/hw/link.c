@@ -51,23 +51,52 @@ static int copy_part(char *dst, size_t cap, const char *src, size_t n) {
   return 0;
 }
 
-int tn_link_uri_parse(const char *uri, tn_link_uri *out) {
-  if (!uri || !out)
-    return TN_EINVAL;
+#if defined(__GNUC__)
+__attribute__((format(printf, 3, 4)))
+#endif
+static int why_set(char *why, size_t n, const char *fmt, ...) {
+  if (why && n) {
+    va_list ap;
+    va_start(ap, fmt);
+    if (vsnprintf(why, n, fmt, ap) < 0)
+      why[0] = '\0';
+    va_end(ap);
+  }
+  return TN_EINVAL;
+}
+
+/* The parser behind tn_link_uri_parse, saying why it refused. */
+static int uri_split(const char *uri, tn_link_uri *out, char *why, size_t n) {
   memset(out, 0, sizeof *out);
+  if (!uri || !*uri)
+    return why_set(why, n, "empty URI");
+  /* Spaces and control bytes are never part of a port, host or value, and
+   * would make the messages that quote a URI unreadable. */
+  for (const char *c = uri; *c; c++)
+    if ((unsigned char)*c <= ' ' || (unsigned char)*c >= 127)
+      return why_set(why, n,
+                     "contains a space, control character or non-ASCII byte "
+                     "(at byte %zu)",
+                     (size_t)(c - uri) + 1);
   const char *colon = strchr(uri, ':');
   if (!colon || colon == uri)
-    return TN_EINVAL;
+    return why_set(why, n,
+                   "no scheme (expected scheme:target[?key=value&...], e.g. "
+                   "serial:/dev/ttyACM0)");
   for (const char *p = uri; p < colon; p++)
     if (!((*p >= 'a' && *p <= 'z') || (*p >= '0' && *p <= '9')))
-      return TN_EINVAL;
+      return why_set(why, n,
+                     "scheme '%.*s' must be lower-case letters and digits",
+                     (int)(colon - uri > 20 ? 20 : colon - uri), uri);
   if (copy_part(out->scheme, sizeof out->scheme, uri, (size_t)(colon - uri)))
-    return TN_EINVAL;
+    return why_set(why, n, "scheme longer than %zu characters",
+                   sizeof out->scheme - 1);
   const char *target = colon + 1;
   const char *q = strchr(target, '?');
   size_t tlen = q ? (size_t)(q - target) : strlen(target);
   if (copy_part(out->target, sizeof out->target, target, tlen))
-    return TN_EINVAL;
+    return why_set(why, n, "target longer than %zu characters",
+                   sizeof out->target - 1);
   if (!q)
     return 0;
   const char *p = q + 1;
@@ -76,19 +105,28 @@ int tn_link_uri_parse(const char *uri, tn_link_uri *out) {
     size_t len = amp ? (size_t)(amp - p) : strlen(p);
     const char *eq = memchr(p, '=', len);
     if (!eq || eq == p)
-      return TN_EINVAL;
+      return why_set(why, n, "parameter '%.*s' needs a name and a value "
+                             "(key=value)",
+                     (int)(len > 40 ? 40 : len), p);
     if (out->n_params == TN_LINK_MAX_PARAMS)
-      return TN_EINVAL;
+      return why_set(why, n, "more than %d parameters", TN_LINK_MAX_PARAMS);
     tn_link_param *kv = &out->params[out->n_params++];
     if (copy_part(kv->key, sizeof kv->key, p, (size_t)(eq - p)) ||
         copy_part(kv->value, sizeof kv->value, eq + 1,
                   len - (size_t)(eq - p) - 1))
-      return TN_EINVAL;
+      return why_set(why, n, "parameter '%.*s' is too long",
+                     (int)(len > 40 ? 40 : len), p);
     if (!amp)
       break;
     p = amp + 1;
   }
   return 0;
+}
+
+int tn_link_uri_parse(const char *uri, tn_link_uri *out) {
+  if (!uri || !out)
+    return TN_EINVAL;
+  return uri_split(uri, out, NULL, 0);
 }
 
 const char *tn_link_uri_param(const tn_link_uri *u, const char *key) {
@@ -124,23 +162,26 @@ static int parse_ulong(const char *s, unsigned long lo, unsigned long hi,
   return 0;
 }
 
-int tn_line_from_uri(const tn_link_uri *u, tn_line_settings *s) {
+/* tn_line_from_uri, naming the bad value. */
+static int line_parse(const tn_link_uri *u, tn_line_settings *s, char *why,
+                      size_t n) {
   const char *v;
-  unsigned long n;
+  unsigned long k;
   if ((v = tn_link_uri_param(u, "baud"))) {
-    if (parse_ulong(v, 50, 12000000, &n))
-      return TN_EINVAL;
-    s->baud = (uint32_t)n;
+    if (parse_ulong(v, 50, 12000000, &k))
+      return why_set(why, n, "bad baud '%.20s' (a whole number 50..12000000)",
+                     v);
+    s->baud = (uint32_t)k;
   }
   if ((v = tn_link_uri_param(u, "data"))) {
-    if (parse_ulong(v, 5, 8, &n))
-      return TN_EINVAL;
-    s->data_bits = (uint8_t)n;
+    if (parse_ulong(v, 5, 8, &k))
+      return why_set(why, n, "bad data bits '%.20s' (5..8)", v);
+    s->data_bits = (uint8_t)k;
   }
   if ((v = tn_link_uri_param(u, "stop"))) {
-    if (parse_ulong(v, 1, 2, &n))
-      return TN_EINVAL;
-    s->stop_bits = (uint8_t)n;
+    if (parse_ulong(v, 1, 2, &k))
+      return why_set(why, n, "bad stop bits '%.20s' (1 or 2)", v);
+    s->stop_bits = (uint8_t)k;
   }
   if ((v = tn_link_uri_param(u, "parity"))) {
     if (!strcmp(v, "none") || !strcmp(v, "n"))
@@ -150,7 +191,33 @@ int tn_line_from_uri(const tn_link_uri *u, tn_line_settings *s) {
     else if (!strcmp(v, "even") || !strcmp(v, "e"))
       s->parity = TN_PARITY_EVEN;
     else
-      return TN_EINVAL;
+      return why_set(why, n, "bad parity '%.20s' (none, odd or even)", v);
+  }
+  return 0;
+}
+
+int tn_line_from_uri(const tn_link_uri *u, tn_line_settings *s) {
+  return line_parse(u, s, NULL, 0);
+}
+
+int tn_link_params_allowed(const tn_link_uri *u, const char *const *keys,
+                           char *why, size_t n) {
+  for (int i = 0; i < u->n_params; i++) {
+    int ok = 0;
+    for (int k = 0; keys && keys[k] && !ok; k++)
+      ok = strcmp(u->params[i].key, keys[k]) == 0;
+    if (ok)
+      continue;
+    char list[128] = "";
+    size_t w = 0;
+    for (int k = 0; keys && keys[k] && w < sizeof list; k++) {
+      int m = snprintf(list + w, sizeof list - w, "%s, ", keys[k]);
+      if (m < 0)
+        break;
+      w += (size_t)m;
+    }
+    return why_set(why, n, "unknown parameter '%s' (known: %slatency_ms)",
+                   u->params[i].key, list);
   }
   return 0;
 }
@@ -196,31 +263,153 @@ int tn_link_fail(tn_link *l, int code, int os_errno, const char *fmt, ...) {
 
 const tn_link_err *tn_link_last_err(const tn_link *l) { return &l->last; }
 
+/* ---- scheme table and checks --------------------------------------------- */
+
+/* Schemes the rig file and the docs name whose backends are not written yet:
+ * refused with a message that says so, not as a typo. */
+static const char *const planned[] = {"can", "slcan", "hid", NULL};
+
+/* "serial, tcp, usb, null" */
+static void known_list(char *buf, size_t cap) {
+  size_t k = 0;
+  buf[0] = '\0';
+  for (int i = 0; backends[i] && k < cap; i++) {
+    int n = snprintf(buf + k, cap - k, "%s%s", i ? ", " : "",
+                     backends[i]->scheme);
+    if (n < 0)
+      break;
+    k += (size_t)n;
+  }
+}
+
+static int find_backend(const char *scheme, const tn_link_ops **out, char *why,
+                        size_t n) {
+  *out = NULL;
+  for (int i = 0; backends[i]; i++)
+    if (strcmp(backends[i]->scheme, scheme) == 0) {
+      *out = backends[i];
+      return 0;
+    }
+  char known[96];
+  known_list(known, sizeof known);
+  for (int i = 0; planned[i]; i++)
+    if (strcmp(planned[i], scheme) == 0) {
+      why_set(why, n, "link scheme '%s' is not implemented yet (known: %s)",
+              scheme, known);
+      return TN_ENOTSUP;
+    }
+#ifndef TN_HAVE_LIBUSB
+  if (strcmp(scheme, "usb") == 0) {
+    why_set(why, n,
+            "link scheme 'usb' is not available: this tendon was built "
+            "without libusb (known: %s)",
+            known);
+    return TN_ENOTSUP;
+  }
+#endif
+  why_set(why, n, "unknown link scheme '%.15s' (known: %s)", scheme, known);
+  return TN_ENOTSUP;
+}
+
+/* Parameters every link takes, whatever its backend; the link front end
+ * handles them and hides them from the backend. */
+#define LATENCY_MS_MAX 10000
+
+typedef struct prepared {
+  tn_link_uri u;         /* the backend's own parameters only */
+  tn_line_settings line; /* defaults, then the URI */
+  int have_latency;
+  tn_ns latency_ns;
+} prepared;
+
+/* Everything tn_link_open does before it touches the OS: the same code for
+ * open and for tn_link_uri_check, which is what makes them agree. */
+static int prepare(const tn_link_ops *ops, const tn_link_uri *parsed,
+                   const tn_line_settings *line_default, prepared *p,
+                   char *why, size_t n) {
+  memset(p, 0, sizeof *p);
+  p->u = *parsed;
+  for (int i = 0; i < p->u.n_params; i++)
+    for (int k = 0; k < i; k++)
+      if (!strcmp(p->u.params[i].key, p->u.params[k].key))
+        return why_set(why, n, "parameter '%s' given twice",
+                       p->u.params[i].key);
+  int w = 0;
+  for (int i = 0; i < p->u.n_params; i++) {
+    const tn_link_param *kv = &p->u.params[i];
+    if (strcmp(kv->key, "latency_ms") != 0) {
+      p->u.params[w++] = *kv;
+      continue;
+    }
+    unsigned long ms;
+    if (parse_ulong(kv->value, 0, LATENCY_MS_MAX, &ms))
+      return why_set(why, n, "bad latency_ms '%.20s' (a whole number 0..%d)",
+                     kv->value, LATENCY_MS_MAX);
+    p->have_latency = 1;
+    p->latency_ns = (tn_ns)ms * TN_NS_PER_MS;
+  }
+  for (int i = w; i < p->u.n_params; i++)
+    memset(&p->u.params[i], 0, sizeof p->u.params[i]);
+  p->u.n_params = w;
+  p->line = line_default ? *line_default : TN_LINE_DEFAULT;
+  if (!(ops->caps & TN_LINK_CAP_LINE) && !tn_link_uri_param(&p->u, "baud"))
+    p->line.baud = 0;
+  int rc = line_parse(&p->u, &p->line, why, n);
+  if (rc < 0)
+    return rc;
+  if (ops->check) {
+    char tmp[160];
+    tmp[0] = '\0';
+    rc = ops->check(&p->u, &p->line, tmp, sizeof tmp);
+    if (rc < 0) {
+      why_set(why, n, "%s", tmp[0] ? tmp : tn_strerror(rc));
+      return rc;
+    }
+  }
+  return 0;
+}
+
+int tn_link_uri_check(const char *uri, const tn_line_settings *line_default,
+                      char *why, size_t why_size) {
+  char dummy[8];
+  if (!why || why_size == 0) {
+    why = dummy;
+    why_size = sizeof dummy;
+  }
+  why[0] = '\0';
+  tn_link_uri u;
+  int rc = uri_split(uri, &u, why, why_size);
+  if (rc < 0)
+    return rc;
+  const tn_link_ops *ops;
+  if ((rc = find_backend(u.scheme, &ops, why, why_size)) < 0)
+    return rc;
+  prepared p;
+  return prepare(ops, &u, line_default, &p, why, why_size);
+}
+
 /* ---- open / close --------------------------------------------------------- */
 
 static int open_ops(const tn_link_ops *ops, const tn_link_uri *u,
                     const char *uri, const tn_line_settings *line_default,
                     int timeout_ms, tn_link **out, tn_link_err *err) {
-  tn_line_settings line = line_default ? *line_default : TN_LINE_DEFAULT;
-  if (!(ops->caps & TN_LINK_CAP_LINE) && !tn_link_uri_param(u, "baud"))
-    line.baud = 0;
-  if (tn_line_from_uri(u, &line))
-    return err_set(err, TN_EINVAL, 0,
-                   "bad line setting in '%s' (baud 50..12000000, data 5..8, "
-                   "parity none|odd|even, stop 1|2)",
-                   uri);
+  prepared p;
+  char why[160];
+  int rc = prepare(ops, u, line_default, &p, why, sizeof why);
+  if (rc < 0)
+    return err_set(err, rc, 0, "%.80s: %s", uri, why);
   if (ops->priv_size > SIZE_MAX - sizeof(tn_link))
     return err_set(err, TN_EOVERFLOW, 0, "backend state too large");
   tn_link *l = tn_calloc(1, sizeof *l + ops->priv_size);
   if (!l)
     return err_set(err, TN_ENOMEM, 0, "out of memory opening '%s'", uri);
   l->ops = ops;
-  l->line = line;
+  l->line = p.line;
   l->clock = tn_clock_system();
   snprintf(l->uri, sizeof l->uri, "%s", uri);
   tn_ns deadline =
       tn_clock_now() + (timeout_ms > 0 ? timeout_ms : 2000) * TN_NS_PER_MS;
-  int rc = ops->open(l, u, &line, deadline);
+  rc = ops->open(l, &p.u, &p.line, deadline);
   if (rc < 0) {
     if (err) {
       *err = l->last;
@@ -230,6 +419,10 @@ static int open_ops(const tn_link_ops *ops, const tn_link_uri *u,
     tn_free(l);
     return rc;
   }
+  /* The URI's word wins over what the backend found: the user knows the
+   * network or the adapter setting the OS does not show. */
+  if (p.have_latency)
+    tn_link_latency_set(l, p.latency_ns);
   *out = l;
   return 0;
 }
@@ -243,11 +436,9 @@ static int parse_for_open(const char *uri, tn_link **out, tn_link_uri *u,
   *out = NULL;
   if (!uri)
     return err_set(err, TN_EINVAL, 0, "no link URI");
-  if (tn_link_uri_parse(uri, u))
-    return err_set(err, TN_EINVAL, 0,
-                   "bad link URI '%s' (expected scheme:target[?key=value&...],"
-                   " e.g. serial:/dev/ttyACM0?baud=115200)",
-                   uri);
+  char why[160];
+  if (uri_split(uri, u, why, sizeof why))
+    return err_set(err, TN_EINVAL, 0, "bad link URI '%.80s': %s", uri, why);
   return 0;
 }
 
@@ -269,24 +460,10 @@ int tn_link_open(const char *uri, const tn_line_settings *line_default,
   int rc = parse_for_open(uri, out, &u, err);
   if (rc < 0)
     return rc;
-  const tn_link_ops *ops = NULL;
-  for (int i = 0; backends[i]; i++)
-    if (strcmp(backends[i]->scheme, u.scheme) == 0)
-      ops = backends[i];
-  if (!ops) {
-    char known[96] = "";
-    size_t k = 0;
-    for (int i = 0; backends[i] && k < sizeof known; i++) {
-      int n = snprintf(known + k, sizeof known - k, "%s%s", i ? ", " : "",
-                       backends[i]->scheme);
-      if (n < 0)
-        break;
-      k += (size_t)n;
-    }
-    return err_set(err, TN_ENOTSUP, 0,
-                   "unknown link scheme '%s' in '%s' (known: %s)", u.scheme,
-                   uri, known);
-  }
+  const tn_link_ops *ops;
+  char why[160];
+  if ((rc = find_backend(u.scheme, &ops, why, sizeof why)) < 0)
+    return err_set(err, rc, 0, "%.80s: %s", uri, why);
   return open_ops(ops, &u, uri, line_default, timeout_ms, out, err);
 }
 
@@ -362,10 +539,10 @@ int tn_link_read(tn_link *l, void *buf, size_t len, tn_ns deadline,
   return rc;
 }
 
-int tn_link_drain(tn_link *l) {
+int tn_link_drain(tn_link *l, tn_ns deadline) {
   if (!l)
     return TN_EINVAL;
-  return l->ops->drain ? count_err(l, l->ops->drain(l)) : 0;
+  return l->ops->drain ? count_err(l, l->ops->drain(l, deadline)) : 0;
 }
 
 int tn_link_flush(tn_link *l) {

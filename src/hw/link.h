@@ -11,7 +11,10 @@
  *
  * Time: every blocking call takes an absolute deadline on the link's clock
  * (tn_link_now(l) + timeout), so a driver's budget for one transaction is
- * spent once however many calls it takes. The clock is CLOCK_MONOTONIC for
+ * spent once however many calls it takes. Nothing here blocks without one:
+ * write, read, drain and control wait at most until their deadline, flush
+ * and close are bounded by a byte count or a short fixed time (a flooding
+ * peer or a stuck adapter is reported, never waited out). The clock is CLOCK_MONOTONIC for
  * every OS backend; an in-process backend (an emulator on simulated time)
  * may be given a manual clock with tn_link_set_clock, and then every
  * deadline its callers compute is on that clock.
@@ -37,8 +40,12 @@ typedef struct tn_link_ops tn_link_ops;
  *   usb:1ffb:0089[:SERIAL]
  *   null:[?baud=115200]                 (writes vanish, reads time out at
  *                                        once: dry runs and wire budgets)
+ * Every link also takes latency_ms=N (0..10000): the transport latency
+ * tn_link_latency_ns reports, overriding what the backend found (a network
+ * bridge's hop, an adapter whose timer the OS does not show).
  * The parser splits the text; each backend validates its own target and
- * parameters (TN_EINVAL with a message naming the bad part). */
+ * parameters (TN_EINVAL with a message naming the bad part). A URI holds
+ * printable ASCII only (no spaces or control characters). */
 #define TN_LINK_URI_MAX 256
 #define TN_LINK_MAX_PARAMS 8
 
@@ -54,9 +61,10 @@ typedef struct tn_link_uri {
   tn_link_param params[TN_LINK_MAX_PARAMS];
 } tn_link_uri;
 
-/* Split uri into *out. TN_EINVAL when there is no "scheme:", a part is too
- * long, a parameter has no '=', or there are more than TN_LINK_MAX_PARAMS
- * parameters. It does not check that the scheme exists. */
+/* Split uri into *out. TN_EINVAL when there is no "scheme:", a byte is not
+ * printable ASCII (0x21..0x7e), a part is too long, a parameter has no '=',
+ * or there are more than TN_LINK_MAX_PARAMS parameters. It does not check
+ * that the scheme exists (tn_link_uri_check does). */
 int tn_link_uri_parse(const char *uri, tn_link_uri *out);
 /* The value of parameter key, or NULL. */
 const char *tn_link_uri_param(const tn_link_uri *u, const char *key);
@@ -151,6 +159,17 @@ struct tn_link_ops {
    * (streams). Framed backends put their frame size here (CAN: 16). */
   size_t max_frame;
 
+  /* Optional (NULL: any target, no parameters beyond the line settings).
+   * Validate uri->target and every parameter exactly as open would, without
+   * touching the OS: tn_link_open calls it before open, so open may assume
+   * a checked URI, and tn_link_uri_check (`tendon rig check`) calls it
+   * alone. uri holds only the backend's own parameters (latency_ms is taken
+   * out), *line the settings already parsed from them. Never blocks.
+   * Returns 0, or TN_EINVAL with a one-line reason in why (why_size > 0,
+   * NUL-terminated; it names the bad part, not the whole URI). */
+  int (*check)(const tn_link_uri *uri, const tn_line_settings *line,
+               char *why, size_t why_size);
+
   /* Required. Open the endpoint that uri->target names, applying the line
    * settings in *line (already parsed from the URI by the caller, defaults
    * filled in) where the backend has a line. May block, bounded by deadline
@@ -182,14 +201,21 @@ struct tn_link_ops {
   int (*read)(tn_link *l, uint8_t *buf, size_t len, tn_ns deadline,
               tn_ns interbyte_ns);
 
-  /* Optional (0 when absent: nothing to wait for). Block until written bytes
-   * have left the transmitter (tcdrain), so a half-duplex bus can turn
-   * around. Returns 0, TN_EGONE, TN_EIO. */
-  int (*drain)(tn_link *l);
+  /* Optional (0 when absent: nothing to wait for). Wait until written bytes
+   * have left the transmitter, so a half-duplex bus can turn around, but
+   * never past deadline: flow control or a stuck adapter can hold output
+   * forever, so this polls the output queue rather than calling tcdrain.
+   * Returns 0, TN_ETIMEOUT (bytes still queued at the deadline), TN_EGONE,
+   * TN_EIO. */
+  int (*drain)(tn_link *l, tn_ns deadline);
 
   /* Optional (0 when absent). Discard received bytes not yet read (and not
    * yet sent output), so a late reply to an abandoned request cannot be
-   * mistaken for the next one. Never blocks. */
+   * mistaken for the next one. Never blocks, and bounded: a backend that
+   * has to read input to drop it drops at most TN_LINK_FLUSH_MAX bytes and
+   * returns TN_EIO ("peer floods input") when more is still coming, rather
+   * than reading for as long as the peer sends. Returns 0, TN_ECLOSED,
+   * TN_EGONE, TN_EIO. */
   int (*flush)(tn_link *l);
 
   /* Optional (TN_ENOTSUP, only for links with TN_LINK_CAP_LINE). Apply new
@@ -206,6 +232,11 @@ struct tn_link_ops {
                  tn_ns deadline);
 };
 
+/* Most input a flush reads and drops before it calls the peer a flood: 64
+ * KiB is far more than any stale reply (a few hundred bytes) and takes
+ * microseconds to copy. */
+#define TN_LINK_FLUSH_MAX 65536
+
 /* ---- the caller's API ---------------------------------------------------- */
 
 /* Open a link from a URI. Line settings: TN_LINE_DEFAULT, then *line_default
@@ -218,6 +249,17 @@ struct tn_link_ops {
  * 2000. */
 int tn_link_open(const char *uri, const tn_line_settings *line_default,
                  int timeout_ms, tn_link **out, tn_link_err *err);
+/* Validate uri exactly as tn_link_open would (the same parser, scheme table,
+ * line settings and backend check slot), without opening anything or
+ * touching the OS. Returns 0; TN_EINVAL for a malformed URI, target or
+ * parameter; TN_ENOTSUP for a scheme with no backend in this build: unknown
+ * ("unknown link scheme 'ftp' (known: serial, tcp, usb, null)"), planned
+ * but not written ("link scheme 'can' is not implemented yet (known: ...)",
+ * also slcan and hid), or left out of the build (usb without libusb). why
+ * (may be NULL) gets a one-line reason, NUL-terminated; it does not repeat
+ * the URI. line_default as for tn_link_open (may be NULL). Thread-safe. */
+int tn_link_uri_check(const char *uri, const tn_line_settings *line_default,
+                      char *why, size_t why_size);
 /* The same with a backend that is not in the scheme table (a test's fake
  * transport, an in-process simulator endpoint); the URI's scheme is not
  * checked against ops->scheme. ops must outlive the link. */
@@ -232,7 +274,8 @@ void tn_link_close(tn_link *l);
 int tn_link_write(tn_link *l, const void *buf, size_t len, tn_ns deadline);
 int tn_link_read(tn_link *l, void *buf, size_t len, tn_ns deadline,
                  tn_ns interbyte_ns);
-int tn_link_drain(tn_link *l);
+/* Drain by deadline (on the link's clock, as every deadline here). */
+int tn_link_drain(tn_link *l, tn_ns deadline);
 int tn_link_flush(tn_link *l);
 int tn_link_set_line(tn_link *l, const tn_line_settings *s);
 int tn_link_control(tn_link *l, const tn_link_setup *c, void *data,
@@ -259,7 +302,8 @@ tn_ns tn_link_now(const tn_link *l);
 /* How late a reply can reach the reader beyond its wire time because of the
  * transport itself (a USB-serial adapter's latency timer, a network hop),
  * ns; 0 when the backend knows of none. Reply deadlines add it. Backends
- * set it at open with tn_link_latency_set. */
+ * set it at open with tn_link_latency_set (serial: the FTDI latency timer
+ * from sysfs); a URI's latency_ms=N overrides it on every link. */
 tn_ns tn_link_latency_ns(const tn_link *l);
 /* The last failure on this link (code 0 when none yet). */
 const tn_link_err *tn_link_last_err(const tn_link *l);
@@ -297,6 +341,11 @@ int tn_link_fail(tn_link *l, int code, int os_errno, const char *fmt, ...);
 void tn_link_line_set_current(tn_link *l, const tn_line_settings *s);
 /* The transport latency tn_link_latency_ns reports. */
 void tn_link_latency_set(tn_link *l, tn_ns latency_ns);
+/* For check slots: 0 when every parameter of u is one of keys
+ * (NULL-terminated; may be NULL for none), else TN_EINVAL with "unknown
+ * parameter 'speed' (known: baud, ..., latency_ms)" in why. */
+int tn_link_params_allowed(const tn_link_uri *u, const char *const *keys,
+                           char *why, size_t why_size);
 
 /* Milliseconds from now until deadline for poll(), rounded up, clamped to
  * [0, INT32_MAX]. */

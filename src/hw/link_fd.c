@@ -1,7 +1,11 @@
 /* poll()-driven I/O against CLOCK_MONOTONIC deadlines for the fd-based
  * links. ppoll takes a timespec, so an inter-byte gap of a few hundred
  * microseconds (a byte at 1 Mbit/s is 10 us) is not rounded up to a whole
- * millisecond. Never blocks past its deadline, retries EINTR and EAGAIN. */
+ * millisecond. Never blocks past its deadline and never spins past it:
+ * EINTR and EAGAIN are retried, but every pass that moved no byte checks
+ * the deadline itself, so a descriptor that polls ready and then refuses
+ * (a racing tty, a signal storm) cannot keep a loop going, and a peer that
+ * floods input cannot keep a read going past its deadline. */
 #define _GNU_SOURCE
 #include "hw/link_fd.h"
 
@@ -70,11 +74,11 @@ int tn_fd_write(tn_link *l, int fd, unsigned flags, const uint8_t *buf,
       *sent = done;
       continue;
     }
-    if (r < 0 && errno == EINTR)
-      continue;
-    if (r < 0 && errno != EAGAIN && errno != EWOULDBLOCK)
+    if (r < 0 && errno != EINTR && errno != EAGAIN && errno != EWOULDBLOCK)
       return os_fail(l, flags, errno, "write");
-    int ev = tn_fd_wait(fd, POLLOUT, deadline);
+    /* No progress (EINTR, EAGAIN, or a write of 0): the deadline decides,
+     * not whether poll calls the fd writable. */
+    int ev = tn_clock_now() >= deadline ? 0 : tn_fd_wait(fd, POLLOUT, deadline);
     if (ev < 0)
       return os_fail(l, flags, -ev, "poll");
     if (ev == 0)
@@ -99,7 +103,7 @@ int tn_fd_read(tn_link *l, int fd, unsigned flags, uint8_t *buf, size_t len,
       got += (size_t)r;
       last = tn_clock_now();
       hangups = 0;
-      if (got == len)
+      if (got == len || last >= deadline)
         return (int)got;
       continue;
     }
@@ -109,9 +113,7 @@ int tn_fd_read(tn_link *l, int fd, unsigned flags, uint8_t *buf, size_t len,
       return tn_link_fail(l, TN_ECLOSED, 0, "read %s: peer closed",
                           tn_link_uri_text(l));
     }
-    if (r < 0 && errno == EINTR)
-      continue;
-    if (r < 0 && errno != EAGAIN && errno != EWOULDBLOCK) {
+    if (r < 0 && errno != EINTR && errno != EAGAIN && errno != EWOULDBLOCK) {
       if (got)
         return (int)got; /* the next read reports the failure */
       return os_fail(l, flags, errno, "read");
@@ -119,7 +121,7 @@ int tn_fd_read(tn_link *l, int fd, unsigned flags, uint8_t *buf, size_t len,
     tn_ns until = deadline;
     if (got && interbyte_ns > 0 && last + interbyte_ns < until)
       until = last + interbyte_ns;
-    int ev = tn_fd_wait(fd, POLLIN, until);
+    int ev = tn_clock_now() >= until ? 0 : tn_fd_wait(fd, POLLIN, until);
     if (ev < 0)
       return os_fail(l, flags, -ev, "poll");
     if (ev == 0) {

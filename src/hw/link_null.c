@@ -9,21 +9,25 @@
 
 #include "core/err.h"
 
+#include <stdio.h>
 #include <string.h>
 
+static int null_check(const tn_link_uri *uri, const tn_line_settings *line,
+                      char *why, size_t n) {
+  static const char *const known[] = {"baud", "data", "parity", "stop", NULL};
+  int rc = tn_link_params_allowed(uri, known, why, n);
+  if (rc < 0)
+    return rc;
+  if (uri->target[0]) {
+    snprintf(why, n, "null: takes no target ('null:' or 'null:?baud=N')");
+    return TN_EINVAL;
+  }
+  return 0;
+}
+
+/* Nothing to open: null_check has seen the URI. */
 static int null_open(tn_link *l, const tn_link_uri *uri,
                      const tn_line_settings *line, tn_ns deadline) {
-  for (int i = 0; i < uri->n_params; i++)
-    if (strcmp(uri->params[i].key, "baud") && strcmp(uri->params[i].key, "data") &&
-        strcmp(uri->params[i].key, "parity") &&
-        strcmp(uri->params[i].key, "stop"))
-      return tn_link_fail(l, TN_EINVAL, 0,
-                          "null: unknown parameter '%s' (known: baud, data, "
-                          "parity, stop)",
-                          uri->params[i].key);
-  if (uri->target[0])
-    return tn_link_fail(l, TN_EINVAL, 0,
-                        "null: takes no target ('null:' or 'null:?baud=N')");
   return 0;
 }
 
@@ -46,6 +50,7 @@ const tn_link_ops tn_link_null = {
     .caps = TN_LINK_CAP_STREAM,
     .priv_size = 0,
     .max_frame = 0,
+    .check = null_check,
     .open = null_open,
     .close = null_close,
     .write = null_write,

@@ -4,7 +4,15 @@
  * otherwise, see link_serial_os.h) and does its I/O with the shared poll
  * loops in link_fd.c. It does not toggle DTR/RTS or drive RS-485 direction
  * pins: the half-duplex adapters bus servos use switch direction in
- * hardware, and drivers call drain before they wait for a reply. */
+ * hardware, and drivers call drain before they wait for a reply.
+ *
+ * Nothing here calls tcdrain: it waits with no timeout, and output held by
+ * flow control or a stuck USB adapter would hold the caller forever. Drain
+ * polls the output queue against its deadline instead, and close gives
+ * pending output a short, bounded time and then discards it, because
+ * close() on a tty with output pending waits the port's closing_wait (30 s
+ * by default). The latency an FTDI adapter adds to every reply (its
+ * latency timer, 16 ms unless changed) is read from sysfs at open. */
 #define TN_LOG_TAG "link.serial"
 #include "hw/link.h"
 #include "hw/link_fd.h"
@@ -14,15 +22,19 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <limits.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <sys/file.h>
 #include <sys/ioctl.h>
 #include <termios.h>
+#include <time.h>
 #include <unistd.h>
 
 typedef struct serial_priv {
   int fd;
+  int no_lsr; /* TIOCSERGETLSR refused once: the driver does not have it */
   char path[TN_LINK_URI_MAX];
 } serial_priv;
 
@@ -101,20 +113,8 @@ static int serial_open(tn_link *l, const tn_link_uri *uri,
                        const tn_line_settings *line, tn_ns deadline) {
   serial_priv *p = tn_link_priv(l);
   p->fd = -1;
-  static const char *const known[] = {"baud", "data", "parity", "stop", NULL};
-  for (int i = 0; i < uri->n_params; i++) {
-    int ok = 0;
-    for (int k = 0; known[k]; k++)
-      ok |= strcmp(uri->params[i].key, known[k]) == 0;
-    if (!ok)
-      return tn_link_fail(l, TN_EINVAL, 0,
-                          "serial:%s: unknown parameter '%s' (known: baud, "
-                          "data, parity, stop)",
-                          uri->target, uri->params[i].key);
-  }
-  if (uri->target[0] == '\0')
-    return tn_link_fail(l, TN_EINVAL, 0,
-                        "serial: URI names no port (serial:/dev/ttyACM0)");
+  /* serial_check has run: the target names a port and every parameter is
+   * a line setting. */
   snprintf(p->path, sizeof p->path, "%s", uri->target);
   int fd = open(p->path, O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
   if (fd < 0) {
@@ -147,6 +147,16 @@ static int serial_open(tn_link *l, const tn_link_uri *uri,
     goto fail;
   }
   p->fd = fd;
+  /* Linux names the adapter's latency timer on the tty's device; a port
+   * without one (CDC-ACM, CH340, a board UART, a pty) adds none worth
+   * knowing. Best effort: a link works the same without it. */
+  char real[PATH_MAX];
+  if (realpath(p->path, real)) {
+    const char *name = strrchr(real, '/');
+    tn_ns lat = 0;
+    if (tn_serial_latency_sysfs("/sys", name ? name + 1 : real, &lat) == 0)
+      tn_link_latency_set(l, lat);
+  }
   return 0;
 fail:
   ioctl(fd, TIOCNXCL);
@@ -154,15 +164,119 @@ fail:
   return rc;
 }
 
+/* Bytes the OS still holds for the wire: the tty's output queue, and, where
+ * the driver can tell (serial-core UARTs, ftdi_sio), one more while the
+ * transmitter itself is not empty. 0, or -errno. */
+static int fd_outq(void *user, int *queued) {
+  serial_priv *p = user;
+  int n = 0;
+  if (ioctl(p->fd, TIOCOUTQ, &n) < 0)
+    return -errno;
+  if (n == 0 && !p->no_lsr) {
+    unsigned lsr = 0;
+    if (ioctl(p->fd, TIOCSERGETLSR, &lsr) < 0) {
+      if (errno != ENOTTY && errno != EINVAL)
+        return -errno;
+      p->no_lsr = 1; /* CDC-ACM, ptys, most USB adapters */
+    } else if (!(lsr & TIOCSER_TEMT)) {
+      n = 1;
+    }
+  }
+  *queued = n < 0 ? 0 : n;
+  return 0;
+}
+
+int tn_serial_drain_wait(tn_link *l, tn_serial_outq_fn outq, void *user,
+                         tn_ns deadline) {
+  tn_ns byte_ns = tn_link_byte_time_ns(l);
+  for (;;) {
+    int q = 0;
+    int rc = outq(user, &q);
+    if (rc < 0)
+      return tn_link_fail(l, rc == -EIO ? TN_EGONE : TN_EIO, -rc, "drain %s",
+                          tn_link_uri_text(l));
+    if (q == 0)
+      return 0;
+    tn_ns now = tn_clock_now();
+    if (now >= deadline)
+      return tn_link_fail(l, TN_ETIMEOUT, 0,
+                          "drain %s: %d bytes still queued at the deadline "
+                          "(output held by flow control, or the adapter is "
+                          "stuck)",
+                          tn_link_uri_text(l), q);
+    /* Sleep about as long as the queue takes to leave, within 50 us..2 ms
+     * (the queue is polled, not waited on) and never past the deadline. */
+    tn_ns nap = byte_ns > 0 ? (tn_ns)q * byte_ns : 2 * TN_NS_PER_MS;
+    if (nap < 50 * 1000)
+      nap = 50 * 1000;
+    if (nap > 2 * TN_NS_PER_MS)
+      nap = 2 * TN_NS_PER_MS;
+    if (nap > deadline - now)
+      nap = deadline - now;
+    struct timespec ts = {.tv_sec = (time_t)(nap / TN_NS_PER_S),
+                          .tv_nsec = (long)(nap % TN_NS_PER_S)};
+    nanosleep(&ts, NULL); /* EINTR: the loop checks the deadline again */
+  }
+}
+
+static int serial_drain(tn_link *l, tn_ns deadline) {
+  serial_priv *p = tn_link_priv(l);
+  return tn_serial_drain_wait(l, fd_outq, p, deadline);
+}
+
+/* How long close lets pending output leave before it discards it: twice its
+ * wire time plus 20 ms, at most half a second. */
+#define CLOSE_DRAIN_MAX_NS (500 * TN_NS_PER_MS)
+
 static void serial_close(tn_link *l) {
   serial_priv *p = tn_link_priv(l);
   if (p->fd < 0)
     return;
+  /* The last command (a stop, torque off) should still reach the wire, but
+   * close() itself must not wait on a port that cannot send. */
+  int q = 0;
+  if (ioctl(p->fd, TIOCOUTQ, &q) == 0 && q > 0) {
+    tn_ns budget = 20 * TN_NS_PER_MS + 2 * (tn_ns)q * tn_link_byte_time_ns(l);
+    if (budget > CLOSE_DRAIN_MAX_NS)
+      budget = CLOSE_DRAIN_MAX_NS;
+    (void)tn_serial_drain_wait(l, fd_outq, p, tn_clock_now() + budget);
+  }
+  tcflush(p->fd, TCOFLUSH);
   /* Clear the exclusive flag: it lives on the tty, not on our descriptor,
    * and would outlast us while anyone else holds the port open. */
   ioctl(p->fd, TIOCNXCL);
   close(p->fd);
   p->fd = -1;
+}
+
+int tn_serial_latency_sysfs(const char *sysfs_root, const char *tty_name,
+                            tn_ns *latency_ns) {
+  if (!sysfs_root || !tty_name || !latency_ns || !tty_name[0] ||
+      strchr(tty_name, '/') || !strcmp(tty_name, ".") ||
+      !strcmp(tty_name, ".."))
+    return TN_EINVAL;
+  /* ftdi_sio puts latency_timer (ms, 1..255; "1" while ASYNC_LOW_LATENCY
+   * is set) on the usb-serial port device, which is the tty's "device"
+   * (the same file as /sys/bus/usb-serial/devices/ttyUSB0/latency_timer). */
+  char path[PATH_MAX];
+  if (snprintf(path, sizeof path, "%s/class/tty/%s/device/latency_timer",
+               sysfs_root, tty_name) >= (int)sizeof path)
+    return TN_EINVAL;
+  FILE *f = fopen(path, "r");
+  if (!f)
+    return TN_ENOENT;
+  char buf[32];
+  size_t n = fread(buf, 1, sizeof buf - 1, f);
+  fclose(f);
+  buf[n] = '\0';
+  buf[strcspn(buf, "\r\n")] = '\0';
+  char *end;
+  errno = 0;
+  long ms = strtol(buf, &end, 10);
+  if (buf[0] < '0' || buf[0] > '9' || *end || errno || ms < 0 || ms > 255)
+    return TN_EINVAL;
+  *latency_ns = (tn_ns)ms * TN_NS_PER_MS;
+  return 0;
 }
 
 static int serial_write(tn_link *l, const uint8_t *buf, size_t len,
@@ -177,24 +291,25 @@ static int serial_read(tn_link *l, uint8_t *buf, size_t len, tn_ns deadline,
   return tn_fd_read(l, p->fd, 0, buf, len, deadline, interbyte_ns);
 }
 
-static int serial_drain(tn_link *l) {
-  serial_priv *p = tn_link_priv(l);
-  while (tcdrain(p->fd) < 0) {
-    if (errno == EINTR)
-      continue;
-    int e = errno;
-    return tn_link_fail(l, e == EIO ? TN_EGONE : TN_EIO, e, "tcdrain %s",
-                        p->path);
-  }
-  return 0;
-}
-
 static int serial_flush(tn_link *l) {
   serial_priv *p = tn_link_priv(l);
   if (tcflush(p->fd, TCIFLUSH) < 0) {
     int e = errno;
     return tn_link_fail(l, e == EIO ? TN_EGONE : TN_EIO, e, "tcflush %s",
                         p->path);
+  }
+  return 0;
+}
+
+static int serial_check(const tn_link_uri *uri, const tn_line_settings *line,
+                        char *why, size_t n) {
+  static const char *const known[] = {"baud", "data", "parity", "stop", NULL};
+  int rc = tn_link_params_allowed(uri, known, why, n);
+  if (rc < 0)
+    return rc;
+  if (uri->target[0] == '\0') {
+    snprintf(why, n, "names no port (as in serial:/dev/ttyACM0)");
+    return TN_EINVAL;
   }
   return 0;
 }
@@ -210,6 +325,7 @@ const tn_link_ops tn_link_serial = {
     .caps = TN_LINK_CAP_LINE | TN_LINK_CAP_DRAIN | TN_LINK_CAP_STREAM,
     .priv_size = sizeof(serial_priv),
     .max_frame = 0,
+    .check = serial_check,
     .open = serial_open,
     .close = serial_close,
     .write = serial_write,

@@ -58,20 +58,30 @@ static int split_host_port(const char *t, char *host, size_t cap,
   return 0;
 }
 
+#define HOST_PORT_WANTED "expected tcp:HOST:PORT with a port 1..65535"
+
+static int tcp_check(const tn_link_uri *uri, const tn_line_settings *line,
+                     char *why, size_t n) {
+  static const char *const known[] = {"baud", NULL};
+  int rc = tn_link_params_allowed(uri, known, why, n);
+  if (rc < 0)
+    return rc;
+  char host[TN_LINK_URI_MAX], port[8];
+  if (split_host_port(uri->target, host, sizeof host, port, sizeof port)) {
+    snprintf(why, n, "%s", HOST_PORT_WANTED);
+    return TN_EINVAL;
+  }
+  return 0;
+}
+
 static int tcp_open(tn_link *l, const tn_link_uri *uri,
                     const tn_line_settings *line, tn_ns deadline) {
   tcp_priv *p = tn_link_priv(l);
   p->fd = -1;
-  for (int i = 0; i < uri->n_params; i++)
-    if (strcmp(uri->params[i].key, "baud") != 0)
-      return tn_link_fail(l, TN_EINVAL, 0,
-                          "tcp:%s: unknown parameter '%s' (known: baud)",
-                          uri->target, uri->params[i].key);
   char host[TN_LINK_URI_MAX], port[8];
   if (split_host_port(uri->target, host, sizeof host, port, sizeof port))
-    return tn_link_fail(l, TN_EINVAL, 0,
-                        "tcp:%s: expected HOST:PORT with a port 1..65535",
-                        uri->target);
+    return tn_link_fail(l, TN_EINVAL, 0, "tcp:%s: %s", uri->target,
+                        HOST_PORT_WANTED); /* tcp_check refuses it first */
   struct addrinfo hints = {.ai_family = AF_UNSPEC,
                            .ai_socktype = SOCK_STREAM,
                            .ai_flags = AI_NUMERICSERV};
@@ -149,23 +159,42 @@ static int tcp_read(tn_link *l, uint8_t *buf, size_t len, tn_ns deadline,
 }
 
 /* Input that arrived but was not read: a stream socket has no tcflush, so
- * read and drop what is queued now, without waiting for more. */
+ * read and drop what is queued now, without waiting for more. At most
+ * TN_LINK_FLUSH_MAX bytes: a peer that sends as fast as we read (a
+ * flooding bridge, a hostile peer) once kept this loop, and the streaming
+ * thread, going for 40 s. Past the bound, what is still there is not a
+ * stale reply but a flood, and the caller is told so. */
 static int tcp_flush(tn_link *l) {
   tcp_priv *p = tn_link_priv(l);
-  uint8_t junk[256];
-  for (;;) {
-    ssize_t r = recv(p->fd, junk, sizeof junk, MSG_DONTWAIT);
-    if (r > 0)
+  uint8_t junk[4096];
+  size_t dropped = 0;
+  int spins = 0;
+  while (dropped < TN_LINK_FLUSH_MAX) {
+    size_t want = TN_LINK_FLUSH_MAX - dropped;
+    ssize_t r = recv(p->fd, junk, want < sizeof junk ? want : sizeof junk,
+                     MSG_DONTWAIT);
+    if (r > 0) {
+      dropped += (size_t)r;
       continue;
+    }
     if (r == 0)
       return tn_link_fail(l, TN_ECLOSED, 0, "flush %s: peer closed",
                           tn_link_uri_text(l));
-    if (errno == EINTR)
+    if (errno == EINTR && ++spins < 100)
       continue;
     if (errno == EAGAIN || errno == EWOULDBLOCK)
       return 0;
     return tn_link_fail(l, TN_EIO, errno, "flush %s", tn_link_uri_text(l));
   }
+  uint8_t one;
+  ssize_t more = recv(p->fd, &one, 1, MSG_DONTWAIT | MSG_PEEK);
+  if (more <= 0)
+    return 0; /* exactly the bound was queued (or the peer closed: the next
+                 read says so) */
+  return tn_link_fail(l, TN_EIO, 0,
+                      "flush %s: peer floods input (more than %d bytes "
+                      "queued, still arriving)",
+                      tn_link_uri_text(l), TN_LINK_FLUSH_MAX);
 }
 
 const tn_link_ops tn_link_tcp = {
@@ -174,6 +203,7 @@ const tn_link_ops tn_link_tcp = {
     .caps = TN_LINK_CAP_STREAM,
     .priv_size = sizeof(tcp_priv),
     .max_frame = 0,
+    .check = tcp_check,
     .open = tcp_open,
     .close = tcp_close,
     .write = tcp_write,

@@ -4,8 +4,10 @@
  * libusb rather than exposing it: errors become TN_E codes (unplugged ->
  * TN_EGONE, no permission -> TN_EACCESS with a udev hint). It does not claim
  * interfaces or do bulk/interrupt transfers, and does not detach kernel
- * drivers: the CDC-ACM ports of the same device stay usable. Compiled only
- * with TN_HAVE_LIBUSB. */
+ * drivers: the CDC-ACM ports of the same device stay usable. Every transfer,
+ * the serial-number lookup at open included, is bounded by the caller's
+ * deadline (libusb's timeout 0 means "forever", so a spent deadline is a
+ * timeout here, never a 0). Compiled only with TN_HAVE_LIBUSB. */
 #ifdef TN_HAVE_LIBUSB
 #define TN_LOG_TAG "link.usb"
 #include "hw/link.h"
@@ -73,23 +75,79 @@ static int parse_hex16(const char *s, size_t n, uint16_t *out) {
   return 0;
 }
 
-static int usb_open(tn_link *l, const tn_link_uri *uri,
-                    const tn_line_settings *line, tn_ns deadline) {
-  usb_priv *p = tn_link_priv(l);
-  if (uri->n_params)
-    return tn_link_fail(l, TN_EINVAL, 0, "usb:%s: unknown parameter '%s'",
-                        uri->target, uri->params[0].key);
-  const char *t = uri->target;
+/* "VID:PID[:SERIAL]": 0 with the IDs and a pointer to the serial (NULL when
+ * none), or -1. */
+static int split_target(const char *t, uint16_t *vid, uint16_t *pid,
+                        const char **serial) {
   const char *c1 = strchr(t, ':');
   const char *c2 = c1 ? strchr(c1 + 1, ':') : NULL;
   size_t plen = c1 ? (c2 ? (size_t)(c2 - c1 - 1) : strlen(c1 + 1)) : 0;
-  if (!c1 || parse_hex16(t, (size_t)(c1 - t), &p->vid) ||
-      parse_hex16(c1 + 1, plen, &p->pid))
+  if (!c1 || parse_hex16(t, (size_t)(c1 - t), vid) ||
+      parse_hex16(c1 + 1, plen, pid) || (c2 && c2[1] == '\0'))
+    return -1;
+  *serial = c2 ? c2 + 1 : NULL;
+  return 0;
+}
+
+static int usb_check(const tn_link_uri *uri, const tn_line_settings *line,
+                     char *why, size_t n) {
+  int rc = tn_link_params_allowed(uri, NULL, why, n);
+  if (rc < 0)
+    return rc;
+  uint16_t vid, pid;
+  const char *serial;
+  if (split_target(uri->target, &vid, &pid, &serial)) {
+    snprintf(why, n, "expected usb:VID:PID[:SERIAL] in hex (usb:1ffb:008a)");
+    return TN_EINVAL;
+  }
+  return 0;
+}
+
+/* A string descriptor as ASCII, bounded by deadline: libusb's own
+ * libusb_get_string_descriptor_ascii waits up to 1 s per transfer whatever
+ * the caller's budget. 0, or -1 (no answer, no such string). */
+static int string_ascii(libusb_device_handle *h, uint8_t idx, char *out,
+                        size_t cap, tn_ns deadline) {
+  uint8_t buf[255];
+  out[0] = '\0';
+  int ms = tn_deadline_poll_ms(deadline);
+  if (ms == 0 || cap == 0)
+    return -1;
+  /* String 0 lists the languages; ask in the first one. */
+  int r = libusb_control_transfer(h, LIBUSB_ENDPOINT_IN,
+                                  LIBUSB_REQUEST_GET_DESCRIPTOR,
+                                  LIBUSB_DT_STRING << 8, 0, buf, sizeof buf,
+                                  (unsigned)ms);
+  if (r < 4 || buf[1] != LIBUSB_DT_STRING)
+    return -1;
+  uint16_t lang = (uint16_t)(buf[2] | buf[3] << 8);
+  if ((ms = tn_deadline_poll_ms(deadline)) == 0)
+    return -1;
+  r = libusb_control_transfer(h, LIBUSB_ENDPOINT_IN,
+                              LIBUSB_REQUEST_GET_DESCRIPTOR,
+                              (uint16_t)(LIBUSB_DT_STRING << 8 | idx), lang,
+                              buf, sizeof buf, (unsigned)ms);
+  if (r < 2 || buf[1] != LIBUSB_DT_STRING || buf[0] > r)
+    return -1;
+  size_t k = 0;
+  for (int i = 2; i + 1 < buf[0] && k + 1 < cap; i += 2)
+    out[k++] = buf[i + 1] == 0 && buf[i] >= 0x20 && buf[i] < 0x7f
+                   ? (char)buf[i]
+                   : '?';
+  out[k] = '\0';
+  return 0;
+}
+
+static int usb_open(tn_link *l, const tn_link_uri *uri,
+                    const tn_line_settings *line, tn_ns deadline) {
+  usb_priv *p = tn_link_priv(l);
+  const char *t = uri->target;
+  const char *want_serial = NULL;
+  if (split_target(t, &p->vid, &p->pid, &want_serial))
     return tn_link_fail(l, TN_EINVAL, 0,
                         "usb:%s: expected VID:PID[:SERIAL] in hex "
                         "(usb:1ffb:008a)",
-                        t);
-  const char *want_serial = c2 ? c2 + 1 : NULL;
+                        t); /* usb_check refuses it first */
   int e = libusb_init(&p->ctx);
   if (e < 0)
     return tn_link_fail(l, map_usb(e), 0, "libusb_init: %s",
@@ -115,11 +173,10 @@ static int usb_open(tn_link *l, const tn_link_uri *uri,
       continue;
     }
     if (want_serial) {
-      unsigned char sn[128] = "";
+      char sn[128] = "";
       if (!dd.iSerialNumber ||
-          libusb_get_string_descriptor_ascii(h, dd.iSerialNumber, sn,
-                                             sizeof sn) < 0 ||
-          strcmp((const char *)sn, want_serial) != 0) {
+          string_ascii(h, dd.iSerialNumber, sn, sizeof sn, deadline) < 0 ||
+          strcmp(sn, want_serial) != 0) {
         libusb_close(h);
         rc = TN_ENOENT;
         continue;
@@ -184,6 +241,7 @@ const tn_link_ops tn_link_usb = {
     .caps = TN_LINK_CAP_CONTROL,
     .priv_size = sizeof(usb_priv),
     .max_frame = 4096,
+    .check = usb_check,
     .open = usb_open,
     .close = usb_close,
     .write = NULL,

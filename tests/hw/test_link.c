@@ -1,8 +1,11 @@
 /* Link tests over real OS endpoints: pseudo-terminal pairs for serial:
  * (line settings read back from the kernel, exclusive open, deadlines,
- * inter-byte gaps, unplug) and a loopback listener for tcp:. Timing is
- * asserted only as bounds (never "took 50.0 ms"), so a loaded machine can
- * make a test slow but not wrong. */
+ * inter-byte gaps, unplug) and a loopback listener for tcp:, hostile peers
+ * (a TCP server that floods forever, a pty master that never reads), URI
+ * validation that must agree with open, and the transport latency (URI
+ * override, FTDI latency timer from a fake sysfs tree). Timing is asserted
+ * only as bounds (never "took 50.0 ms"), so a loaded machine can make a
+ * test slow but not wrong. */
 #include "hwtest.c"
 
 #include "testutil.h"
@@ -16,12 +19,14 @@
 #include <errno.h>
 #include <netinet/in.h>
 #include <poll.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <termios.h>
+#include <time.h>
 #include <unistd.h>
 
 /* Generous: CI machines under sanitizers stall for tens of milliseconds. */
@@ -240,7 +245,7 @@ static void test_serial_write_read(void **state) {
   assert_int_equal(tn_link_read(l, &one, 1,
                                 tn_clock_now() + 20 * TN_NS_PER_MS, 0),
                    TN_ETIMEOUT);
-  assert_int_equal(tn_link_drain(l), 0);
+  assert_int_equal(tn_link_drain(l, tn_clock_now() + TN_NS_PER_S), 0);
   tn_link_close(l);
   tn_hwtest_pty_close(p);
 }
@@ -668,6 +673,555 @@ static void test_contract_tcp(void **state) {
   contract(1);
 }
 
+/* ---- URI validation: tn_link_uri_check agrees with tn_link_open --------- */
+
+static void test_uri_check_accepts(void **state) {
+  (void)state;
+  static const char *const good[] = {
+      "null:",
+      "null:?baud=1000000",
+      "null:?baud=9600&parity=even&stop=2&data=7",
+      "serial:/dev/ttyACM0",
+      "serial:/dev/ttyUSB0?baud=1000000",
+      "serial:/dev/ttyUSB0?baud=115200&parity=even",
+      "serial:/dev/ttyUSB0?stop=2",
+      "serial:/dev/ttyUSB0?parity=o&data=7&stop=1",
+      "serial:/dev/ttyUSB0?baud=4500000&latency_ms=16",
+      "tcp:127.0.0.1:502",
+      "tcp:[::1]:8080?baud=115200",
+      "tcp:robot.local:5000?latency_ms=3",
+#ifdef TN_HAVE_LIBUSB
+      "usb:1ffb:0089",
+      "usb:1ffb:89",
+      "usb:1ffb:008a:00123456",
+      "usb:1ffb:008a?latency_ms=1",
+#endif
+  };
+  char why[200];
+  for (size_t i = 0; i < sizeof good / sizeof *good; i++) {
+    strcpy(why, "untouched");
+    int rc = tn_link_uri_check(good[i], NULL, why, sizeof why);
+    if (rc)
+      fprintf(stderr, "%s: %s\n", good[i], why);
+    assert_int_equal(rc, 0);
+    assert_string_equal(why, "");
+  }
+  /* why may be NULL */
+  assert_int_equal(tn_link_uri_check("null:", NULL, NULL, 0), 0);
+  assert_int_equal(tn_link_uri_check("can:can0", NULL, NULL, 0), TN_ENOTSUP);
+}
+
+typedef struct bad_uri {
+  const char *uri;
+  int code;
+  const char *why; /* a fragment of the reason */
+} bad_uri;
+
+static const bad_uri bad_uris[] = {
+    {"", TN_EINVAL, "empty URI"},
+    {"/dev/ttyACM0", TN_EINVAL, "no scheme"},
+    {"Serial:/dev/x", TN_EINVAL, "lower-case"},
+    {"serial:/dev/tty ACM0", TN_EINVAL, "space"},
+    {"serial:/dev/x\t", TN_EINVAL, "control character"},
+    {"serial:/dev/x?baud", TN_EINVAL, "'baud' needs a name and a value"},
+    {"serial:", TN_EINVAL, "names no port"},
+    {"serial:?baud=9600", TN_EINVAL, "names no port"},
+    {"serial:/dev/x?baud=fast", TN_EINVAL, "bad baud 'fast'"},
+    {"serial:/dev/x?baud=0", TN_EINVAL, "50..12000000"},
+    {"serial:/dev/x?parity=mark", TN_EINVAL, "bad parity 'mark'"},
+    {"serial:/dev/x?stop=3", TN_EINVAL, "bad stop bits '3'"},
+    {"serial:/dev/x?data=9", TN_EINVAL, "bad data bits '9'"},
+    {"serial:/dev/x?speed=9600", TN_EINVAL,
+     "unknown parameter 'speed' (known: baud, data, parity, stop, "
+     "latency_ms)"},
+    {"serial:/dev/x?baud=9600&baud=115200", TN_EINVAL,
+     "parameter 'baud' given twice"},
+    {"serial:/dev/x?latency_ms=-1", TN_EINVAL, "bad latency_ms '-1'"},
+    {"serial:/dev/x?latency_ms=10001", TN_EINVAL, "0..10000"},
+    {"tcp:127.0.0.1", TN_EINVAL, "expected tcp:HOST:PORT"},
+    {"tcp::502", TN_EINVAL, "expected tcp:HOST:PORT"},
+    {"tcp:host:0", TN_EINVAL, "port 1..65535"},
+    {"tcp:host:65536", TN_EINVAL, "port 1..65535"},
+    {"tcp:host:80x", TN_EINVAL, "port 1..65535"},
+    {"tcp:host:80?parity=even", TN_EINVAL, "unknown parameter 'parity'"},
+    {"null:x", TN_EINVAL, "takes no target"},
+    {"null:?bitrate=5", TN_EINVAL, "unknown parameter 'bitrate'"},
+    {"can:can0", TN_ENOTSUP,
+     "link scheme 'can' is not implemented yet (known: serial, tcp, "
+#ifdef TN_HAVE_LIBUSB
+     "usb, "
+#endif
+     "null)"},
+    {"slcan:/dev/ttyACM1?bitrate=1000000", TN_ENOTSUP,
+     "link scheme 'slcan' is not implemented yet"},
+    {"hid:04d8:00dd", TN_ENOTSUP, "link scheme 'hid' is not implemented yet"},
+    {"ftp:host", TN_ENOTSUP, "unknown link scheme 'ftp' (known: serial, tcp"},
+#ifdef TN_HAVE_LIBUSB
+    {"usb:1ffb", TN_EINVAL, "expected usb:VID:PID[:SERIAL]"},
+    {"usb:zz:0089", TN_EINVAL, "expected usb:VID:PID[:SERIAL]"},
+    {"usb:1ffb:12345", TN_EINVAL, "expected usb:VID:PID[:SERIAL]"},
+    {"usb:1ffb:0089?timeout=1", TN_EINVAL, "unknown parameter 'timeout'"},
+#else
+    {"usb:1ffb:0089", TN_ENOTSUP, "built without libusb"},
+#endif
+};
+
+static void test_uri_check_refuses(void **state) {
+  (void)state;
+  char why[200];
+  for (size_t i = 0; i < sizeof bad_uris / sizeof *bad_uris; i++) {
+    const bad_uri *b = &bad_uris[i];
+    int rc = tn_link_uri_check(b->uri, NULL, why, sizeof why);
+    if (rc != b->code || !strstr(why, b->why))
+      fprintf(stderr, "'%s' -> %s: '%s' (want %s '%s')\n", b->uri,
+              tn_err_name(rc), why, tn_err_name(b->code), b->why);
+    assert_int_equal(rc, b->code);
+    assert_non_null(strstr(why, b->why));
+  }
+  /* A short buffer still gets a terminated, truncated reason. */
+  char small[8];
+  memset(small, 'x', sizeof small);
+  assert_int_equal(tn_link_uri_check("can:can0", NULL, small, sizeof small),
+                   TN_ENOTSUP);
+  assert_int_equal(small[7], '\0');
+  assert_int_equal(tn_link_uri_check(NULL, NULL, why, sizeof why), TN_EINVAL);
+}
+
+/* Every URI the check refuses, open refuses with the same code and the same
+ * reason; URIs the check accepts get past validation in open (they fail, if
+ * at all, on the OS: no such port, connection refused). */
+static void test_uri_check_agrees_with_open(void **state) {
+  (void)state;
+  char why[200];
+  for (size_t i = 0; i < sizeof bad_uris / sizeof *bad_uris; i++) {
+    const bad_uri *b = &bad_uris[i];
+    assert_int_equal(tn_link_uri_check(b->uri, NULL, why, sizeof why), b->code);
+    tn_link *l = (tn_link *)0x1;
+    tn_link_err e;
+    int rc = tn_link_open(b->uri, NULL, 200, &l, &e);
+    if (rc != b->code || !strstr(e.msg, why))
+      fprintf(stderr, "'%s': open %s '%s', check '%s'\n", b->uri,
+              tn_err_name(rc), e.msg, why);
+    assert_int_equal(rc, b->code);
+    assert_null(l);
+    assert_non_null(strstr(e.msg, why));
+  }
+  static const char *const os_only[] = {
+      "serial:/dev/tendon-no-such-port?parity=even&stop=2",
+      "serial:/dev/tendon-no-such-port?latency_ms=5&data=7"};
+  for (size_t i = 0; i < 2; i++) {
+    assert_int_equal(tn_link_uri_check(os_only[i], NULL, why, sizeof why), 0);
+    tn_link *l = NULL;
+    tn_link_err e;
+    assert_int_equal(tn_link_open(os_only[i], NULL, 200, &l, &e), TN_ENOENT);
+    assert_int_equal(e.os_errno, ENOENT);
+  }
+  /* The same holds on a pty that exists: check 0, open 0, and the line
+   * settings the check accepted are the ones the kernel got. */
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  assert_non_null(p);
+  char uri[256];
+  snprintf(uri, sizeof uri, "serial:%s?baud=57600&stop=2&parity=even",
+           p->slave_path);
+  assert_int_equal(tn_link_uri_check(uri, NULL, why, sizeof why), 0);
+  tn_link *l = open_ok(uri);
+  struct termios t;
+  assert_int_equal(tcgetattr(p->slave, &t), 0);
+  assert_int_equal(cfgetospeed(&t), B57600);
+  assert_int_equal(t.c_cflag & CSTOPB, CSTOPB);
+  assert_int_equal(tn_link_line(l)->parity, TN_PARITY_EVEN);
+  tn_link_close(l);
+  tn_hwtest_pty_close(p);
+}
+
+/* ---- transport latency -------------------------------------------------- */
+
+static void test_latency_uri(void **state) {
+  (void)state;
+  tn_link *l = open_ok("null:");
+  assert_int_equal(tn_link_latency_ns(l), 0);
+  tn_link_close(l);
+  l = open_ok("null:?latency_ms=7&baud=9600");
+  assert_int_equal(tn_link_latency_ns(l), 7 * TN_NS_PER_MS);
+  /* the generic key never reaches the backend's line settings */
+  assert_int_equal(tn_link_line(l)->baud, 9600);
+  tn_link_close(l);
+
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  assert_non_null(p);
+  l = open_ok(p->uri); /* a pty has no latency timer */
+  assert_int_equal(tn_link_latency_ns(l), 0);
+  tn_link_close(l);
+  char uri[256];
+  snprintf(uri, sizeof uri, "%s&latency_ms=16", p->uri);
+  l = open_ok(uri);
+  assert_int_equal(tn_link_latency_ns(l), 16 * TN_NS_PER_MS);
+  assert_int_equal(tn_link_line(l)->baud, 115200);
+  tn_link_close(l);
+  snprintf(uri, sizeof uri, "%s&latency_ms=0", p->uri);
+  l = open_ok(uri);
+  assert_int_equal(tn_link_latency_ns(l), 0);
+  tn_link_close(l);
+  tn_hwtest_pty_close(p);
+
+  int port;
+  int ls = listen_loopback(&port);
+  snprintf(uri, sizeof uri, "tcp:127.0.0.1:%d?latency_ms=12", port);
+  l = open_ok(uri);
+  assert_int_equal(tn_link_latency_ns(l), 12 * TN_NS_PER_MS);
+  assert_int_equal(tn_link_byte_time_ns(l), 0); /* latency is not a baud */
+  tn_link_close(l);
+  close(ls);
+}
+
+static void test_latency_sysfs(void **state) {
+  (void)state;
+  char *root = tn_test_tmpdir();
+  assert_non_null(root);
+  /* ftdi_sio: the attribute sits on the usb-serial port device that the
+   * tty's "device" link points at. */
+  mkdirs(root, "devices/pci0/usb1/1-2/1-2:1.0/ttyUSB0/tty/ttyUSB0");
+  put_file(root, "devices/pci0/usb1/1-2/1-2:1.0/ttyUSB0/latency_timer",
+           "16\n");
+  mkdirs(root, "class/tty");
+  put_link(root, "class/tty/ttyUSB0",
+           "devices/pci0/usb1/1-2/1-2:1.0/ttyUSB0/tty/ttyUSB0");
+  put_link(root, "devices/pci0/usb1/1-2/1-2:1.0/ttyUSB0/tty/ttyUSB0/device",
+           "devices/pci0/usb1/1-2/1-2:1.0/ttyUSB0");
+  tn_ns ns = -1;
+  assert_int_equal(tn_serial_latency_sysfs(root, "ttyUSB0", &ns), 0);
+  assert_int_equal(ns, 16 * TN_NS_PER_MS);
+  put_file(root, "devices/pci0/usb1/1-2/1-2:1.0/ttyUSB0/latency_timer", "1");
+  assert_int_equal(tn_serial_latency_sysfs(root, "ttyUSB0", &ns), 0);
+  assert_int_equal(ns, 1 * TN_NS_PER_MS);
+  /* values the driver never writes */
+  static const char *const junk[] = {"", "abc\n", "300\n", "-1\n", "16 ms\n"};
+  for (size_t i = 0; i < sizeof junk / sizeof *junk; i++) {
+    put_file(root, "devices/pci0/usb1/1-2/1-2:1.0/ttyUSB0/latency_timer",
+             junk[i]);
+    ns = 5;
+    assert_int_equal(tn_serial_latency_sysfs(root, "ttyUSB0", &ns), TN_EINVAL);
+    assert_int_equal(ns, 5);
+  }
+  /* a CDC-ACM port: a device without the attribute */
+  mkdirs(root, "devices/pci0/usb1/1-3/1-3:1.0/tty/ttyACM0");
+  put_link(root, "class/tty/ttyACM0",
+           "devices/pci0/usb1/1-3/1-3:1.0/tty/ttyACM0");
+  put_link(root, "devices/pci0/usb1/1-3/1-3:1.0/tty/ttyACM0/device",
+           "devices/pci0/usb1/1-3/1-3:1.0");
+  assert_int_equal(tn_serial_latency_sysfs(root, "ttyACM0", &ns), TN_ENOENT);
+  assert_int_equal(tn_serial_latency_sysfs(root, "ttyUSB9", &ns), TN_ENOENT);
+  /* names that would leave class/tty */
+  assert_int_equal(tn_serial_latency_sysfs(root, "../x", &ns), TN_EINVAL);
+  assert_int_equal(tn_serial_latency_sysfs(root, "..", &ns), TN_EINVAL);
+  assert_int_equal(tn_serial_latency_sysfs(root, "", &ns), TN_EINVAL);
+  tn_test_rmdir(root);
+  free(root);
+}
+
+/* ---- hostile peers ------------------------------------------------------ */
+
+typedef struct flooder {
+  int fd;
+  pthread_t thread;
+  pthread_mutex_t mu;
+  pthread_cond_t cv;
+  int stop;
+  uint64_t sent;
+} flooder;
+
+/* Sends as fast as the socket takes it until told to stop or the link end
+ * goes away: the peer that once kept tcp_flush reading for 40 s. */
+static void *flood_main(void *arg) {
+  flooder *f = arg;
+  uint8_t buf[16384];
+  memset(buf, 0xA5, sizeof buf);
+  for (;;) {
+    pthread_mutex_lock(&f->mu);
+    int stop = f->stop;
+    pthread_mutex_unlock(&f->mu);
+    if (stop)
+      break;
+    struct pollfd pf = {.fd = f->fd, .events = POLLOUT};
+    if (poll(&pf, 1, 20) <= 0)
+      continue;
+    ssize_t r = send(f->fd, buf, sizeof buf, MSG_NOSIGNAL | MSG_DONTWAIT);
+    if (r < 0 && errno != EAGAIN && errno != EINTR)
+      break;
+    if (r > 0) {
+      pthread_mutex_lock(&f->mu);
+      f->sent += (uint64_t)r;
+      pthread_cond_broadcast(&f->cv);
+      pthread_mutex_unlock(&f->mu);
+    }
+  }
+  return NULL;
+}
+
+/* Wait (at most 2 s) until the flooder has put `bytes` on the wire; the
+ * count reached. */
+static uint64_t flood_wait_sent(flooder *f, uint64_t bytes) {
+  struct timespec until;
+  clock_gettime(CLOCK_REALTIME, &until);
+  until.tv_sec += 2;
+  pthread_mutex_lock(&f->mu);
+  while (f->sent < bytes &&
+         pthread_cond_timedwait(&f->cv, &f->mu, &until) == 0) {
+  }
+  uint64_t n = f->sent;
+  pthread_mutex_unlock(&f->mu);
+  return n;
+}
+
+static tn_link *flood_open(flooder *f, int *ls) {
+  int port;
+  *ls = listen_loopback(&port);
+  char uri[64];
+  snprintf(uri, sizeof uri, "tcp:127.0.0.1:%d", port);
+  tn_link *l = open_ok(uri);
+  memset(f, 0, sizeof *f);
+  pthread_mutex_init(&f->mu, NULL);
+  pthread_cond_init(&f->cv, NULL);
+  f->fd = accept(*ls, NULL, NULL);
+  assert_true(f->fd >= 0);
+  assert_int_equal(pthread_create(&f->thread, NULL, flood_main, f), 0);
+  /* Wait (bounded) until the flood is on: the socket holds input. */
+  uint8_t one;
+  assert_int_equal(tn_link_read(l, &one, 1, tn_clock_now() + 2 * TN_NS_PER_S,
+                                0),
+                   1);
+  assert_int_equal(one, 0xA5);
+  return l;
+}
+
+static void flood_close(flooder *f, tn_link *l, int ls) {
+  pthread_mutex_lock(&f->mu);
+  f->stop = 1;
+  pthread_mutex_unlock(&f->mu);
+  pthread_join(f->thread, NULL);
+  pthread_mutex_destroy(&f->mu);
+  pthread_cond_destroy(&f->cv);
+  close(f->fd);
+  tn_link_close(l);
+  close(ls);
+}
+
+static void test_tcp_flood_flush_bounded(void **state) {
+  (void)state;
+  flooder f;
+  int ls;
+  tn_link *l = flood_open(&f, &ls);
+  /* Let the flood fill the socket buffers beyond the flush bound (loopback
+   * buffers hold hundreds of KiB), so the flush meets more than it may
+   * read. */
+  assert_true(flood_wait_sent(&f, 4 * TN_LINK_FLUSH_MAX) >=
+              4 * TN_LINK_FLUSH_MAX);
+  tn_ns t0 = tn_clock_now();
+  int rc = tn_link_flush(l);
+  tn_ns dt = tn_clock_now() - t0;
+  assert_int_equal(rc, TN_EIO);
+  assert_non_null(strstr(tn_link_last_err(l)->msg, "peer floods input"));
+  /* Copying 64 KiB takes microseconds; a loaded machine gets the slack. */
+  assert_true(dt < SLACK_NS);
+  tn_link_stats st;
+  tn_link_stats_get(l, &st);
+  assert_int_equal(st.errors, 1);
+  /* Again and again while the flood goes on: each flush bounded. */
+  for (int i = 0; i < 20; i++) {
+    t0 = tn_clock_now();
+    rc = tn_link_flush(l);
+    assert_true(rc == 0 || rc == TN_EIO);
+    assert_true(tn_clock_now() - t0 < SLACK_NS);
+  }
+  flood_close(&f, l, ls);
+}
+
+static void test_tcp_flood_read_deadline(void **state) {
+  (void)state;
+  flooder f;
+  int ls;
+  tn_link *l = flood_open(&f, &ls);
+  /* A frame-sized read returns its bytes at once. */
+  uint8_t small[16];
+  assert_int_equal(tn_link_read(l, small, sizeof small,
+                                tn_clock_now() + TN_NS_PER_S, 0),
+                   16);
+  assert_int_equal(small[15], 0xA5);
+  /* A read larger than the flood delivers by its deadline returns at the
+   * deadline with what came, not when the peer stops. */
+  size_t big = (size_t)64 << 20;
+  uint8_t *buf = malloc(big);
+  assert_non_null(buf);
+  tn_ns t0 = tn_clock_now();
+  int rc = tn_link_read(l, buf, big, t0 + 50 * TN_NS_PER_MS, 0);
+  tn_ns dt = tn_clock_now() - t0;
+  assert_true(rc > 0);
+  assert_true((size_t)rc < big);
+  assert_true(dt < 50 * TN_NS_PER_MS + SLACK_NS);
+  free(buf);
+  flood_close(&f, l, ls);
+}
+
+static void test_tcp_write_peer_never_reads(void **state) {
+  (void)state;
+  int port;
+  int ls = listen_loopback(&port);
+  char uri[64];
+  snprintf(uri, sizeof uri, "tcp:127.0.0.1:%d", port);
+  tn_link *l = open_ok(uri);
+  int peer = accept(ls, NULL, NULL);
+  assert_true(peer >= 0);
+  /* More than loopback socket buffers hold: the write must give up. */
+  size_t n = (size_t)64 << 20;
+  uint8_t *buf = calloc(1, n);
+  assert_non_null(buf);
+  tn_ns t0 = tn_clock_now();
+  int rc = tn_link_write(l, buf, n, t0 + 100 * TN_NS_PER_MS);
+  tn_ns dt = tn_clock_now() - t0;
+  assert_int_equal(rc, TN_ETIMEOUT);
+  assert_true(dt >= 100 * TN_NS_PER_MS - TN_NS_PER_MS);
+  assert_true(dt < 100 * TN_NS_PER_MS + SLACK_NS);
+  assert_non_null(strstr(tn_link_last_err(l)->msg, "by the deadline"));
+  free(buf);
+  tn_link_close(l);
+  close(peer);
+  close(ls);
+}
+
+static void test_pty_write_master_never_reads(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  assert_non_null(p);
+  tn_link *l = open_ok(p->uri);
+  /* A pty buffers a few KiB; 1 MiB cannot fit while nobody reads. */
+  size_t n = (size_t)1 << 20;
+  uint8_t *buf = malloc(n);
+  assert_non_null(buf);
+  for (size_t i = 0; i < n; i++)
+    buf[i] = (uint8_t)(i * 7);
+  tn_ns t0 = tn_clock_now();
+  int rc = tn_link_write(l, buf, n, t0 + 80 * TN_NS_PER_MS);
+  tn_ns dt = tn_clock_now() - t0;
+  assert_int_equal(rc, TN_ETIMEOUT);
+  assert_true(dt >= 80 * TN_NS_PER_MS - TN_NS_PER_MS);
+  assert_true(dt < 80 * TN_NS_PER_MS + SLACK_NS);
+  tn_link_stats st;
+  tn_link_stats_get(l, &st);
+  assert_true(st.bytes_tx > 0 && st.bytes_tx < n);
+  assert_int_equal(st.timeouts, 1);
+  /* The wire holds exactly the bytes the link says went out, in order. */
+  uint8_t *got = malloc(n);
+  assert_non_null(got);
+  size_t m = 0;
+  for (;;) {
+    struct pollfd pf = {.fd = p->master, .events = POLLIN};
+    if (poll(&pf, 1, 100) <= 0)
+      break;
+    ssize_t r = read(p->master, got + m, n - m);
+    if (r <= 0)
+      break;
+    m += (size_t)r;
+  }
+  assert_int_equal(m, st.bytes_tx);
+  assert_memory_equal(got, buf, m);
+  /* A stuck-full pty still closes at once (the close does not wait for
+   * output that cannot leave). */
+  assert_int_equal(tn_link_write(l, buf, n, tn_clock_now() + 20 * TN_NS_PER_MS),
+                   TN_ETIMEOUT);
+  t0 = tn_clock_now();
+  tn_link_close(l);
+  assert_true(tn_clock_now() - t0 < SLACK_NS);
+  free(got);
+  free(buf);
+  tn_hwtest_pty_close(p);
+}
+
+/* A fake output queue: reports `queued` bytes until `empty_after` polls
+ * have been made (never, when < 0), or an error. */
+typedef struct fake_q {
+  int queued, empty_after, polls, err;
+} fake_q;
+
+static int fake_outq(void *user, int *q) {
+  fake_q *f = user;
+  f->polls++;
+  if (f->err)
+    return f->err;
+  *q = f->empty_after >= 0 && f->polls > f->empty_after ? 0 : f->queued;
+  return 0;
+}
+
+static void test_drain_deadline(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  assert_non_null(p);
+  tn_link *l = open_ok(p->uri);
+  /* A stuck adapter: output that never leaves. Drain gives up at its
+   * deadline and says how much was left. */
+  fake_q f = {.queued = 300, .empty_after = -1};
+  tn_ns t0 = tn_clock_now();
+  int rc = tn_serial_drain_wait(l, fake_outq, &f, t0 + 60 * TN_NS_PER_MS);
+  tn_ns dt = tn_clock_now() - t0;
+  assert_int_equal(rc, TN_ETIMEOUT);
+  assert_true(dt >= 60 * TN_NS_PER_MS);
+  assert_true(dt < 60 * TN_NS_PER_MS + SLACK_NS);
+  assert_non_null(strstr(tn_link_last_err(l)->msg,
+                         "300 bytes still queued at the deadline"));
+  /* polled, not spun: at most one poll per 50 us, at least a few */
+  assert_true(f.polls >= 3);
+  assert_true(f.polls <= 60 * 20 + 2);
+  /* A queue that empties: done as soon as it reports 0. */
+  f = (fake_q){.queued = 10, .empty_after = 3};
+  assert_int_equal(
+      tn_serial_drain_wait(l, fake_outq, &f, tn_clock_now() + TN_NS_PER_S), 0);
+  assert_int_equal(f.polls, 4);
+  /* A deadline already past: one look, then the answer. */
+  f = (fake_q){.queued = 1, .empty_after = -1};
+  assert_int_equal(
+      tn_serial_drain_wait(l, fake_outq, &f, tn_clock_now() - TN_NS_PER_MS),
+      TN_ETIMEOUT);
+  assert_int_equal(f.polls, 1);
+  /* An unplugged adapter. */
+  f = (fake_q){.err = -EIO};
+  assert_int_equal(
+      tn_serial_drain_wait(l, fake_outq, &f, tn_clock_now() + TN_NS_PER_S),
+      TN_EGONE);
+  /* The real drain on a pty whose master never reads: the pty keeps no
+   * output queue (what did not fit was refused by write), so drain
+   * answers at once, and never waits past its deadline either way. */
+  uint8_t buf[65536];
+  memset(buf, 0x42, sizeof buf);
+  assert_int_equal(tn_link_write(l, buf, sizeof buf,
+                                 tn_clock_now() + 20 * TN_NS_PER_MS),
+                   TN_ETIMEOUT);
+  t0 = tn_clock_now();
+  rc = tn_link_drain(l, t0 + 50 * TN_NS_PER_MS);
+  assert_true(rc == 0 || rc == TN_ETIMEOUT);
+  assert_true(tn_clock_now() - t0 < 50 * TN_NS_PER_MS + SLACK_NS);
+  /* Unplugged: the queue cannot be asked, and that is said. */
+  tn_hwtest_pty_hangup(p);
+  t0 = tn_clock_now();
+  rc = tn_link_drain(l, t0 + 5 * TN_NS_PER_S);
+  assert_true(rc == 0 || rc == TN_EGONE || rc == TN_EIO);
+  assert_true(tn_clock_now() - t0 < SLACK_NS);
+  tn_link_close(l);
+  tn_hwtest_pty_close(p);
+}
+
+static void test_null_never_blocks(void **state) {
+  (void)state;
+  tn_link *l = open_ok("null:?baud=1000000");
+  uint8_t b[4] = {1, 2, 3, 4};
+  tn_ns t0 = tn_clock_now();
+  assert_int_equal(tn_link_write(l, b, 4, t0 + TN_NS_PER_S), 0);
+  assert_int_equal(tn_link_read(l, b, 4, t0 + 5 * TN_NS_PER_S, 0),
+                   TN_ETIMEOUT);
+  assert_int_equal(tn_link_flush(l), 0);
+  assert_int_equal(tn_link_drain(l, t0 + 5 * TN_NS_PER_S), 0);
+  assert_true(tn_clock_now() - t0 < SLACK_NS);
+  tn_link_close(l);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_byte_time),
@@ -687,6 +1241,17 @@ int main(void) {
       cmocka_unit_test(test_port_list),
       cmocka_unit_test(test_contract_serial),
       cmocka_unit_test(test_contract_tcp),
+      cmocka_unit_test(test_uri_check_accepts),
+      cmocka_unit_test(test_uri_check_refuses),
+      cmocka_unit_test(test_uri_check_agrees_with_open),
+      cmocka_unit_test(test_latency_uri),
+      cmocka_unit_test(test_latency_sysfs),
+      cmocka_unit_test(test_tcp_flood_flush_bounded),
+      cmocka_unit_test(test_tcp_flood_read_deadline),
+      cmocka_unit_test(test_tcp_write_peer_never_reads),
+      cmocka_unit_test(test_pty_write_master_never_reads),
+      cmocka_unit_test(test_drain_deadline),
+      cmocka_unit_test(test_null_never_blocks),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
