@@ -48,11 +48,79 @@ int tn_cli_opt(int argc, char **argv, int *i, const char *name,
 int tn_cli_positional(const char *cmd, const char *a, const char *what,
                       const char **slot);
 
-/* Open an output path ("-" or NULL is stdout). NULL on error (printed). */
+/* ---- outputs ---------------------------------------------------------------
+ * Every result a command writes goes through one tn_cli_out, so that
+ *  - it is opened before any work starts (a bad -o fails at once),
+ *  - every write is checked, with the OS error of the first failed write kept
+ *    and printed exactly as "tendon: PATH: write error: <strerror>" (PATH is
+ *    the path as given, or "stdout"),
+ *  - nothing the user did not create is ever deleted.
+ * What is written where:
+ *  - "-" or NULL: standard output, directly (fd 1; stdout is flushed first).
+ *  - a regular file, or a path that does not exist yet: a temporary file
+ *    ".NAME.tendon-XXXXXX" in the same folder, renamed over PATH on commit.
+ *    A new file gets 0666 & ~umask, like fopen; an existing one keeps its
+ *    mode (and its owner, where permitted). On abort or a failed commit only
+ *    the temporary file is removed; PATH is untouched.
+ *  - a symlink to a regular file: the same, in the folder of the file the
+ *    link names, renamed onto that file, so the link stays a link and now
+ *    shows the new contents. A symlink whose target does not exist yet is
+ *    written through directly (the target is created).
+ *  - anything else (character devices such as /dev/null or /dev/full, FIFOs,
+ *    a file in a folder we may not create files in): written directly and
+ *    never unlinked. A FIFO's open blocks until a reader opens it, as with
+ *    any program.
+ * Usage (a tn_cli_out belongs to one thread; open it before starting any
+ * thread, since it reads the umask):
+ *     tn_cli_out o;
+ *     if (tn_cli_out_open(&o, path) != 0) return TN_EXIT_FAIL; // printed
+ *     ... work, fprintf(o.f, ...), and in long loops:
+ *     if (tn_cli_out_check(&o) != 0) { tn_cli_out_abort(&o); return 1; }
+ *     return tn_cli_out_commit(&o);      // TN_EXIT_OK or TN_EXIT_FAIL
+ * and on any failure path after the open: tn_cli_out_abort(&o). */
+typedef struct tn_cli_out {
+  FILE *f;          /* write here; NULL once committed or aborted */
+  const char *name; /* for messages: the path as given, or "stdout" */
+  int fd;           /* what f writes to */
+  int err;          /* errno of the first failed write, close or sync; 0 */
+  int reported;     /* the write error was printed */
+  int is_stdout;
+  char *tmp;        /* the temporary file (owned), NULL when writing directly */
+  char *dest;       /* what tmp is renamed to (owned) */
+} tn_cli_out;
+
+/* Open path for writing (see above). Returns 0, or TN_EXIT_FAIL after
+ * printing "tendon: open PATH: <strerror>"; o is then closed. */
+int tn_cli_out_open(tn_cli_out *o, const char *path);
+/* 0 while every write so far succeeded; after the first failure, prints the
+ * write error once and returns -1. Cheap: call it per frame in long loops,
+ * so a full disk stops the work. */
+int tn_cli_out_check(tn_cli_out *o);
+/* Push what is buffered to the target now (for a line a reader waits for:
+ * "ready", a log line), then as tn_cli_out_check. */
+int tn_cli_out_flush(tn_cli_out *o);
+/* Flush, sync (files), close and rename into place. Returns TN_EXIT_OK, or
+ * TN_EXIT_FAIL after printing the error (once) and removing the temporary
+ * file. o is closed either way. */
+int tn_cli_out_commit(tn_cli_out *o);
+/* Close without keeping anything: the temporary file is removed, a direct
+ * target is closed as it is. Prints nothing. No-op on a closed o. */
+void tn_cli_out_abort(tn_cli_out *o);
+/* Print "tendon: NAME: write error: <strerror(err)>" unless o already did;
+ * returns TN_EXIT_FAIL. For a library writer that returned TN_EIO. */
+int tn_cli_out_fail(tn_cli_out *o);
+
+/* The older interface, kept for callers not yet moved to tn_cli_out: open
+ * ("-" or NULL is stdout itself) and close-and-commit, with the same
+ * temporary-file and never-delete rules and messages. NULL / -1 after
+ * printing. At most 8 open at a time. */
 FILE *tn_cli_open_out(const char *path);
-/* Close what tn_cli_open_out opened; returns 0 or -1 (printed) on a write
- * error. */
 int tn_cli_close_out(FILE *f, const char *path);
+
+/* The last check of standard output, for main() after the command: flush
+ * stdout and, when it failed (and no tn_cli_out already said so), print
+ * "tendon: stdout: write error: ..." and return TN_EXIT_FAIL; else rc. */
+int tn_cli_finish(int rc);
 
 /* Print the diag's messages with the "tendon: " prefix. */
 void tn_cli_print_diag(const tn_diag *d);

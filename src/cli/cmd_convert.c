@@ -81,10 +81,11 @@ int tn_cmd_convert(int argc, char **argv) {
     wopts.order = o;
   }
   double fps = 0, scale = 1, t0 = 0, t1 = 0;
-  if (fps_s && (tn_cli_parse_double(fps_s, &fps) != 0 || !(fps > 0) ||
-                fps > 1e6))
-    return tn_cli_usage_error(argv[0], "--fps must be a number in (0, 1e6], not '%s'",
-                              fps_s);
+  if (fps_s && (tn_cli_parse_double(fps_s, &fps) != 0 ||
+                !(fps >= 1.0 / TN_BVH_MAX_FRAME_TIME_S) || fps > 1e6))
+    return tn_cli_usage_error(argv[0],
+                              "--fps must be a number in [%g, 1e6], not '%s'",
+                              1.0 / TN_BVH_MAX_FRAME_TIME_S, fps_s);
   if (scale_s && (tn_cli_parse_double(scale_s, &scale) != 0 || !(scale > 0)))
     return tn_cli_usage_error(argv[0], "--scale must be a positive number, not '%s'",
                               scale_s);
@@ -100,9 +101,15 @@ int tn_cmd_convert(int argc, char **argv) {
     wopts.precision = (int)p;
   }
 
-  tn_clip *c = NULL, *next = NULL;
-  if (tn_cli_bvh_load(in, &ropts, &c, NULL) != 0)
+  /* The output first: a bad -o fails before any frame is read. */
+  tn_cli_out o;
+  if (tn_cli_out_open(&o, out) != 0)
     return TN_EXIT_FAIL;
+  tn_clip *c = NULL, *next = NULL;
+  if (tn_cli_bvh_load(in, &ropts, &c, NULL) != 0) {
+    tn_cli_out_abort(&o);
+    return TN_EXIT_FAIL;
+  }
   int rc = 0;
   if (trim_s) {
     next = NULL;
@@ -110,21 +117,30 @@ int tn_cmd_convert(int argc, char **argv) {
     if (r == TN_ERANGE) {
       tn_cli_fail("--trim %s keeps no frames of the %.6g s clip", trim_s,
                   tn_clip_duration(c));
-      tn_clip_free(c);
-      return TN_EXIT_FAIL;
+      rc = TN_EXIT_FAIL;
+    } else {
+      rc = step(&c, r, next, "--trim");
     }
-    rc = step(&c, r, next, "--trim");
   }
   if (rc == 0 && fps_s) {
     next = NULL;
-    int r = tn_clip_resample(c, 1.0 / fps, &next);
-    rc = step(&c, r, next, "--fps");
+    tn_clip_limit lim;
+    tn_clip_limit_init(&lim, tn_cli_max_frames(&ropts));
+    int r = tn_clip_resample_limited(c, 1.0 / fps, &lim, &next);
+    if (r == TN_ELIMIT) {
+      char what[96];
+      snprintf(what, sizeof what, "--fps %s", fps_s);
+      rc = tn_cli_frames_fail(what, &lim);
+    } else {
+      rc = step(&c, r, next, "--fps");
+    }
   }
   if (rc != 0) {
     tn_clip_free(c);
+    tn_cli_out_abort(&o);
     return TN_EXIT_FAIL;
   }
   wopts.unit_m = c->skel->unit_m / scale;
 
-  return tn_cli_bvh_save(c, &wopts, out);
+  return tn_cli_bvh_save(c, &wopts, &o);
 }

@@ -206,7 +206,10 @@ static int parse_op(const char *cmd, op *o) {
       goto bad;
     return 0;
   case OP_RESAMPLE:
-    if (tn_cli_parse_double(s, &o->a) != 0 || !(o->a > 0) || o->a > 1e6)
+    /* Slower than one frame per TN_BVH_MAX_FRAME_TIME_S would write a
+     * Frame Time the reader refuses. */
+    if (tn_cli_parse_double(s, &o->a) != 0 ||
+        !(o->a >= 1.0 / TN_BVH_MAX_FRAME_TIME_S) || o->a > 1e6)
       goto bad;
     return 0;
   case OP_WARP: {
@@ -382,24 +385,29 @@ static int load_other(const char *path, const tn_bvh_read_opts *ro,
   return tn_cli_bvh_load(path, ro, out, NULL) != 0 ? -1 : 0;
 }
 
-/* Run one operation on *c, replacing it. 0 or TN_EXIT_FAIL (printed). */
+/* Run one operation on *c, replacing it. 0 or TN_EXIT_FAIL (printed). The
+ * time operations that can make frames check their count against
+ * --max-frames before allocating; the others make at most as many frames
+ * as their inputs hold (which the reader bounded) and are checked after. */
 static int run_op(op *o, tn_clip **c, const char *joints,
                   const tn_bvh_read_opts *ro) {
   tn_clip *next = NULL, *other = NULL;
   unsigned char *mask = NULL;
   int r = 0, n_fixed = -1;
+  tn_clip_limit lim;
+  tn_clip_limit_init(&lim, tn_cli_max_frames(ro));
   switch (o->kind) {
   case OP_TRIM:
     r = tn_edit_trim(*c, o->a, o->b, &next);
     break;
   case OP_SPEED:
-    r = tn_edit_speed(*c, o->a, &next);
+    r = tn_edit_speed_limited(*c, o->a, &lim, &next);
     break;
   case OP_SHIFT:
-    r = tn_edit_shift(*c, o->a, &next);
+    r = tn_edit_shift_limited(*c, o->a, &lim, &next);
     break;
   case OP_RESAMPLE:
-    r = tn_edit_resample(*c, o->a, &next);
+    r = tn_edit_resample_limited(*c, o->a, &lim, &next);
     break;
   case OP_WARP: {
     tn_warp_key k[64];
@@ -410,7 +418,7 @@ static int run_op(op *o, tn_clip **c, const char *joints,
       k[i].src_s = o->list[2 * i];
       k[i].out_s = o->list[2 * i + 1];
     }
-    r = tn_edit_warp(*c, k, n, &next);
+    r = tn_edit_warp_limited(*c, k, n, &lim, &next);
     break;
   }
   case OP_FILTER:
@@ -505,6 +513,15 @@ static int run_op(op *o, tn_clip **c, const char *joints,
   if (r == TN_ERANGE && o->kind == OP_TRIM)
     return tn_cli_fail("--trim %s keeps no frames of the %.6g s clip", o->arg,
                        tn_clip_duration(*c));
+  char what[160];
+  snprintf(what, sizeof what, "%s%s%.140s", o->name, o->arg ? " " : "",
+           o->arg ? o->arg : "");
+  if (r == TN_ELIMIT && lim.msg[0])
+    return tn_cli_frames_fail(what, &lim);
+  if (r == 0 && tn_clip_limit_check(&lim, next->n_frames) != 0) {
+    tn_clip_free(next);
+    return tn_cli_frames_fail(what, &lim);
+  }
   if (r < 0)
     return tn_cli_fail("%s%s%s: %s", o->name, o->arg ? " " : "",
                        o->arg ? o->arg : "", tn_strerror(r));
@@ -606,8 +623,15 @@ int tn_cmd_edit(int argc, char **argv) {
     return tn_cli_usage_error(argv[0], "missing IN file");
   }
 
+  /* The output first: a bad -o fails before any frame is read. */
+  tn_cli_out out_f;
+  if (tn_cli_out_open(&out_f, out) != 0) {
+    free_ops(ops, n_ops);
+    return TN_EXIT_FAIL;
+  }
   tn_clip *c = NULL;
   if (tn_cli_bvh_load(in, &ropts, &c, NULL) != 0) {
+    tn_cli_out_abort(&out_f);
     free_ops(ops, n_ops);
     return TN_EXIT_FAIL;
   }
@@ -619,6 +643,7 @@ int tn_cmd_edit(int argc, char **argv) {
     }
     if (run_op(&ops[i], &c, joints, &ropts) != 0) {
       tn_clip_free(c);
+      tn_cli_out_abort(&out_f);
       free_ops(ops, n_ops);
       return TN_EXIT_FAIL;
     }
@@ -627,5 +652,5 @@ int tn_cmd_edit(int argc, char **argv) {
 
   tn_bvh_write_opts wopts;
   tn_bvh_write_opts_init(&wopts);
-  return tn_cli_bvh_save(c, &wopts, out);
+  return tn_cli_bvh_save(c, &wopts, &out_f);
 }

@@ -135,14 +135,20 @@ int tn_cmd_fk(int argc, char **argv) {
     return tn_cli_usage_error(argv[0], "--format must be csv or json, not '%s'",
                               format);
 
-  tn_clip *c = NULL;
-  if (tn_cli_bvh_load(path, &opts, &c, NULL) != 0)
+  /* The output first: a bad -o fails before any frame is read. */
+  tn_cli_out out;
+  if (tn_cli_out_open(&out, out_path) != 0)
     return TN_EXIT_FAIL;
+  tn_clip *c = NULL;
+  if (tn_cli_bvh_load(path, &opts, &c, NULL) != 0) {
+    tn_cli_out_abort(&out);
+    return TN_EXIT_FAIL;
+  }
   const tn_skeleton *s = c->skel;
   int rc = TN_EXIT_FAIL;
   int *sel = NULL;
   tn_vec3 *wp = NULL;
-  FILE *f = NULL;
+  FILE *f = out.f;
   int f0 = 0, f1 = c->n_frames, n_sel = s->n_joints;
   if (frames && parse_frames(argv[0], frames, c->n_frames, &f0, &f1) != 0) {
     rc = TN_EXIT_USAGE;
@@ -166,9 +172,6 @@ int tn_cmd_fk(int argc, char **argv) {
     for (int j = 0; j < n_sel; j++)
       sel[j] = j;
   }
-  f = tn_cli_open_out(out_path);
-  if (!f)
-    goto done;
   double k = 1.0 / s->unit_m; /* metres to file units */
   if (json) {
     fprintf(f, "{\"unit_m\": %.9g, \"frame_time\": %.9g, \"joints\": [",
@@ -198,11 +201,15 @@ int tn_cmd_fk(int argc, char **argv) {
     }
     if (json)
       fputs("]}", f);
+    /* A full disk or a closed reader stops the work, not just the output. */
+    if (tn_cli_out_check(&out) != 0)
+      goto done;
   }
   if (json)
     fputs("\n ]}\n", f);
-  rc = tn_cli_close_out(f, out_path) == 0 ? TN_EXIT_OK : TN_EXIT_FAIL;
+  rc = tn_cli_out_commit(&out);
 done:
+  tn_cli_out_abort(&out);
   tn_free(sel);
   tn_free(wp);
   tn_clip_free(c);

@@ -196,6 +196,10 @@ int tn_cmd_ik(int argc, char **argv) {
   if (iter_s && tn_cli_parse_int(iter_s, 1, 1000000, &max_iter) != 0)
     return tn_cli_usage_error("ik", "--max-iter needs a count from 1 to 1000000");
 
+  /* The output first: a bad -o fails before any work. */
+  tn_cli_out out;
+  if (tn_cli_out_open(&out, out_path) != 0)
+    return TN_EXIT_FAIL;
   tn_diag d;
   tn_diag_init(&d);
   tn_rig *rig = NULL;
@@ -203,6 +207,7 @@ int tn_cmd_ik(int argc, char **argv) {
   if (rc != 0) {
     tn_cli_print_diag(&d);
     tn_diag_free(&d);
+    tn_cli_out_abort(&out);
     return TN_EXIT_FAIL;
   }
   int g = tn_rig_ik_find(rig, chain_name);
@@ -213,6 +218,7 @@ int tn_cmd_ik(int argc, char **argv) {
     fprintf(stderr, "%s\n", rig->n_ik ? ")" : "");
     tn_rig_free(rig);
     tn_diag_free(&d);
+    tn_cli_out_abort(&out);
     return TN_EXIT_FAIL;
   }
   tn_ik_joint joints[TN_RIG_MAX_IK_CHAIN];
@@ -224,25 +230,22 @@ int tn_cmd_ik(int argc, char **argv) {
     tn_cli_print_diag(&d);
     tn_diag_free(&d);
     tn_rig_free(rig);
+    tn_cli_out_abort(&out);
     return TN_EXIT_FAIL;
   }
   tn_ik_work *w = NULL;
   if (tn_ik_work_new(&chain, &w) != 0) {
     tn_rig_free(rig);
     free(t);
+    tn_diag_free(&d);
+    tn_cli_out_abort(&out);
     return tn_cli_fail("IK group '%s' is not a valid chain", chain_name);
   }
-  FILE *out = tn_cli_open_out(out_path);
-  if (!out) {
-    tn_ik_work_free(w);
-    tn_rig_free(rig);
-    free(t);
-    return TN_EXIT_FAIL;
-  }
+  FILE *f = out.f;
   const tn_rig_ik *grp = &rig->ik[g];
   for (int i = 0; i < nj; i++)
-    fprintf(out, "%s,", rig->joints[grp->chain[i]].name);
-  fprintf(out, "err_pos_m,err_rot_rad,iterations,ok\n");
+    fprintf(f, "%s,", rig->joints[grp->chain[i]].name);
+  fprintf(f, "err_pos_m,err_rot_rad,iterations,ok\n");
   double q[TN_RIG_MAX_IK_CHAIN];
   for (int i = 0; i < nj; i++)
     q[i] = rig->joints[grp->chain[i]].rest_rad;
@@ -285,13 +288,26 @@ int tn_cmd_ik(int argc, char **argv) {
       break;
     }
     for (int i = 0; i < nj; i++)
-      fprintf(out, "%.6f,", q[i] / TN_DEG);
-    fprintf(out, "%.3e,%.3e,%d,%d\n", res.err_pos_m, t[k].n == 7 ? res.err_rot_rad : 0.0,
+      fprintf(f, "%.6f,", q[i] / TN_DEG);
+    fprintf(f, "%.3e,%.3e,%d,%d\n", res.err_pos_m, t[k].n == 7 ? res.err_rot_rad : 0.0,
             res.iterations, res.ok);
     ok += res.ok;
+    /* A full disk or a closed reader stops the solving too. */
+    if (tn_cli_out_check(&out) != 0) {
+      failed_run = 1;
+      break;
+    }
   }
-  int close_rc = tn_cli_close_out(out, out_path);
-  if (!failed_run && us) {
+  if (!us) {
+    tn_cli_fail("out of memory");
+    failed_run = 1;
+  }
+  int close_rc = TN_EXIT_FAIL;
+  if (failed_run)
+    tn_cli_out_abort(&out);
+  else
+    close_rc = tn_cli_out_commit(&out);
+  if (!failed_run && us && close_rc == TN_EXIT_OK) {
     double sum = 0;
     for (int k = 0; k < nt; k++)
       sum += us[k];
@@ -307,5 +323,5 @@ int tn_cmd_ik(int argc, char **argv) {
   tn_ik_work_free(w);
   tn_rig_free(rig);
   tn_diag_free(&d);
-  return failed_run || close_rc ? TN_EXIT_FAIL : TN_EXIT_OK;
+  return failed_run || close_rc != TN_EXIT_OK ? TN_EXIT_FAIL : TN_EXIT_OK;
 }

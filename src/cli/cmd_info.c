@@ -56,36 +56,36 @@ static const char *root_mode_source(const tn_bvh_info *in, int forced) {
   return forced ? "forced" : in->root_mode_detected ? "detected" : "default";
 }
 
-static void print_text(const char *path, const tn_clip *c, const tn_bvh_info *in,
+static void print_text(FILE *f, const char *path, const tn_clip *c, const tn_bvh_info *in,
                        int n_end, int forced) {
   const tn_skeleton *s = c->skel;
   double h_m = tn_skeleton_height(s);
   const char *unit = tn_cli_unit_name(in->unit_m);
-  printf("file:          %s\n", path);
-  printf("root:          %s\n", s->n_joints > 0 ? s->joints[0].name : "");
-  printf("joints:        %d (ROOT + JOINT)\n", s->n_joints - n_end);
-  printf("end sites:     %d\n", n_end);
-  printf("channels:      %d per frame\n", s->n_channels);
-  printf("frames:        %d", c->n_frames);
+  fprintf(f, "file:          %s\n", path);
+  fprintf(f, "root:          %s\n", s->n_joints > 0 ? s->joints[0].name : "");
+  fprintf(f, "joints:        %d (ROOT + JOINT)\n", s->n_joints - n_end);
+  fprintf(f, "end sites:     %d\n", n_end);
+  fprintf(f, "channels:      %d per frame\n", s->n_channels);
+  fprintf(f, "frames:        %d", c->n_frames);
   if (in->frames_declared != c->n_frames || in->frame_lines != c->n_frames)
-    printf(" (Frames: says %d, %d data lines)", in->frames_declared,
+    fprintf(f, " (Frames: says %d, %d data lines)", in->frames_declared,
            in->frame_lines);
-  printf("\n");
-  printf("frame time:    %.9g s (%.6g fps)\n", c->frame_time_s,
+  fprintf(f, "\n");
+  fprintf(f, "frame time:    %.9g s (%.6g fps)\n", c->frame_time_s,
          1.0 / c->frame_time_s);
-  printf("duration:      %.6g s\n", tn_clip_duration(c));
-  printf("height:        %.6g file units = %.4g m\n", h_m / in->unit_m, h_m);
-  printf("unit:          %.9g m per file unit (%s%s)\n", in->unit_m,
+  fprintf(f, "duration:      %.6g s\n", tn_clip_duration(c));
+  fprintf(f, "height:        %.6g file units = %.4g m\n", h_m / in->unit_m, h_m);
+  fprintf(f, "unit:          %.9g m per file unit (%s%s)\n", in->unit_m,
          unit ? unit : "custom", in->unit_guessed ? ", guessed" : ", given");
-  printf("root position: %s OFFSET (%s)\n", root_mode_name(in->root_mode),
+  fprintf(f, "root position: %s OFFSET (%s)\n", root_mode_name(in->root_mode),
          root_mode_source(in, forced));
-  printf("\n%-4s %-28s %-28s %-5s %s\n", "#", "joint", "parent", "order",
+  fprintf(f, "\n%-4s %-28s %-28s %-5s %s\n", "#", "joint", "parent", "order",
          "channels");
   for (int i = 0; i < s->n_joints; i++) {
     const tn_joint *j = &s->joints[i];
     char ch[128];
     channel_list(j, ch, sizeof ch);
-    printf("%-4d %-28s %-28s %-5s %s\n", i, j->name,
+    fprintf(f, "%-4d %-28s %-28s %-5s %s\n", i, j->name,
            j->parent >= 0 ? s->joints[j->parent].name : "-",
            j->end_site ? "end" : j->has_rot ? tn_euler_order_name(j->rot_order)
                                             : "-",
@@ -93,29 +93,29 @@ static void print_text(const char *path, const tn_clip *c, const tn_bvh_info *in
   }
 }
 
-static void print_json(const char *path, const tn_clip *c, const tn_bvh_info *in,
+static void print_json(FILE *f, const char *path, const tn_clip *c, const tn_bvh_info *in,
                        int n_end, int forced) {
   const tn_skeleton *s = c->skel;
   double h_m = tn_skeleton_height(s);
   const char *unit = tn_cli_unit_name(in->unit_m);
-  printf("{\"file\": ");
-  tn_cli_json_str(stdout, path);
-  printf(",\n \"joints\": %d,\n \"end_sites\": %d,\n \"channels\": %d,\n",
+  fprintf(f, "{\"file\": ");
+  tn_cli_json_str(f, path);
+  fprintf(f, ",\n \"joints\": %d,\n \"end_sites\": %d,\n \"channels\": %d,\n",
          s->n_joints - n_end, n_end, s->n_channels);
-  printf(" \"frames\": %d,\n \"frames_declared\": %d,\n \"frame_lines\": %d,\n",
+  fprintf(f, " \"frames\": %d,\n \"frames_declared\": %d,\n \"frame_lines\": %d,\n",
          c->n_frames, in->frames_declared, in->frame_lines);
-  printf(" \"frame_time\": %.9g,\n \"fps\": %.9g,\n \"duration\": %.9g,\n",
+  fprintf(f, " \"frame_time\": %.9g,\n \"fps\": %.9g,\n \"duration\": %.9g,\n",
          c->frame_time_s, 1.0 / c->frame_time_s, tn_clip_duration(c));
-  printf(" \"root\": ");
-  tn_cli_json_str(stdout, s->n_joints > 0 ? s->joints[0].name : "");
-  printf(",\n \"height\": %.9g,\n \"height_m\": %.9g,\n", h_m / in->unit_m, h_m);
-  printf(" \"unit_m\": %.9g,\n \"unit\": ", in->unit_m);
+  fprintf(f, " \"root\": ");
+  tn_cli_json_str(f, s->n_joints > 0 ? s->joints[0].name : "");
+  fprintf(f, ",\n \"height\": %.9g,\n \"height_m\": %.9g,\n", h_m / in->unit_m, h_m);
+  fprintf(f, " \"unit_m\": %.9g,\n \"unit\": ", in->unit_m);
   if (unit)
-    tn_cli_json_str(stdout, unit);
+    tn_cli_json_str(f, unit);
   else
-    printf("null");
-  printf(",\n \"unit_guessed\": %s,\n", in->unit_guessed ? "true" : "false");
-  printf(" \"root_position\": \"%s\",\n \"root_position_detected\": %s,\n"
+    fprintf(f, "null");
+  fprintf(f, ",\n \"unit_guessed\": %s,\n", in->unit_guessed ? "true" : "false");
+  fprintf(f, " \"root_position\": \"%s\",\n \"root_position_detected\": %s,\n"
          " \"root_position_source\": \"%s\",\n",
          root_mode_name(in->root_mode), in->root_mode_detected ? "true" : "false",
          root_mode_source(in, forced));
@@ -123,45 +123,45 @@ static void print_json(const char *path, const tn_clip *c, const tn_bvh_info *in
    * file order; End Sites are listed separately. */
   const char *keys[] = {"joint_names", "rotation_orders", "parents"};
   for (int k = 0; k < 3; k++) {
-    printf(" \"%s\": [", keys[k]);
+    fprintf(f, " \"%s\": [", keys[k]);
     int first = 1;
     for (int i = 0; i < s->n_joints; i++) {
       const tn_joint *j = &s->joints[i];
       if (j->end_site)
         continue;
-      printf(first ? "" : ", ");
+      fprintf(f, first ? "" : ", ");
       first = 0;
       if (k == 0) {
-        tn_cli_json_str(stdout, j->name);
+        tn_cli_json_str(f, j->name);
       } else if (k == 1) {
         if (j->has_rot)
-          printf("\"%s\"", tn_euler_order_name(j->rot_order));
+          fprintf(f, "\"%s\"", tn_euler_order_name(j->rot_order));
         else
-          printf("null");
+          fprintf(f, "null");
       } else if (j->parent >= 0) {
-        tn_cli_json_str(stdout, s->joints[j->parent].name);
+        tn_cli_json_str(f, s->joints[j->parent].name);
       } else {
-        printf("null");
+        fprintf(f, "null");
       }
     }
-    printf("],\n");
+    fprintf(f, "],\n");
   }
-  printf(" \"channel_counts\": [");
+  fprintf(f, " \"channel_counts\": [");
   int first = 1;
   for (int i = 0; i < s->n_joints; i++)
     if (!s->joints[i].end_site) {
-      printf("%s%d", first ? "" : ", ", s->joints[i].n_channels);
+      fprintf(f, "%s%d", first ? "" : ", ", s->joints[i].n_channels);
       first = 0;
     }
-  printf("],\n \"end_site_names\": [");
+  fprintf(f, "],\n \"end_site_names\": [");
   first = 1;
   for (int i = 0; i < s->n_joints; i++)
     if (s->joints[i].end_site) {
-      printf(first ? "" : ", ");
+      fprintf(f, first ? "" : ", ");
       first = 0;
-      tn_cli_json_str(stdout, s->joints[i].name);
+      tn_cli_json_str(f, s->joints[i].name);
     }
-  printf("]}\n");
+  fprintf(f, "]}\n");
 }
 
 int tn_cmd_info(int argc, char **argv) {
@@ -186,19 +186,24 @@ int tn_cmd_info(int argc, char **argv) {
   }
   if (!path)
     return tn_cli_usage_error(argv[0], "missing FILE");
+  tn_cli_out out;
+  if (tn_cli_out_open(&out, "-") != 0)
+    return TN_EXIT_FAIL;
   tn_clip *c = NULL;
   tn_bvh_info info;
   memset(&info, 0, sizeof info);
-  if (tn_cli_bvh_load(path, &opts, &c, &info) != 0)
+  if (tn_cli_bvh_load(path, &opts, &c, &info) != 0) {
+    tn_cli_out_abort(&out);
     return TN_EXIT_FAIL;
+  }
   int n_end = 0;
   for (int i = 0; i < c->skel->n_joints; i++)
     n_end += c->skel->joints[i].end_site != 0;
   int forced = opts.root_mode != TN_BVH_ROOT_AUTO;
   if (json)
-    print_json(path, c, &info, n_end, forced);
+    print_json(out.f, path, c, &info, n_end, forced);
   else
-    print_text(path, c, &info, n_end, forced);
+    print_text(out.f, path, c, &info, n_end, forced);
   tn_clip_free(c);
-  return tn_cli_close_out(stdout, "-") == 0 ? TN_EXIT_OK : TN_EXIT_FAIL;
+  return tn_cli_out_commit(&out);
 }

@@ -233,8 +233,24 @@ int tn_cmd_retarget(int argc, char **argv) {
                  !(ro.rate_hz > 0) || ro.rate_hz > 100000))
     return tn_cli_usage_error(argv[0], "--rate wants a rate in Hz, not '%s'",
                               rate_s);
+  if (rate_s && bvh_out && ro.rate_hz < 1.0 / TN_BVH_MAX_FRAME_TIME_S)
+    return tn_cli_usage_error(argv[0],
+                              "--rate %s is too slow for BVH (Frame Time at "
+                              "most %g s)",
+                              rate_s, TN_BVH_MAX_FRAME_TIME_S);
   ro.limits = !no_limits;
 
+  /* The outputs first: a bad -o fails before any frame is read. The JSON
+   * report goes to stdout when the result goes to a file. */
+  int to_stdout = !out_path || !strcmp(out_path, "-");
+  tn_cli_out out, rep_out;
+  memset(&rep_out, 0, sizeof rep_out);
+  if (tn_cli_out_open(&out, out_path) != 0)
+    return TN_EXIT_FAIL;
+  if (want_json && !to_stdout && tn_cli_out_open(&rep_out, "-") != 0) {
+    tn_cli_out_abort(&out);
+    return TN_EXIT_FAIL;
+  }
   int rc = TN_EXIT_FAIL;
   tn_rig *rig = NULL;
   tn_clip *c = NULL, *ref = NULL, *puppet = NULL;
@@ -243,7 +259,6 @@ int tn_cmd_retarget(int argc, char **argv) {
   tn_traj *t = NULL;
   tn_retarget_report rep;
   memset(&rep, 0, sizeof rep);
-  FILE *f = NULL;
   if (tn_cli_load_rig(rig_path, &rig) != 0)
     goto done;
   if (tn_cli_bvh_load(in, &bopts, &c, NULL) != 0)
@@ -287,6 +302,18 @@ int tn_cmd_retarget(int argc, char **argv) {
     goto done;
   }
   const tn_retarget_rig *rt = tn_rig_retarget(rig);
+  double rate = ro.rate_hz > 0 ? ro.rate_hz : rt->rate_hz;
+  /* The retargeter samples the clip's duration at the rate (retarget.c:
+   * floor(d * rate + 1e-6) + 1 frames); say so before it allocates them. */
+  tn_clip_limit lim;
+  tn_clip_limit_init(&lim, tn_cli_max_frames(&bopts));
+  if (tn_clip_limit_check(&lim, floor(tn_clip_duration(c) * rate + 1e-6) +
+                                    1) != 0) {
+    char what[96];
+    snprintf(what, sizeof what, "%s at %g Hz", in, rate);
+    tn_cli_frames_fail(what, &lim);
+    goto done;
+  }
   tn_cli_ik_result ik;
   int err = tn_cli_retarget(c, &srcmap, rig, &ro, !no_ik, &t, &rep, &ik);
   if (err) {
@@ -304,39 +331,38 @@ int tn_cmd_retarget(int argc, char **argv) {
                   "'%s'; it holds its rest angle\n",
                   in, srcmap.name ? srcmap.name : "the source map",
                   rt->joints[k].name);
-  double rate = ro.rate_hz > 0 ? ro.rate_hz : rt->rate_hz;
-  f = tn_cli_open_out(out_path);
-  if (!f)
-    goto done;
   if (bvh_out) {
     err = tn_retarget_puppet(rt, t, &puppet);
     if (!err) {
       tn_bvh_write_opts wo;
       tn_bvh_write_opts_init(&wo);
-      err = tn_bvh_write(puppet, &wo, f);
+      err = tn_bvh_write(puppet, &wo, out.f);
     }
   } else {
-    err = tn_traj_write_csv(t, f);
+    err = tn_traj_write_csv(t, out.f);
   }
-  int cerr = tn_cli_close_out(f, out_path);
-  f = NULL;
+  if (err == TN_EIO || tn_cli_out_check(&out) != 0) {
+    tn_cli_out_fail(&out);
+    goto done;
+  }
   if (err) {
-    fprintf(stderr, "tendon: %s: %s\n", out_path ? out_path : "stdout",
-            tn_strerror(err));
+    fprintf(stderr, "tendon: %s: %s\n", out.name, tn_strerror(err));
     goto done;
   }
-  if (cerr)
+  if (tn_cli_out_commit(&out) != TN_EXIT_OK)
     goto done;
-  int to_stdout = !out_path || !strcmp(out_path, "-");
   if (want_json)
-    print_report_json(to_stdout ? stderr : stdout, rt, rig, &ik, &rep, in,
+    print_report_json(to_stdout ? stderr : rep_out.f, rt, rig, &ik, &rep, in,
                       rate, t->n_frames);
   else if (want_report)
     print_report_text(stderr, rt, &rep, in, rate, t->n_frames);
   if (want_report && !want_json)
     tn_cli_print_ik_report(stderr, rig, &ik);
-  rc = TN_EXIT_OK;
+  rc = rep_out.f ? tn_cli_out_commit(&rep_out) : TN_EXIT_OK;
 done:
+  tn_cli_out_abort(&out);
+  if (rep_out.f)
+    tn_cli_out_abort(&rep_out);
   tn_retarget_report_free(&rep);
   tn_traj_free(t);
   tn_clip_free(puppet);

@@ -4,6 +4,7 @@
  * say which skeleton naming map fits a mocap file. It opens no device and
  * retargets nothing (that is `tendon retarget`). */
 #include "cli/cli.h"
+#include "cli/cli_bvh.h"
 #include "cli/cli_retarget.h"
 
 #include "core/err.h"
@@ -40,7 +41,8 @@ static void usage(FILE *f) {
           "detect which skeleton naming map (config/skeletons/*.yaml) fits a\n"
           "       BVH's joint names, and what each canonical bone maps to.\n"
           "       Maps come from --skeletons DIR, else $TENDON_SKELETONS, else\n"
-          "       ./config/skeletons; --source-map FILE uses that map only\n");
+          "       ./config/skeletons; --source-map FILE uses that map only;\n"
+          "       it also takes the BVH reader options:\n" TN_CLI_BVH_OPTS_HELP);
 }
 
 static void component_str(const tn_rig_map *m, char *buf, size_t n) {
@@ -286,6 +288,8 @@ static const char *skeleton_dir(const char *opt) {
 static int cmd_detect(int argc, char **argv) {
   const char *file = NULL, *dir = NULL, *mapfile = NULL;
   int json = 0;
+  tn_bvh_read_opts bopts;
+  tn_bvh_read_opts_init(&bopts);
   for (int i = 2; i < argc; i++) {
     const char *v;
     int m;
@@ -294,6 +298,9 @@ static int cmd_detect(int argc, char **argv) {
       return TN_EXIT_OK;
     } else if (!strcmp(argv[i], "--json")) {
       json = 1;
+    } else if ((m = tn_cli_bvh_opt(argc, argv, &i, &bopts)) != 0) {
+      if (m < 0)
+        return TN_EXIT_USAGE;
     } else if ((m = tn_cli_opt(argc, argv, &i, "--skeletons", &v)) != 0) {
       if (m < 0)
         return TN_EXIT_USAGE;
@@ -312,34 +319,41 @@ static int cmd_detect(int argc, char **argv) {
   }
   if (!file)
     return tn_cli_usage_error("rig", "rig detect needs a BVH file");
+  tn_cli_out out;
+  if (tn_cli_out_open(&out, "-") != 0)
+    return TN_EXIT_FAIL;
+  FILE *f = out.f;
+  tn_clip *clip = NULL;
+  if (tn_cli_bvh_load(file, &bopts, &clip, NULL) != 0) {
+    tn_cli_out_abort(&out);
+    return TN_EXIT_FAIL;
+  }
   tn_diag d;
   tn_diag_init(&d);
-  tn_clip *clip = NULL;
-  int rc = tn_bvh_read_file(file, NULL, &clip, NULL, &d);
+  int rc = 0;
   tn_skelmap_set *set = NULL;
-  if (!rc) {
-    if (mapfile) {
-      tn_skelmap *m;
-      rc = tn_skelmap_load_file(mapfile, &d, &m);
-      if (!rc && !(rc = tn_skelmap_set_new(&set)))
-        rc = tn_skelmap_set_add(set, m);
-      else if (!rc)
-        tn_skelmap_free(m);
-    } else {
-      const char *sd = skeleton_dir(dir);
-      rc = tn_skelmap_set_load_dir(sd, &d, &set);
-      if (rc == 0) {
-        tn_diag_error(&d, sd, 0, 0, "no skeleton maps (*.yaml) here");
-        rc = TN_ENOENT;
-      }
-      rc = rc > 0 ? 0 : rc;
+  if (mapfile) {
+    tn_skelmap *m;
+    rc = tn_skelmap_load_file(mapfile, &d, &m);
+    if (!rc && !(rc = tn_skelmap_set_new(&set)))
+      rc = tn_skelmap_set_add(set, m);
+    else if (!rc)
+      tn_skelmap_free(m);
+  } else {
+    const char *sd = skeleton_dir(dir);
+    rc = tn_skelmap_set_load_dir(sd, &d, &set);
+    if (rc == 0) {
+      tn_diag_error(&d, sd, 0, 0, "no skeleton maps (*.yaml) here");
+      rc = TN_ENOENT;
     }
+    rc = rc > 0 ? 0 : rc;
   }
   tn_cli_print_diag(&d);
   tn_diag_free(&d);
   if (rc) {
     tn_skelmap_set_free(set);
     tn_clip_free(clip);
+    tn_cli_out_abort(&out);
     return TN_EXIT_FAIL;
   }
   tn_skelmap_score sc;
@@ -354,47 +368,52 @@ static int cmd_detect(int argc, char **argv) {
     int jb[TN_BONE_COUNT];
     tn_skelmap_resolve_skeleton(m, clip->skel, jb);
     if (json) {
-      printf("{\"file\": ");
-      tn_cli_json_str(stdout, file);
-      printf(", \"map\": ");
-      tn_cli_json_str(stdout, m->name);
-      printf(", \"found\": %d, \"bones\": {", sc.found);
+      fprintf(f, "{\"file\": ");
+      tn_cli_json_str(f, file);
+      fprintf(f, ", \"map\": ");
+      tn_cli_json_str(f, m->name);
+      fprintf(f, ", \"found\": %d, \"bones\": {", sc.found);
       for (int b = 0; b < TN_BONE_COUNT; b++) {
-        printf("%s\"%s\": ", b ? ", " : "", tn_bone_name(b));
+        fprintf(f, "%s\"%s\": ", b ? ", " : "", tn_bone_name(b));
         if (jb[b] < 0)
-          printf("null");
+          fprintf(f, "null");
         else
-          tn_cli_json_str(stdout, clip->skel->joints[jb[b]].name);
+          tn_cli_json_str(f, clip->skel->joints[jb[b]].name);
       }
-      printf("}, \"scores\": [");
+      fprintf(f, "}, \"scores\": [");
       int first = 1;
       for (int i = 0; i < set->n; i++) {
         int jj[TN_BONE_COUNT];
-        int f = tn_skelmap_resolve_skeleton(set->maps[i], clip->skel, jj);
-        printf("%s{\"map\": ", first ? "" : ", ");
-        tn_cli_json_str(stdout, set->maps[i]->name);
-        printf(", \"found\": %d}", f);
+        int found = tn_skelmap_resolve_skeleton(set->maps[i], clip->skel, jj);
+        fprintf(f, "%s{\"map\": ", first ? "" : ", ");
+        tn_cli_json_str(f, set->maps[i]->name);
+        fprintf(f, ", \"found\": %d}", found);
         first = 0;
       }
-      printf("]}\n");
+      fprintf(f, "]}\n");
     } else {
-      printf("%s: skeleton map '%s' (%s): %d of %d canonical bones\n", file,
+      fprintf(f, "%s: skeleton map '%s' (%s): %d of %d canonical bones\n", file,
              m->name, m->description, sc.found, TN_BONE_COUNT);
       for (int b = 0; b < TN_BONE_COUNT; b++)
-        printf("  %-12s %s\n", tn_bone_name(b),
+        fprintf(f, "  %-12s %s\n", tn_bone_name(b),
                jb[b] < 0 ? "-" : clip->skel->joints[jb[b]].name);
       for (int i = 0; i < set->n; i++) {
         if (i == best)
           continue;
         int jj[TN_BONE_COUNT];
-        int f = tn_skelmap_resolve_skeleton(set->maps[i], clip->skel, jj);
-        printf("  (also tried '%s': %d bones)\n", set->maps[i]->name, f);
+        int found = tn_skelmap_resolve_skeleton(set->maps[i], clip->skel, jj);
+        fprintf(f, "  (also tried '%s': %d bones)\n", set->maps[i]->name,
+                found);
       }
     }
   }
   tn_skelmap_set_free(set);
   tn_clip_free(clip);
-  return result;
+  if (result != TN_EXIT_OK) {
+    tn_cli_out_abort(&out);
+    return result;
+  }
+  return tn_cli_out_commit(&out);
 }
 
 int tn_cmd_rig(int argc, char **argv) {
@@ -437,31 +456,30 @@ int tn_cmd_rig(int argc, char **argv) {
   }
   if (!file)
     return tn_cli_usage_error("rig", "rig %s needs a FILE", sub);
-  tn_rig *r = NULL;
-  if (load(file, &r))
+  /* The output first (stdout for check): a bad -o fails before the rig
+   * is read. */
+  tn_cli_out out;
+  if (tn_cli_out_open(&out, is_check ? "-" : outp) != 0)
     return TN_EXIT_FAIL;
-  int rc = TN_EXIT_OK;
+  tn_rig *r = NULL;
+  if (load(file, &r)) {
+    tn_cli_out_abort(&out);
+    return TN_EXIT_FAIL;
+  }
   if (is_check) {
     int revolute = 0;
     for (int i = 0; i < r->n_joints; i++)
       revolute += r->joints[i].type == TN_RIG_REVOLUTE;
-    printf("%s: OK: rig '%s', %d joints (%d revolute), %d retargeted, %d IK "
-           "groups, %d devices, %d channels, %g Hz\n",
-           file, r->name, r->n_joints, revolute, r->n_maps, r->n_ik,
-           r->n_devices, r->n_channels, r->rate_hz);
+    fprintf(out.f,
+            "%s: OK: rig '%s', %d joints (%d revolute), %d retargeted, %d IK "
+            "groups, %d devices, %d channels, %g Hz\n",
+            file, r->name, r->n_joints, revolute, r->n_maps, r->n_ik,
+            r->n_devices, r->n_channels, r->rate_hz);
+  } else if (json) {
+    show_json(out.f, r);
   } else {
-    FILE *f = tn_cli_open_out(outp);
-    if (!f) {
-      rc = TN_EXIT_FAIL;
-    } else {
-      if (json)
-        show_json(f, r);
-      else
-        show_text(f, r);
-      if (tn_cli_close_out(f, outp))
-        rc = TN_EXIT_FAIL;
-    }
+    show_text(out.f, r);
   }
   tn_rig_free(r);
-  return rc;
+  return tn_cli_out_commit(&out);
 }

@@ -65,9 +65,13 @@ static void usage(FILE *f) {
       "common options: [--fault SPEC]... [--record OUT.csv] [--record-hz N]\n"
       "                [--trace DIR] [--seed N] [--json]\n"
       "\n"
-      "Serve emulated devices on pseudo-terminals until SIGINT/SIGTERM.\n"
-      "Prints one line per device, NAME URI (serial:/dev/pts/N?baud=B), then\n"
-      "'ready'. On exit writes the recording (--record) and exits 0.\n"
+      "Serve emulated devices on pseudo-terminals until SIGINT, SIGTERM,\n"
+      "SIGHUP or SIGQUIT. Prints one line per device, NAME URI\n"
+      "(serial:/dev/pts/N?baud=B), then 'ready'. On any of those signals\n"
+      "writes the recording (--record; the file is created before serving,\n"
+      "so a bad path fails at once) and exits 0, or 1 if it could not be\n"
+      "written. A fault spec that does not parse, or names no device, is a\n"
+      "usage error (exit 2).\n"
       "\n"
       "  --driver D      maestro, dynamixel, ssc32, feetech or lx16a\n"
       "  --ids LIST      bus servo IDs, e.g. 1-6 or 1,2,5 (default 1)\n"
@@ -86,15 +90,55 @@ static void usage(FILE *f) {
       "  --json          print the device lines as JSON objects\n");
 }
 
+/* The signals that end serving: Ctrl-C, kill, the terminal closing (SIGHUP)
+ * and Ctrl-\ all stop the simulator and write the recording. */
+static void end_signals(sigset_t *set) {
+  sigemptyset(set);
+  sigaddset(set, SIGINT);
+  sigaddset(set, SIGTERM);
+  sigaddset(set, SIGHUP);
+  sigaddset(set, SIGQUIT);
+}
+
 static int wait_for_signal(void) {
   sigset_t set;
-  sigemptyset(&set);
-  sigaddset(&set, SIGINT);
-  sigaddset(&set, SIGTERM);
+  end_signals(&set);
   int sig = 0;
   while (sigwait(&set, &sig) != 0) {
   }
   return sig;
+}
+
+/* A --fault DEVICE:... must name a device of this run. Returns 0, or
+ * TN_EXIT_USAGE after printing "--fault SPEC: no device 'X' (devices: a,
+ * b)". */
+static int check_fault_devices(const char *const *faults, int n_faults,
+                               const tn_hw_device_config *cfgs, int n_dev) {
+  for (int f = 0; f < n_faults; f++) {
+    tn_sim_fault ft;
+    if (tn_sim_fault_parse(faults[f], &ft) != 0 || !ft.device[0])
+      continue;
+    int found = 0;
+    for (int i = 0; i < n_dev && !found; i++)
+      found = cfgs[i].name && !strcmp(cfgs[i].name, ft.device);
+    if (found)
+      continue;
+    char names[512];
+    size_t len = 0;
+    names[0] = '\0';
+    for (int i = 0; i < n_dev && len + 2 < sizeof names; i++) {
+      int w = snprintf(names + len, sizeof names - len, "%s%s", i ? ", " : "",
+                       cfgs[i].name ? cfgs[i].name : "?");
+      if (w < 0)
+        break;
+      len += (size_t)w;
+    }
+    if (len >= sizeof names)
+      strcpy(names + sizeof names - 4, "...");
+    return tn_cli_usage_error("sim", "--fault %s: no device '%s' (devices: %s)",
+                              faults[f], ft.device, names);
+  }
+  return 0;
 }
 
 int tn_cmd_sim(int argc, char **argv) {
@@ -184,6 +228,17 @@ int tn_cmd_sim(int argc, char **argv) {
   tn_log_set_sink(tn_log_sink_stderr, NULL);
   tn_log_set_level(TN_LOG_WARN);
 
+  /* The outputs before anything is served: a --record into a missing folder
+   * fails now, not after an hour of recording. */
+  tn_cli_out rec, out;
+  memset(&rec, 0, sizeof rec);
+  if (record && tn_cli_out_open(&rec, record) != 0)
+    return TN_EXIT_FAIL;
+  if (tn_cli_out_open(&out, "-") != 0) {
+    tn_cli_out_abort(&rec);
+    return TN_EXIT_FAIL;
+  }
+
   tn_rig *rig = NULL;
   tn_cli_emu_config *devs = NULL;
   int n_dev = 0;
@@ -196,12 +251,14 @@ int tn_cmd_sim(int argc, char **argv) {
     int rc = tn_rig_load_file(rig_path, &d, &rig);
     tn_cli_print_diag(&d);
     tn_diag_free(&d);
-    if (rc != 0)
-      return tn_cli_fail("%s: %s", rig_path, tn_strerror(rc));
+    if (rc != 0) {
+      status = tn_cli_fail("%s: %s", rig_path, tn_strerror(rc));
+      goto out;
+    }
     n_dev = rig->n_devices;
     if (n_dev == 0) {
-      tn_rig_free(rig);
-      return tn_cli_fail("%s: the rig has no devices", rig_path);
+      status = tn_cli_fail("%s: the rig has no devices", rig_path);
+      goto out;
     }
   } else {
     n_dev = 1;
@@ -245,6 +302,9 @@ int tn_cmd_sim(int argc, char **argv) {
                                     .n_options = n};
   }
 
+  if ((status = check_fault_devices(faults, n_faults, cfgs, n_dev)) != 0)
+    goto out;
+  status = TN_EXIT_FAIL;
   if (trace && mkdir_p(trace) != 0) {
     status = tn_cli_fail("--trace %s: cannot create the folder: %s", trace,
                          strerror(errno));
@@ -279,9 +339,7 @@ int tn_cmd_sim(int argc, char **argv) {
   /* SIGINT/SIGTERM are taken by sigwait below; block them before any
    * thread starts so none of them receives the signal instead. */
   sigset_t set;
-  sigemptyset(&set);
-  sigaddset(&set, SIGINT);
-  sigaddset(&set, SIGTERM);
+  end_signals(&set);
   sigprocmask(SIG_BLOCK, &set, NULL);
   signal(SIGPIPE, SIG_IGN);
   int os_err = 0;
@@ -292,37 +350,48 @@ int tn_cmd_sim(int argc, char **argv) {
     tn_sim_free(sim);
     goto out;
   }
+  FILE *f = out.f;
   for (int i = 0; i < n_dev; i++) {
     if (json) {
-      fputs("{\"name\":", stdout);
-      tn_cli_json_str(stdout, tn_sim_device_name(sim, i));
-      fputs(",\"driver\":", stdout);
-      tn_cli_json_str(stdout, cfgs[i].driver);
-      fputs(",\"uri\":", stdout);
-      tn_cli_json_str(stdout, tn_sim_uri(sim, i));
-      fputs("}\n", stdout);
+      fputs("{\"name\":", f);
+      tn_cli_json_str(f, tn_sim_device_name(sim, i));
+      fputs(",\"driver\":", f);
+      tn_cli_json_str(f, cfgs[i].driver);
+      fputs(",\"uri\":", f);
+      tn_cli_json_str(f, tn_sim_uri(sim, i));
+      fputs("}\n", f);
     } else {
-      printf("%s %s\n", tn_sim_device_name(sim, i), tn_sim_uri(sim, i));
+      fprintf(f, "%s %s\n", tn_sim_device_name(sim, i), tn_sim_uri(sim, i));
     }
   }
-  puts(json ? "{\"ready\":true}" : "ready");
-  fflush(stdout);
+  fputs(json ? "{\"ready\":true}\n" : "ready\n", f);
+  /* Nobody learns the URIs when stdout is lost: do not serve blind. */
+  if (tn_cli_out_flush(&out) != 0) {
+    tn_sim_stop(sim);
+    tn_sim_free(sim);
+    goto out;
+  }
   wait_for_signal();
   tn_sim_stop(sim);
-  status = TN_EXIT_OK;
+  status = tn_cli_out_commit(&out);
   if (record) {
-    FILE *f = tn_cli_open_out(record);
-    if (!f) {
+    int wr = tn_sim_write_csv(sim, rec.f);
+    if (wr != 0 && wr != TN_EIO) {
+      tn_cli_fail("%s: %s", record, tn_strerror(wr));
+      tn_cli_out_abort(&rec);
       status = TN_EXIT_FAIL;
-    } else {
-      if (tn_sim_write_csv(sim, f) != 0)
-        status = TN_EXIT_FAIL;
-      if (tn_cli_close_out(f, record) != 0)
-        status = TN_EXIT_FAIL;
+    } else if (wr == TN_EIO || tn_cli_out_check(&rec) != 0) {
+      tn_cli_out_fail(&rec);
+      tn_cli_out_abort(&rec);
+      status = TN_EXIT_FAIL;
+    } else if (tn_cli_out_commit(&rec) != TN_EXIT_OK) {
+      status = TN_EXIT_FAIL;
     }
   }
   tn_sim_free(sim);
 out:
+  tn_cli_out_abort(&out);
+  tn_cli_out_abort(&rec);
   free(devs);
   free(cfgs);
   tn_rig_free(rig);

@@ -1,5 +1,8 @@
 /* The tendon program: dispatches to one subcommand per file (commands.def).
- * It sets the library's log sink to stderr; the library itself never prints. */
+ * It sets the library's log sink to stderr; the library itself never prints.
+ * Whatever a command returns, standard output is flushed and checked last,
+ * so output lost to a full disk or a closed terminal is never a success.
+ * SIGPIPE keeps its default: a filter whose reader went away just ends. */
 #include "cli/cli.h"
 
 #include "core/log.h"
@@ -37,15 +40,15 @@ int main(int argc, char **argv) {
   if (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h") ||
       !strcmp(argv[1], "help")) {
     usage(stdout);
-    return TN_EXIT_OK;
+    return tn_cli_finish(TN_EXIT_OK);
   }
   if (!strcmp(argv[1], "--version")) {
     printf("tendon 0.1.0\n");
-    return TN_EXIT_OK;
+    return tn_cli_finish(TN_EXIT_OK);
   }
   for (size_t i = 0; i < sizeof commands / sizeof commands[0]; i++)
     if (!strcmp(argv[1], commands[i].name))
-      return commands[i].fn(argc - 1, argv + 1);
+      return tn_cli_finish(commands[i].fn(argc - 1, argv + 1));
   fprintf(stderr, "tendon: unknown command '%s'\n", argv[1]);
   usage(stderr);
   return TN_EXIT_USAGE;

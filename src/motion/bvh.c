@@ -12,6 +12,7 @@
 #include "core/err.h"
 
 #include <errno.h>
+#include <fcntl.h>
 #include <float.h>
 #include <limits.h>
 #include <math.h>
@@ -19,6 +20,8 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 /* ---- character classes and the parser state ------------------------------ */
 
@@ -806,6 +809,110 @@ static int parse_frames(parser *ps, tn_clip *c, const joint_map *maps,
 
 /* ---- the reader ---------------------------------------------------------- */
 
+/* ---- other formats ------------------------------------------------------- */
+
+/* The first word (after blanks) is HIERARCHY, in any case. */
+static int starts_with_hierarchy(const char *p, const char *end) {
+  while (p < end && is_space((unsigned char)*p))
+    p++;
+  static const char kw[] = "HIERARCHY";
+  for (size_t i = 0; i < sizeof kw - 1; i++, p++)
+    if (p >= end || (*p & ~0x20) != kw[i])
+      return 0;
+  return 1;
+}
+
+/* The line at p (to end) starts with keyword kw, in any case, followed by a
+ * blank or the end of the line. */
+static int line_kw(const char *p, const char *end, const char *kw) {
+  size_t n = strlen(kw);
+  if ((size_t)(end - p) < n)
+    return 0;
+  for (size_t i = 0; i < n; i++) {
+    unsigned char a = (unsigned char)p[i], b = (unsigned char)kw[i];
+    if (a >= 'A' && a <= 'Z')
+      a = (unsigned char)(a + 32);
+    if (a != b)
+      return 0;
+  }
+  return p + n == end || is_space((unsigned char)p[n]);
+}
+
+/* A line that is one unsigned integer (an AMC frame number). */
+static int line_is_count(const char *p, const char *e) {
+  const char *q = p;
+  while (q < e && is_digit((unsigned char)*q))
+    q++;
+  if (q == p)
+    return 0;
+  while (q < e && is_space((unsigned char)*q))
+    q++;
+  return q == e;
+}
+
+/* "name v v ..." with at least one number (an AMC bone line). */
+static int line_is_bone(const char *p, const char *e) {
+  if (p >= e || !((*p >= 'a' && *p <= 'z') || (*p >= 'A' && *p <= 'Z')))
+    return 0;
+  while (p < e && !is_blank((unsigned char)*p))
+    p++;
+  int nums = 0;
+  for (;;) {
+    while (p < e && is_space((unsigned char)*p))
+      p++;
+    if (p >= e)
+      return nums > 0;
+    double v;
+    const char *q = p;
+    if (parse_number(&q, e, &v) != 1 || q == p)
+      return 0;
+    p = q;
+    nums++;
+  }
+}
+
+const char *tn_bvh_guess_format(const char *buf, size_t len) {
+  const unsigned char *b = (const unsigned char *)buf;
+  if (!buf)
+    return NULL;
+  /* C3D: word 1 is the parameter section's 512-byte block number (2 in
+   * every file seen) and the key 0x50; that section's header has the key
+   * again and its byte 4 names the processor (84 Intel, 85 DEC, 86 MIPS). */
+  if (len >= 512 && b[1] == 0x50 && b[0] >= 2) {
+    size_t ps = ((size_t)b[0] - 1) * 512;
+    if (ps + 4 <= len && b[ps + 3] >= 84 && b[ps + 3] <= 86)
+      return "C3D";
+  }
+  const char *p = buf, *end = buf + (len < 65536 ? len : 65536);
+  int asf = 0, amc = 0, lines = 0, prev_count = 0;
+  while (p < end && lines < 400) {
+    const char *e = memchr(p, '\n', (size_t)(end - p));
+    if (!e)
+      e = end;
+    const char *q = p;
+    while (q < e && is_blank((unsigned char)*q))
+      q++;
+    const char *le = e;
+    while (le > q && is_space((unsigned char)le[-1]))
+      le--;
+    if (q < le && *q != '#') {
+      lines++;
+      if (line_kw(q, le, ":version") || line_kw(q, le, ":units") ||
+          line_kw(q, le, ":root") || line_kw(q, le, ":bonedata") ||
+          line_kw(q, le, ":hierarchy"))
+        asf = 1;
+      else if (line_kw(q, le, ":fully-specified") ||
+               line_kw(q, le, ":degrees") || line_kw(q, le, ":radians"))
+        amc = 1;
+      else if (prev_count && line_is_bone(q, le))
+        amc = 1;
+      prev_count = line_is_count(q, le);
+    }
+    p = e + 1;
+  }
+  return asf ? "ASF" : amc ? "AMC" : NULL;
+}
+
 void tn_bvh_read_opts_init(tn_bvh_read_opts *o) {
   memset(o, 0, sizeof *o);
   o->root_mode = TN_BVH_ROOT_AUTO;
@@ -862,6 +969,15 @@ int tn_bvh_read_mem(const char *buf, size_t len, const char *path,
     return fail_at(&ps, 0, 0, TN_ELIMIT, "input is larger than 2 GB");
   if (len >= 3 && memcmp(buf, "\xef\xbb\xbf", 3) == 0) /* UTF-8 BOM */
     ps.p += 3;
+
+  /* Another format is said to be one, not reported as a byte dump of
+   * where 'HIERARCHY' was expected. */
+  if (!starts_with_hierarchy(ps.p, ps.end)) {
+    const char *other = tn_bvh_guess_format(buf, len);
+    if (other)
+      return fail_at(&ps, 0, 0, TN_ENOTSUP,
+                     "not a BVH file (looks like %s; supported: BVH)", other);
+  }
 
   tn_skeleton *s = NULL;
   tn_clip *c = NULL;
@@ -940,6 +1056,13 @@ int tn_bvh_read_mem(const char *buf, size_t len, const char *path,
     err = fail_at(&ps, ft_line, ft_col, TN_EPARSE,
                   "Frame Time must be a positive number of seconds, found %g",
                   ft);
+    goto fail;
+  }
+  if (ft > TN_BVH_MAX_FRAME_TIME_S) {
+    err = fail_at(&ps, ft_line, ft_col, TN_EPARSE,
+                  "Frame Time %g s is longer than the %g s limit (no capture "
+                  "samples that slowly; the header is broken)",
+                  ft, TN_BVH_MAX_FRAME_TIME_S);
     goto fail;
   }
 
@@ -1093,57 +1216,138 @@ fail:
   return err;
 }
 
+/* "1024 MiB", or bytes when the limit is not a whole number of MiB. */
+static void limit_str(size_t cap, char *buf, size_t n) {
+  if (cap % ((size_t)1 << 20) == 0)
+    snprintf(buf, n, "%zu MiB", cap >> 20);
+  else
+    snprintf(buf, n, "%zu bytes", cap);
+}
+
+/* What kind of non-file an input is, for the refusal; NULL for what is read:
+ * regular files, FIFOs, sockets, and a terminal as stdin. */
+static const char *unreadable_kind(const struct stat *st, int is_stdin,
+                                   int fd) {
+  if (S_ISDIR(st->st_mode))
+    return "a folder";
+  if (S_ISBLK(st->st_mode))
+    return "a block device";
+  if (S_ISCHR(st->st_mode) && !(is_stdin && fd >= 0 && isatty(fd)))
+    return "a character device";
+  return NULL;
+}
+
 int tn_bvh_read_file(const char *path, const tn_bvh_read_opts *opts,
                      tn_clip **out, tn_bvh_info *info, tn_diag *diag) {
   if (!out || !path)
     return TN_EINVAL;
   *out = NULL;
+  size_t cap = opts && opts->max_input_bytes ? opts->max_input_bytes
+                                             : TN_BVH_DEFAULT_MAX_INPUT;
+  if (cap > TN_BVH_MAX_INPUT)
+    cap = TN_BVH_MAX_INPUT;
+  char lim[48];
+  limit_str(cap, lim, sizeof lim);
   int is_stdin = strcmp(path, "-") == 0;
-  FILE *f = is_stdin ? stdin : fopen(path, "rb");
-  if (!f) {
+  struct stat st;
+  const char *kind;
+  /* Devices are refused before they are opened: /dev/zero never ends, and
+   * opening a tape or a serial port has effects of its own. */
+  if (!is_stdin && stat(path, &st) == 0 &&
+      (kind = unreadable_kind(&st, 0, -1)) != NULL) {
+    tn_diag_error(diag, path, 0, 0,
+                  "is %s, not a file: BVH input must be a regular file, a "
+                  "pipe or '-' (stdin)",
+                  kind);
+    return TN_EINVAL;
+  }
+  int fd = is_stdin ? STDIN_FILENO : open(path, O_RDONLY | O_CLOEXEC | O_NOCTTY);
+  if (fd < 0) {
     int e = errno;
     tn_diag_error(diag, path, 0, 0, "cannot open: %s", strerror(e));
     return e == ENOENT ? TN_ENOENT : TN_EIO;
   }
-  size_t cap = 1 << 16, n = 0;
-  char *buf = tn_malloc(cap);
   int err = 0;
-  while (buf) {
-    if (n == cap) {
-      if (cap > SIZE_MAX / 2) {
-        err = TN_ENOMEM;
-        break;
+  char *buf = NULL;
+  size_t n = 0;
+  if (fstat(fd, &st) != 0) {
+    tn_diag_error(diag, path, 0, 0, "cannot open: %s", strerror(errno));
+    err = TN_EIO;
+    goto done;
+  }
+  if ((kind = unreadable_kind(&st, is_stdin, fd)) != NULL) {
+    if (is_stdin)
+      tn_diag_error(diag, path, 0, 0,
+                    "stdin is %s: BVH input must come from a regular file, a "
+                    "pipe or a terminal",
+                    kind);
+    else
+      tn_diag_error(diag, path, 0, 0,
+                    "is %s, not a file: BVH input must be a regular file, a "
+                    "pipe or '-' (stdin)",
+                    kind);
+    err = TN_EINVAL;
+    goto done;
+  }
+  if (S_ISREG(st.st_mode) && st.st_size > 0 && (uintmax_t)st.st_size > cap) {
+    tn_diag_error(diag, path, 0, 0,
+                  "the file is %jd bytes, more than the input limit of %s",
+                  (intmax_t)st.st_size, lim);
+    err = TN_ELIMIT;
+    goto done;
+  }
+  /* A regular file is read in one piece of its size (it may still grow
+   * while being read, hence the loop); a stream grows the buffer. Either
+   * way, never more than cap + 1 bytes: the one byte more says "too big". */
+  size_t size = S_ISREG(st.st_mode) ? (size_t)st.st_size + 1 : (size_t)1 << 16;
+  if (size > cap + 1)
+    size = cap + 1;
+  buf = tn_malloc(size);
+  if (!buf) {
+    err = TN_ENOMEM;
+    tn_diag_error(diag, path, 0, 0, "out of memory reading the file");
+    goto done;
+  }
+  for (;;) {
+    if (n == size) {
+      if (n > cap) {
+        tn_diag_error(diag, path, 0, 0,
+                      "the input is larger than the input limit of %s", lim);
+        err = TN_ELIMIT;
+        goto done;
       }
-      char *nb = tn_realloc(buf, cap * 2);
+      size_t grow = size > (cap + 1) / 2 ? cap + 1 : size * 2;
+      char *nb = tn_realloc(buf, grow);
       if (!nb) {
         err = TN_ENOMEM;
-        break;
+        tn_diag_error(diag, path, 0, 0, "out of memory reading the file");
+        goto done;
       }
       buf = nb;
-      cap *= 2;
+      size = grow;
     }
-    size_t k = fread(buf + n, 1, cap - n, f);
-    n += k;
-    if (k == 0) {
-      if (ferror(f))
-        err = TN_EIO;
+    ssize_t k = read(fd, buf + n, size - n);
+    if (k < 0 && errno == EINTR)
+      continue;
+    if (k < 0) {
+      tn_diag_error(diag, path, 0, 0, "read error: %s", strerror(errno));
+      err = TN_EIO;
+      goto done;
+    }
+    if (k == 0)
       break;
-    }
+    n += (size_t)k;
   }
-  int read_errno = errno;
+  if (n > cap) {
+    tn_diag_error(diag, path, 0, 0,
+                  "the input is larger than the input limit of %s", lim);
+    err = TN_ELIMIT;
+  }
+done:
   if (!is_stdin)
-    fclose(f);
-  if (!buf || err) {
-    if (!buf || err == TN_ENOMEM) {
-      tn_diag_error(diag, path, 0, 0, "out of memory reading the file");
-      err = TN_ENOMEM;
-    } else {
-      tn_diag_error(diag, path, 0, 0, "read error: %s", strerror(read_errno));
-    }
-    tn_free(buf);
-    return err;
-  }
-  err = tn_bvh_read_mem(buf, n, path, opts, out, info, diag);
+    close(fd);
+  if (!err)
+    err = tn_bvh_read_mem(buf, n, path, opts, out, info, diag);
   tn_free(buf);
   return err;
 }
@@ -1228,6 +1432,9 @@ static int name_writable(const char *n) {
 
 int tn_bvh_write(const tn_clip *c, const tn_bvh_write_opts *opts, FILE *f) {
   if (!c || !c->skel || !f || c->skel->n_joints <= 0)
+    return TN_EINVAL;
+  /* What the reader would refuse is not written. */
+  if (!(c->frame_time_s > 0) || c->frame_time_s > TN_BVH_MAX_FRAME_TIME_S)
     return TN_EINVAL;
   for (int j = 0; j < c->skel->n_joints; j++)
     if (!c->skel->joints[j].name || (!c->skel->joints[j].end_site &&

@@ -8,6 +8,7 @@
 #include "core/err.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 /* Frame times are f * frame_time_s; a boundary time typed by a user (or
@@ -141,16 +142,51 @@ void tn_clip_sample(const tn_clip *c, double t_s, tn_quat *rot, tn_vec3 *pos) {
   }
 }
 
+void tn_clip_limit_init(tn_clip_limit *l, long max_frames) {
+  memset(l, 0, sizeof *l);
+  l->max_frames = max_frames;
+}
+
+int tn_clip_limit_check(tn_clip_limit *l, double frames) {
+  long max = l && l->max_frames > 0 && l->max_frames < TN_CLIP_MAX_FRAMES
+                 ? l->max_frames
+                 : TN_CLIP_MAX_FRAMES;
+  if (frames <= (double)max) {
+    if (l)
+      l->msg[0] = '\0';
+    return 0;
+  }
+  if (l) {
+    l->frames = frames;
+    if (frames < 1e15)
+      snprintf(l->msg, sizeof l->msg,
+               "%.0f output frames, more than the limit of %ld", frames, max);
+    else
+      snprintf(l->msg, sizeof l->msg,
+               "%g output frames, more than the limit of %ld", frames, max);
+  }
+  return TN_ELIMIT;
+}
+
+double tn_clip_frames_for(double duration_s, double frame_time_s) {
+  return floor(duration_s / frame_time_s + FRAME_EPS) + 1;
+}
+
 int tn_clip_resample(const tn_clip *c, double frame_time_s, tn_clip **out) {
+  return tn_clip_resample_limited(c, frame_time_s, NULL, out);
+}
+
+int tn_clip_resample_limited(const tn_clip *c, double frame_time_s,
+                             tn_clip_limit *lim, tn_clip **out) {
   if (!out)
     return TN_EINVAL;
   *out = NULL;
   if (!c || !(frame_time_s > 0) || !isfinite(frame_time_s))
     return TN_EINVAL;
-  double frames = floor(tn_clip_duration(c) / frame_time_s + FRAME_EPS) + 1;
+  double frames = tn_clip_frames_for(tn_clip_duration(c), frame_time_s);
   if (c->n_frames == 0)
     frames = 0;
-  if (!(frames <= (double)TN_CLIP_MAX_FRAMES))
+  if (tn_clip_limit_check(lim, frames))
     return TN_ELIMIT;
   tn_skeleton *s;
   int err = tn_skeleton_copy(c->skel, &s);

@@ -41,12 +41,38 @@ static inline tn_vec3 *tn_clip_pos(const tn_clip *c, int frame) {
 /* Duration in seconds: (n_frames - 1) * frame_time_s. */
 double tn_clip_duration(const tn_clip *c);
 
+/* A bound on the frames an operation may make, so that a long frame time,
+ * a tiny speed factor or a high rate cannot turn a small clip into millions
+ * of frames (and gigabytes). Operations that make new frames count their
+ * output first and, above max_frames, return TN_ELIMIT before allocating
+ * anything, with the count in frames and a sentence in msg for the caller to
+ * print. Owned by the caller; written by the call, so one per thread. */
+typedef struct tn_clip_limit {
+  long max_frames; /* 0 (or above TN_CLIP_MAX_FRAMES): TN_CLIP_MAX_FRAMES */
+  double frames;   /* on TN_ELIMIT: the output frames asked for */
+  char msg[128];   /* on TN_ELIMIT: "24000001 output frames, more than the
+                      limit of 1000000"; "" otherwise */
+} tn_clip_limit;
+
+void tn_clip_limit_init(tn_clip_limit *l, long max_frames);
+/* 0 when an output of `frames` frames is within l (NULL: within
+ * TN_CLIP_MAX_FRAMES); else TN_ELIMIT with l's frames and msg set. A count
+ * that is not a finite number is over any limit. */
+int tn_clip_limit_check(tn_clip_limit *l, double frames);
+/* The frames at frame_time_s that cover duration_s, as tn_clip_resample
+ * makes them: floor(duration_s / frame_time_s + 1e-4) + 1, as a double so
+ * that a count too large for an int can still be reported. */
+double tn_clip_frames_for(double duration_s, double frame_time_s);
+
 /* Pose at time t_s (clamped to the clip): slerp between the neighbouring
  * frames' rotations, lerp of translations. rot and pos hold n_joints each. */
 void tn_clip_sample(const tn_clip *c, double t_s, tn_quat *rot, tn_vec3 *pos);
 /* A new clip at frame_time_s, sampled with tn_clip_sample over the same
  * duration (the last frame lands on or before the end). */
 int tn_clip_resample(const tn_clip *c, double frame_time_s, tn_clip **out);
+/* The same within lim (may be NULL): TN_ELIMIT before allocating. */
+int tn_clip_resample_limited(const tn_clip *c, double frame_time_s,
+                             tn_clip_limit *lim, tn_clip **out);
 /* A new clip of the frames whose times lie in [t0_s, t1_s]. TN_ERANGE when
  * no frame does. */
 int tn_clip_trim(const tn_clip *c, double t0_s, double t1_s, tn_clip **out);

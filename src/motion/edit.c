@@ -37,18 +37,25 @@ static int check_in_out(const tn_clip *c, tn_clip **out) {
   return 0;
 }
 
-/* Frame count for an output of duration d_s at frame time ft. */
-static int frames_for(double d_s, double ft, int *n) {
-  double frames = floor(d_s / ft + FRAME_EPS) + 1;
+/* Frame count for an output of duration d_s at frame time ft, checked
+ * against lim before anything is allocated. A duration that is not a
+ * number (inf from an overflow) is over any limit. */
+static int frames_for(double d_s, double ft, tn_clip_limit *lim, int *n) {
+  double frames = isnan(d_s) ? HUGE_VAL : tn_clip_frames_for(d_s, ft);
   if (!(frames >= 1))
     frames = 1;
-  if (!(frames <= (double)TN_CLIP_MAX_FRAMES))
+  if (tn_clip_limit_check(lim, frames))
     return TN_ELIMIT;
   *n = (int)frames;
   return 0;
 }
 
 int tn_edit_speed(const tn_clip *c, double k, tn_clip **out) {
+  return tn_edit_speed_limited(c, k, NULL, out);
+}
+
+int tn_edit_speed_limited(const tn_clip *c, double k, tn_clip_limit *lim,
+                          tn_clip **out) {
   int err = check_in_out(c, out);
   if (err)
     return err;
@@ -56,7 +63,7 @@ int tn_edit_speed(const tn_clip *c, double k, tn_clip **out) {
     return TN_EINVAL;
   double d = tn_clip_duration(c), ft = c->frame_time_s;
   int n;
-  if ((err = frames_for(d / k, ft, &n)) || (err = clip_like(c, n, ft, out)))
+  if ((err = frames_for(d / k, ft, lim, &n)) || (err = clip_like(c, n, ft, out)))
     return err;
   for (int f = 0; f < n; f++)
     tn_clip_sample(c, fmin(k * (double)f * ft, d), tn_clip_rot(*out, f),
@@ -65,6 +72,11 @@ int tn_edit_speed(const tn_clip *c, double k, tn_clip **out) {
 }
 
 int tn_edit_shift(const tn_clip *c, double s, tn_clip **out) {
+  return tn_edit_shift_limited(c, s, NULL, out);
+}
+
+int tn_edit_shift_limited(const tn_clip *c, double s, tn_clip_limit *lim,
+                          tn_clip **out) {
   int err = check_in_out(c, out);
   if (err)
     return err;
@@ -74,7 +86,7 @@ int tn_edit_shift(const tn_clip *c, double s, tn_clip **out) {
   if (d + s < -FRAME_EPS * ft)
     return TN_ERANGE;
   int n;
-  if ((err = frames_for(fmax(d + s, 0), ft, &n)) ||
+  if ((err = frames_for(fmax(d + s, 0), ft, lim, &n)) ||
       (err = clip_like(c, n, ft, out)))
     return err;
   for (int f = 0; f < n; f++)
@@ -99,7 +111,7 @@ int tn_edit_trim(const tn_clip *c, double t0_s, double t1_s, tn_clip **out) {
     return tn_clip_slice(c, (int)nearbyint(u), (int)hi + 1, out);
   }
   int n;
-  if ((err = frames_for(fmax(t1 - t0, 0), ft, &n)) ||
+  if ((err = frames_for(fmax(t1 - t0, 0), ft, NULL, &n)) ||
       (err = clip_like(c, n, ft, out)))
     return err;
   for (int f = 0; f < n; f++)
@@ -223,6 +235,11 @@ int tn_edit_warp_eval(const tn_warp_key *keys, int n, const double *t,
 
 int tn_edit_warp(const tn_clip *c, const tn_warp_key *keys, int n,
                  tn_clip **out) {
+  return tn_edit_warp_limited(c, keys, n, NULL, out);
+}
+
+int tn_edit_warp_limited(const tn_clip *c, const tn_warp_key *keys, int n,
+                         tn_clip_limit *lim, tn_clip **out) {
   int err = check_in_out(c, out);
   if (err)
     return err;
@@ -249,7 +266,8 @@ int tn_edit_warp(const tn_clip *c, const tn_warp_key *keys, int n,
     t_end = hi;
   }
   int nf;
-  if ((err = frames_for(t_end, ft, &nf)) || (err = clip_like(c, nf, ft, out))) {
+  if ((err = frames_for(t_end, ft, lim, &nf)) ||
+      (err = clip_like(c, nf, ft, out))) {
     tn_free(block);
     return err;
   }
@@ -269,6 +287,12 @@ static int key_cmp(const void *a, const void *b) {
 
 int tn_edit_align_events(const tn_clip *c, const double *src_s,
                          const double *out_s, int n, tn_clip **out) {
+  return tn_edit_align_events_limited(c, src_s, out_s, n, NULL, out);
+}
+
+int tn_edit_align_events_limited(const tn_clip *c, const double *src_s,
+                                 const double *out_s, int n,
+                                 tn_clip_limit *lim, tn_clip **out) {
   if (out)
     *out = NULL;
   if (!src_s || !out_s || n < 1 || n > TN_CLIP_MAX_FRAMES)
@@ -281,18 +305,23 @@ int tn_edit_align_events(const tn_clip *c, const double *src_s,
     k[i].out_s = out_s[i];
   }
   qsort(k, (size_t)n, sizeof *k, key_cmp);
-  int err = tn_edit_warp(c, k, n, out);
+  int err = tn_edit_warp_limited(c, k, n, lim, out);
   tn_free(k);
   return err;
 }
 
 int tn_edit_resample(const tn_clip *c, double rate_hz, tn_clip **out) {
+  return tn_edit_resample_limited(c, rate_hz, NULL, out);
+}
+
+int tn_edit_resample_limited(const tn_clip *c, double rate_hz,
+                             tn_clip_limit *lim, tn_clip **out) {
   int err = check_in_out(c, out);
   if (err)
     return err;
   if (!(rate_hz > 0) || !isfinite(rate_hz))
     return TN_EINVAL;
-  return tn_clip_resample(c, 1.0 / rate_hz, out);
+  return tn_clip_resample_limited(c, 1.0 / rate_hz, lim, out);
 }
 
 /* ---- values ----------------------------------------------------------------- */

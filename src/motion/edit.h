@@ -10,7 +10,13 @@
  * is untouched. Only joints with rotation channels get new rotations and only
  * joints with position channels get new translations, so a BVH writer can
  * represent every result. Functions are pure and thread-safe on distinct
- * outputs. Times are seconds, angles radians, lengths metres. */
+ * outputs. Times are seconds, angles radians, lengths metres.
+ *
+ * The time operations that can make more frames than they were given
+ * (speed, shift, warp, align, resample) count their output first and return
+ * TN_ELIMIT before allocating it: above TN_CLIP_MAX_FRAMES, or in their
+ * _limited forms above the caller's tn_clip_limit (clip.h; NULL = the hard
+ * cap), which then holds the count and a message. */
 #ifndef TN_MOTION_EDIT_H
 #define TN_MOTION_EDIT_H
 
@@ -23,12 +29,17 @@
  * frames (D the input duration); its last frame is clamped to the input's
  * end. TN_EINVAL for k <= 0 or not finite, TN_ELIMIT if too many frames. */
 int tn_edit_speed(const tn_clip *c, double k, tn_clip **out);
+int tn_edit_speed_limited(const tn_clip *c, double k, tn_clip_limit *lim,
+                          tn_clip **out);
 
 /* m(t) = m0(t - s): s > 0 delays the motion by s seconds, holding the first
  * pose before it; s < 0 advances it, dropping the first |s| seconds. Output
  * frames are at the input's frame time; poses between input frames are
- * interpolated (slerp / lerp). TN_ERANGE when s <= -duration leaves nothing. */
+ * interpolated (slerp / lerp). TN_ERANGE when s <= -duration leaves nothing,
+ * TN_ELIMIT if too many frames. */
 int tn_edit_shift(const tn_clip *c, double s, tn_clip **out);
+int tn_edit_shift_limited(const tn_clip *c, double s, tn_clip_limit *lim,
+                          tn_clip **out);
 
 /* The part of the clip between t0 and t1 (clamped to the clip), starting
  * exactly at t0: when t0 is a frame time (to within 1e-4 frame, the rounding
@@ -61,16 +72,23 @@ int tn_edit_warp_eval(const tn_warp_key *keys, int n, const double *t,
  * TN_ELIMIT for too many frames. */
 int tn_edit_warp(const tn_clip *c, const tn_warp_key *keys, int n,
                  tn_clip **out);
+int tn_edit_warp_limited(const tn_clip *c, const tn_warp_key *keys, int n,
+                         tn_clip_limit *lim, tn_clip **out);
 
 /* Event alignment: make the events that happen at src_s[i] in the clip happen
  * at out_s[i]. The pairs may come in any order; they are sorted by src_s and
  * must then be strictly increasing in both. Equivalent to tn_edit_warp. */
 int tn_edit_align_events(const tn_clip *c, const double *src_s,
                          const double *out_s, int n, tn_clip **out);
+int tn_edit_align_events_limited(const tn_clip *c, const double *src_s,
+                                 const double *out_s, int n,
+                                 tn_clip_limit *lim, tn_clip **out);
 
 /* Resample to rate_hz frames per second over the same duration
- * (tn_clip_resample with frame time 1 / rate_hz). */
+ * (tn_clip_resample_limited with frame time 1 / rate_hz). */
 int tn_edit_resample(const tn_clip *c, double rate_hz, tn_clip **out);
+int tn_edit_resample_limited(const tn_clip *c, double rate_hz,
+                             tn_clip_limit *lim, tn_clip **out);
 
 /* ---- values --------------------------------------------------------------- */
 

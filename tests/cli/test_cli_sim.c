@@ -211,11 +211,15 @@ static void test_bare_bus(void **state) {
   char *last = text + strlen(text) - 2;
   while (last > text && *last != '\n')
     last--;
-  double t, p1, p2;
+  double t, p1, p2, t0, q1, q2;
   assert_int_equal(sscanf(last + 1, "%lf,%lf,%lf", &t, &p1, &p2), 3);
   if (!(p1 > 511.5 && p1 < 512.5))
     fail_msg("last row: %.80s", last + 1);
-  assert_true(p2 == 2048);
+  /* Servo 2 was never told anything: its shaft stays where the emulator
+   * started it (a seeded pose, as a real bus is found), first row to last. */
+  assert_int_equal(sscanf(text + 41, "%lf,%lf,%lf", &t0, &q1, &q2), 3);
+  assert_true(t0 < t);
+  assert_true(q2 == p2 && p2 >= 0 && p2 <= 4095);
   free(text);
   text = tn_test_read_file(trace, NULL);
   assert_non_null(text);
@@ -316,9 +320,15 @@ static void test_usage_errors(void **state) {
   assert_int_equal(tn_test_tendon(NULL, NULL, "sim", "--driver", "dynamixel",
                                   "--ids", "9-2", NULL),
                    1);
-  assert_int_equal(tn_test_tendon(NULL, NULL, "sim", "--driver", "dynamixel",
+  /* A fault on a device that does not exist names it, and the devices
+   * there are; a usage error like a spec that does not parse. */
+  err = NULL;
+  assert_int_equal(tn_test_tendon(NULL, &err, "sim", "--driver", "dynamixel",
                                   "--fault", "arms:drop:0.5", NULL),
-                   1);
+                   2);
+  assert_non_null(strstr(err, "tendon: --fault arms:drop:0.5: no device "
+                              "'arms' (devices: bus)\n"));
+  free(err);
   char *out = NULL;
   assert_int_equal(tn_test_tendon(&out, NULL, "sim", "--help", NULL), 0);
   assert_non_null(strstr(out, "--fault SPEC"));

@@ -4,7 +4,9 @@
  * read round trips of every shared file, in their own and in other rotation
  * orders, with identical FK; the add/replace position conventions; the unit
  * guess; the decimal parser against strtod; a table of malformed files with
- * the line and column of each error; allocation failures; hostile sizes. */
+ * the line and column of each error; allocation failures; hostile sizes;
+ * bounded reading (devices refused, size caps on files, FIFOs and pipes),
+ * the Frame Time bound, and other formats (C3D, ASF, AMC) named as such. */
 #include "testutil.h"
 
 #include "core/alloc.h"
@@ -12,11 +14,18 @@
 #include "motion/bvh.h"
 #include "motion/fk.h"
 
+#include <errno.h>
+#include <fcntl.h>
 #include <float.h>
 #include <math.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
 
 static void assert_near(double a, double b, double eps) {
   if (!(fabs(a - b) <= eps)) {
@@ -1137,6 +1146,11 @@ static const bad_case bad[] = {
     {"Frame Time: missing value", HIER "MOTION\nFrames: 2\nFrame Time:\n", 0,
      TN_EPARSE, 19, 1,
      "unexpected end of file: expected a number after 'Frame Time:'"},
+    {"Frame Time: 100000 s", HIER "MOTION\nFrames: 2\nFrame Time: 100000\n" L19 L20,
+     0, TN_EPARSE, 18, 13, "Frame Time 100000 s is longer than the 10 s limit"},
+    {"Frame Time: just above 10 s",
+     HIER "MOTION\nFrames: 2\nFrame Time: 10.000001\n" L19 L20, 0, TN_EPARSE,
+     18, 13, "Frame Time 10 s is longer than the 10 s limit"},
     {"Frame Time: trailing junk",
      HIER "MOTION\nFrames: 2\nFrame Time: 0.04 junk\n" L19 L20, 0, TN_EPARSE,
      18, 18, "expected the end of the 'Frame Time:' line, found 'junk'"},
@@ -1364,8 +1378,10 @@ static void test_read_file_errors(void **state) {
   assert_non_null(strstr(d.msgs[0].text, "cannot open"));
   assert_string_equal(d.msgs[0].path, "/nonexistent/x.bvh");
   tn_diag_free(&d);
-  /* A folder opens but does not read. */
-  assert_int_equal(tn_bvh_read_file("/", NULL, &c, NULL, &d), TN_EIO);
+  /* A folder is refused unread. */
+  assert_int_equal(tn_bvh_read_file("/", NULL, &c, NULL, &d), TN_EINVAL);
+  assert_int_equal(d.n_errors, 1);
+  assert_non_null(strstr(d.msgs[0].text, "is a folder, not a file"));
   tn_diag_free(&d);
   /* A real file through the wrapper, with a path in the warning. */
   char *dir = tn_test_tmpdir();
@@ -1416,6 +1432,269 @@ static void test_boxing_toes_warning(void **state) {
   free(path);
 }
 
+/* Frame Time 10 s is the longest accepted, and the writer never writes a
+ * clip the reader would refuse (nothing at all reaches the stream). */
+static void test_frame_time_bound(void **state) {
+  (void)state;
+  static const char ten[] = HIER "MOTION\nFrames: 2\nFrame Time: 10\n" L19 L20;
+  tn_clip *c = NULL;
+  assert_int_equal(tn_bvh_read_mem(ten, strlen(ten), "ten.bvh", NULL, &c, NULL,
+                                   NULL),
+                   0);
+  assert_true(c->frame_time_s == 10.0);
+  c->frame_time_s = 10.5;
+  char *buf = NULL;
+  size_t len = 0;
+  FILE *f = open_memstream(&buf, &len);
+  assert_non_null(f);
+  assert_int_equal(tn_bvh_write(c, NULL, f), TN_EINVAL);
+  fclose(f);
+  assert_int_equal(len, 0);
+  free(buf);
+  tn_clip_free(c);
+}
+
+/* A C3D header block and a parameter block header: block 2, key 0x50,
+ * processor byte `proc` (84 = Intel). */
+static size_t fake_c3d(unsigned char *b, size_t cap, unsigned char proc) {
+  assert_true(cap >= 1024);
+  memset(b, 0, 1024);
+  b[0] = 2;
+  b[1] = 0x50;
+  b[2] = 12; /* points */
+  b[512] = 1;
+  b[513] = 0x50;
+  b[514] = 3;
+  b[515] = proc;
+  return 1024;
+}
+
+static void test_other_formats_by_content(void **state) {
+  (void)state;
+  unsigned char b[1024];
+  size_t n = fake_c3d(b, sizeof b, 84);
+  assert_string_equal(tn_bvh_guess_format((const char *)b, n), "C3D");
+  fake_c3d(b, sizeof b, 85);
+  assert_string_equal(tn_bvh_guess_format((const char *)b, n), "C3D");
+  /* The key alone, without a parameter section behind it, is not C3D:
+   * "SPINE" starts with 0x53 0x50. */
+  fake_c3d(b, sizeof b, 0);
+  assert_null(tn_bvh_guess_format((const char *)b, n));
+  assert_null(tn_bvh_guess_format((const char *)b, 600));
+  static const char spine[] = "SPINE 1 2 3\n";
+  assert_null(tn_bvh_guess_format(spine, strlen(spine)));
+  static const char asf[] = "# AST/ASF file generated using VICON\n"
+                            ":version 1.10\n:name VICON\n:units\n  mass 1.0\n";
+  assert_string_equal(tn_bvh_guess_format(asf, strlen(asf)), "ASF");
+  static const char asf2[] = "\n  :bonedata\n  begin\n";
+  assert_string_equal(tn_bvh_guess_format(asf2, strlen(asf2)), "ASF");
+  static const char amc[] = "#!OML:ASF x.ASF\n:FULLY-SPECIFIED\n:DEGREES\n1\n"
+                            "root 1 2 3 4 5 6\nlowerback 1 2 3\n";
+  assert_string_equal(tn_bvh_guess_format(amc, strlen(amc)), "AMC");
+  /* No header keywords: a frame number, then "bone v v v" lines. */
+  static const char amc2[] = "1\r\nroot 22.6 17.5 23.9 -174 -44 172\r\n"
+                             "lowerback 11.6 1.3 -1.4\r\n2\r\n";
+  assert_string_equal(tn_bvh_guess_format(amc2, strlen(amc2)), "AMC");
+  static const char notamc[] = "1\nroot x y\n";
+  assert_null(tn_bvh_guess_format(notamc, strlen(notamc)));
+  assert_null(tn_bvh_guess_format(small_bvh, strlen(small_bvh)));
+  assert_null(tn_bvh_guess_format("", 0));
+  assert_null(tn_bvh_guess_format(NULL, 0));
+  /* The reader says which format it is, in one message at no line. */
+  tn_diag d;
+  tn_diag_init(&d);
+  tn_clip *c = (tn_clip *)1;
+  fake_c3d(b, sizeof b, 84);
+  assert_int_equal(
+      tn_bvh_read_mem((const char *)b, n, "x.c3d", NULL, &c, NULL, &d),
+      TN_ENOTSUP);
+  assert_null(c);
+  assert_int_equal(d.n, 1);
+  assert_int_equal(d.msgs[0].line, 0);
+  assert_string_equal(d.msgs[0].text,
+                      "not a BVH file (looks like C3D; supported: BVH)");
+  tn_diag_free(&d);
+  assert_int_equal(tn_bvh_read_mem(amc, strlen(amc), "x.amc", NULL, &c, NULL,
+                                   &d),
+                   TN_ENOTSUP);
+  assert_string_equal(d.msgs[0].text,
+                      "not a BVH file (looks like AMC; supported: BVH)");
+  tn_diag_free(&d);
+  /* Junk that is no known format stays a parse error at 1:1. */
+  check_bad("junk", "\x01\x02junk", 6, NULL, TN_EPARSE, 1, 1,
+            "expected 'HIERARCHY'");
+}
+
+/* The shared C3D, ASF and AMC files are each named as what they are, and
+ * no shared BVH file is taken for another format. */
+static void test_other_formats_shared(void **state) {
+  (void)state;
+  TN_REQUIRE_MOCAP();
+  static const char *const kinds[][2] = {
+      {".c3d", "C3D"}, {".asf", "ASF"}, {".amc", "AMC"}, {".bvh", NULL}};
+  int seen[4] = {0};
+  for (int k = 0; k < 4; k++) {
+    int n = 0;
+    char **list = tn_test_list_files(kinds[k][0], &n);
+    for (int i = 0; i < n; i++) {
+      tn_diag d;
+      tn_diag_init(&d);
+      tn_clip *c = NULL;
+      int r = tn_bvh_read_file(list[i], NULL, &c, NULL, &d);
+      if (kinds[k][1]) {
+        char want[96];
+        snprintf(want, sizeof want,
+                 "not a BVH file (looks like %s; supported: BVH)", kinds[k][1]);
+        if (r != TN_ENOTSUP || d.n != 1 || strcmp(d.msgs[0].text, want))
+          fail_msg("%s: got %s, %s", list[i], tn_err_name(r),
+                   d.n ? d.msgs[0].text : "no message");
+      } else if (r != 0) {
+        fail_msg("%s: %s", list[i], d.n ? d.msgs[0].text : tn_err_name(r));
+      }
+      tn_clip_free(c);
+      tn_diag_free(&d);
+      seen[k]++;
+    }
+    tn_test_free_list(list);
+  }
+  /* SOURCES.md lists 9 C3D, 4 ASF and 5 AMC files; a folder given by
+   * TN_MOCAP_DIR may hold others, but some of each. */
+  for (int k = 0; k < 4; k++)
+    assert_true(seen[k] >= 1);
+}
+
+static double now_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+}
+
+/* Write an endless stream of "0 " to fd until the reader goes away (EPIPE).
+ * Runs in a child process. */
+_Noreturn static void endless_writer(int fd) {
+  signal(SIGPIPE, SIG_IGN);
+  char chunk[4096];
+  for (size_t i = 0; i < sizeof chunk; i += 2)
+    memcpy(chunk + i, "0 ", 2);
+  const char *head = "HIERARCHY\n";
+  if (write(fd, head, strlen(head)) < 0)
+    _exit(1);
+  for (;;)
+    if (write(fd, chunk, sizeof chunk) < 0)
+      _exit(errno == EPIPE ? 0 : 1);
+}
+
+/* Reading is bounded: devices are refused unread, a regular file above the
+ * limit before it is read, and streams (a FIFO, a pipe on stdin) that never
+ * end once they pass the limit. */
+static void test_read_file_bounds(void **state) {
+  (void)state;
+  tn_diag d;
+  tn_diag_init(&d);
+  tn_clip *c = NULL;
+  const char *devs[] = {"/dev/zero", "/dev/urandom"};
+  for (int i = 0; i < 2; i++) {
+    double t0 = now_s();
+    assert_int_equal(tn_bvh_read_file(devs[i], NULL, &c, NULL, &d), TN_EINVAL);
+    assert_true(now_s() - t0 < 1.0);
+    assert_null(c);
+    assert_int_equal(d.n, 1);
+    assert_string_equal(d.msgs[0].path, devs[i]);
+    assert_non_null(strstr(d.msgs[0].text, "is a character device, not a file"));
+    tn_diag_free(&d);
+  }
+  char *dir = tn_test_tmpdir();
+  char path[4096];
+  snprintf(path, sizeof path, "%s/small.bvh", dir);
+  /* small_bvh and 200000 blank lines after its last frame. */
+  size_t len = strlen(small_bvh) + 200000;
+  char *big = malloc(len);
+  assert_non_null(big);
+  memcpy(big, small_bvh, strlen(small_bvh));
+  memset(big + strlen(small_bvh), '\n', 200000);
+  assert_int_equal(tn_test_write_file(path, big, len), 0);
+  free(big);
+  tn_bvh_read_opts o;
+  tn_bvh_read_opts_init(&o);
+  /* Exactly at the limit reads; one byte under refuses without reading it
+   * (no allocation near its size). */
+  o.max_input_bytes = len;
+  assert_int_equal(tn_bvh_read_file(path, &o, &c, NULL, &d), 0);
+  tn_clip_free(c);
+  c = NULL;
+  o.max_input_bytes = len - 1;
+  biggest = 0;
+  tn_allocator rec = {rec_malloc, rec_realloc, rec_free, NULL};
+  tn_alloc_set(&rec);
+  int r = tn_bvh_read_file(path, &o, &c, NULL, &d);
+  tn_alloc_set(NULL);
+  assert_int_equal(r, TN_ELIMIT);
+  assert_true(biggest < 4096);
+  char want[160];
+  snprintf(want, sizeof want,
+           "the file is %zu bytes, more than the input limit of %zu bytes", len,
+           len - 1);
+  assert_string_equal(d.msgs[0].text, want);
+  tn_diag_free(&d);
+  /* A FIFO whose writer never stops: 1 MiB is read, then refused. */
+  snprintf(path, sizeof path, "%s/fifo", dir);
+  assert_int_equal(mkfifo(path, 0600), 0);
+  pid_t pid = fork();
+  assert_true(pid >= 0);
+  if (pid == 0) {
+    int fd = open(path, O_WRONLY);
+    endless_writer(fd);
+  }
+  o.max_input_bytes = (size_t)1 << 20;
+  double t0 = now_s();
+  assert_int_equal(tn_bvh_read_file(path, &o, &c, NULL, &d), TN_ELIMIT);
+  assert_true(now_s() - t0 < 5.0);
+  assert_string_equal(d.msgs[0].text,
+                      "the input is larger than the input limit of 1 MiB");
+  tn_diag_free(&d);
+  int st;
+  assert_int_equal(waitpid(pid, &st, 0), pid);
+  assert_true(WIFEXITED(st) && WEXITSTATUS(st) == 0); /* it saw EPIPE */
+  /* The same on stdin ("-"), from a pipe. */
+  int p[2];
+  assert_int_equal(pipe(p), 0);
+  pid = fork();
+  assert_true(pid >= 0);
+  if (pid == 0) {
+    close(p[0]);
+    endless_writer(p[1]);
+  }
+  close(p[1]);
+  int saved = dup(0);
+  dup2(p[0], 0);
+  close(p[0]);
+  o.max_input_bytes = 100000;
+  r = tn_bvh_read_file("-", &o, &c, NULL, &d);
+  dup2(saved, 0);
+  close(saved);
+  assert_int_equal(r, TN_ELIMIT);
+  assert_string_equal(
+      d.msgs[0].text,
+      "the input is larger than the input limit of 100000 bytes");
+  tn_diag_free(&d);
+  assert_int_equal(waitpid(pid, &st, 0), pid);
+  assert_true(WIFEXITED(st) && WEXITSTATUS(st) == 0);
+  /* stdin from /dev/zero is a device too. */
+  int z = open("/dev/zero", O_RDONLY);
+  assert_true(z >= 0);
+  saved = dup(0);
+  dup2(z, 0);
+  close(z);
+  r = tn_bvh_read_file("-", NULL, &c, NULL, &d);
+  dup2(saved, 0);
+  close(saved);
+  assert_int_equal(r, TN_EINVAL);
+  assert_non_null(strstr(d.msgs[0].text, "stdin is a character device"));
+  tn_diag_free(&d);
+  tn_test_rmdir(dir);
+  free(dir);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_shared_files_load),
@@ -1442,6 +1721,10 @@ int main(void) {
       cmocka_unit_test(test_alloc_failures),
       cmocka_unit_test(test_read_file_errors),
       cmocka_unit_test(test_boxing_toes_warning),
+      cmocka_unit_test(test_frame_time_bound),
+      cmocka_unit_test(test_other_formats_by_content),
+      cmocka_unit_test(test_other_formats_shared),
+      cmocka_unit_test(test_read_file_bounds),
   };
   return cmocka_run_group_tests_name("bvh", tests, NULL, NULL);
 }
