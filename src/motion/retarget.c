@@ -108,6 +108,7 @@ void tn_retarget_opts_init(tn_retarget_opts *o) {
   o->rest = TN_RT_REST_AUTO;
   o->align_bones = 1;
   o->limits = 1;
+  o->report_to_s = -1;
 }
 
 void tn_retarget_report_free(tn_retarget_report *r) {
@@ -1099,7 +1100,10 @@ int tn_retarget_run(const tn_clip *src, const tn_retarget_source_map *smap,
     tn_retarget_joint_report jr = {0};
     if (report)
       jr.driven = report->joints[k].driven;
-    int e = tn_retarget_limit(t->pos + c, n_out, n_rev, t->period_s, &lim, &jr);
+    int i0, i1;
+    tn_retarget_report_range(o, n_out, t->period_s, &i0, &i1);
+    int e = tn_retarget_limit_range(t->pos + c, n_out, n_rev, t->period_s,
+                                    &lim, &jr, i0, i1);
     if (e) {
       err = e;
       goto done;

@@ -175,9 +175,16 @@ typedef struct tn_retarget_opts {
   int align_bones;          /* per-bone rest alignment (1, the default) */
   int limits;               /* enforce position/velocity/acceleration (1) */
   double rate_hz;           /* 0 = the rig's rate_hz */
+  /* The report's per-frame counters (frames clamped, velocity and
+   * acceleration limited) cover output times [report_from_s,
+   * report_to_s] only: the part of the clip that will be played. The
+   * whole clip is still retargeted and limited. report_to_s <= 0: to the
+   * end. */
+  double report_from_s, report_to_s;
 } tn_retarget_opts;
 
-/* rest AUTO, rest_frame 0, align_bones 1, limits 1, rate_hz 0. */
+/* rest AUTO, rest_frame 0, align_bones 1, limits 1, rate_hz 0, the report
+ * over the whole clip. */
 void tn_retarget_opts_init(tn_retarget_opts *o);
 
 typedef struct tn_retarget_joint_report {
@@ -249,5 +256,14 @@ int tn_retarget_puppet(const tn_retarget_rig *rig, const tn_traj *traj,
 int tn_retarget_limit(double *x, int n, int stride, double h,
                       const tn_retarget_joint *j,
                       tn_retarget_joint_report *rep);
+/* The same, with the counters of rep covering samples [i0, i1) only (the
+ * played range; the whole signal is limited). */
+int tn_retarget_limit_range(double *x, int n, int stride, double h,
+                            const tn_retarget_joint *j,
+                            tn_retarget_joint_report *rep, int i0, int i1);
+/* The sample range [*i0, *i1) of o's report window for n samples of
+ * period h. */
+void tn_retarget_report_range(const tn_retarget_opts *o, int n, double h,
+                              int *i0, int *i1);
 
 #endif

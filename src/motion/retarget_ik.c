@@ -441,8 +441,11 @@ int tn_retarget_run_ik(const tn_clip *src, const tn_retarget_source_map *map,
       int c = tn_traj_find(t, rig->joints[j].name);
       if (c < 0)
         continue;
-      rc = tn_retarget_limit(t->pos + c, t->n_frames, t->n_joints, t->period_s,
-                             &rig->joints[j], report && report->joints ? &report->joints[j] : NULL);
+      int i0, i1;
+      tn_retarget_report_range(&o, t->n_frames, t->period_s, &i0, &i1);
+      rc = tn_retarget_limit_range(
+          t->pos + c, t->n_frames, t->n_joints, t->period_s, &rig->joints[j],
+          report && report->joints ? &report->joints[j] : NULL, i0, i1);
       if (rc != 0)
         goto fail;
     }

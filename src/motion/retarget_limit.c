@@ -94,8 +94,32 @@ static void track(const double *x, int n, int s, int dir, double h, double lo,
 int tn_retarget_limit(double *x, int n, int stride, double h,
                       const tn_retarget_joint *j,
                       tn_retarget_joint_report *rep) {
+  return tn_retarget_limit_range(x, n, stride, h, j, rep, 0, n);
+}
+
+void tn_retarget_report_range(const tn_retarget_opts *o, int n, double h,
+                              int *i0, int *i1) {
+  *i0 = 0;
+  *i1 = n;
+  if (!o || !(h > 0))
+    return;
+  if (o->report_from_s > 0)
+    *i0 = (int)fmin((double)n, floor(o->report_from_s / h + 1e-6));
+  if (o->report_to_s > 0)
+    *i1 = (int)fmin((double)n, floor(o->report_to_s / h + 1e-6) + 1);
+  if (*i1 < *i0)
+    *i1 = *i0;
+}
+
+int tn_retarget_limit_range(double *x, int n, int stride, double h,
+                            const tn_retarget_joint *j,
+                            tn_retarget_joint_report *rep, int i0, int i1) {
   if (!x || n <= 0 || stride <= 0 || !j || !(h > 0) || !(j->min <= j->max))
     return TN_EINVAL;
+  if (i0 < 0)
+    i0 = 0;
+  if (i1 > n)
+    i1 = n;
   double lo = j->min, hi = j->max;
   double vlim = j->vel_max > 0 ? j->vel_max : DBL_MAX;
   double alim = j->acc_max > 0 ? j->acc_max : DBL_MAX;
@@ -112,7 +136,7 @@ int tn_retarget_limit(double *x, int n, int stride, double h,
     r.raw_max = fmax(r.raw_max, v);
     /* Rounding noise at a limit (a twist of 1e-17 on a joint whose range
      * ends at 0) is not worth a count. */
-    if (v < lo - 1e-9 || v > hi + 1e-9)
+    if ((v < lo - 1e-9 || v > hi + 1e-9) && i >= i0 && i < i1)
       r.frames_clamped++;
   }
 
@@ -125,6 +149,8 @@ int tn_retarget_limit(double *x, int n, int stride, double h,
   for (int i = 0; i < n; i++)
     c[i] = clampd(x[(long)i * stride], lo, hi);
   for (int i = 1; i < n; i++) {
+    if (i < i0 || i >= i1)
+      continue;
     if (vlim < DBL_MAX && fabs(c[i] - c[i - 1]) / h > vlim)
       r.frames_vel_limited++;
     if (alim < DBL_MAX && i + 1 < n &&

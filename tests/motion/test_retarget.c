@@ -918,6 +918,47 @@ static void test_limit_step(void **state) {
   assert_true(abs((first + last) / 2 - 100) <= 1);
 }
 
+/* The report window: a signal clamped in its first second and its last
+ * half second (1.5 above max), played only from 1 s to 2 s: the counters
+ * see the played part only. By hand, on the clamped input c: none of
+ * frames 100..200 is clamped; the steps into frames 100 (1 -> -0.5) and
+ * 150 (-0.5 -> 0.8) are too fast; second differences at frames 100, 149
+ * and 150 too large (frame 99's is outside the window). The signal itself
+ * is limited everywhere, the same either way. */
+static void test_limit_report_window(void **state) {
+  (void)state;
+  tn_retarget_joint j = rj("j", -1, tn_v3(0, 0, 0), 1, tn_v3(0, 1, 0));
+  j.min = -1;
+  j.max = 1;
+  j.vel_max = 2;
+  j.acc_max = 10;
+  enum { N = 301 };
+  double x[N], y[N];
+  for (int i = 0; i < N; i++) {
+    x[i] = i < 100 || i > 250 ? 1.5 : i < 150 ? -0.5 : 0.8;
+    y[i] = x[i];
+  }
+  tn_retarget_opts o;
+  tn_retarget_opts_init(&o);
+  o.report_from_s = 1.0;
+  o.report_to_s = 2.0;
+  int i0, i1;
+  tn_retarget_report_range(&o, N, 0.01, &i0, &i1);
+  assert_int_equal(i0, 100);
+  assert_int_equal(i1, 201);
+  tn_retarget_joint_report all = {0}, win = {0};
+  assert_int_equal(tn_retarget_limit(x, N, 1, 0.01, &j, &all), 0);
+  assert_int_equal(tn_retarget_limit_range(y, N, 1, 0.01, &j, &win, i0, i1), 0);
+  assert_int_equal(all.frames_clamped, 100 + 50);
+  assert_int_equal(win.frames_clamped, 0);
+  assert_int_equal(win.frames_vel_limited, 2);
+  assert_int_equal(win.frames_acc_limited, 3);
+  /* the whole signal is limited the same way either way */
+  for (int i = 0; i < N; i++)
+    assert_true(x[i] == y[i]);
+  check_limits(y, N, 1, 0.01, &j);
+}
+
 static void test_limit_feasible_unchanged(void **state) {
   (void)state;
   tn_retarget_joint j = rj("j", -1, tn_v3(0, 0, 0), 1, tn_v3(0, 1, 0));
@@ -1068,6 +1109,7 @@ int main(void) {
       cmocka_unit_test(test_rig_check),
       cmocka_unit_test(test_missing_bones),
       cmocka_unit_test(test_limit_step),
+      cmocka_unit_test(test_limit_report_window),
       cmocka_unit_test(test_limit_feasible_unchanged),
       cmocka_unit_test(test_limit_property),
       cmocka_unit_test(test_retarget_property),
