@@ -1,10 +1,13 @@
 /* Fuzz target for the link URI parser (tn_link_uri_parse, hw/link.h), which
  * reads what users type after `tendon hw ping`, rig `uri:` fields and
- * --link options. The input is the URI (cut at its first NUL). A parsed URI
+ * --link options, and for tn_link_uri_check, the validator `rig check`
+ * relies on. The input is the URI (cut at its first NUL). A parsed URI
  * must hold only terminated, in-bounds parts that satisfy the grammar, and
  * writing it back out must parse to the same parts; the line-settings
- * reader must accept or refuse it without crashing. It does not open any
- * backend. */
+ * reader must accept or refuse it without crashing; the check must refuse
+ * whatever the parser refuses, accept only known schemes, answer only 0,
+ * TN_EINVAL or TN_ENOTSUP, always with a terminated reason, and give the
+ * same verdict twice. It does not open any backend. */
 #include "core/err.h"
 #include "hw/link.h"
 
@@ -37,11 +40,27 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
   s[size] = '\0';
   tn_link_uri u;
   int rc = tn_link_uri_parse(s, &u);
+  char why[96];
+  memset(why, 'x', sizeof why);
+  int chk = tn_link_uri_check(s, NULL, why, sizeof why);
+  if ((chk != 0 && chk != TN_EINVAL && chk != TN_ENOTSUP) ||
+      !memchr(why, '\0', sizeof why) || (chk != 0 && why[0] == '\0') ||
+      (chk == 0 && why[0] != '\0'))
+    abort();
+  if (tn_link_uri_check(s, NULL, NULL, 0) != chk)
+    abort();
   if (rc != 0) {
-    if (rc != TN_EINVAL)
+    if (rc != TN_EINVAL || chk != TN_EINVAL)
       abort();
     free(s);
     return 0;
+  }
+  if (chk == 0) {
+    int known = 0;
+    for (const tn_link_ops *const *b = tn_link_backends(); *b; b++)
+      known |= strcmp((*b)->scheme, u.scheme) == 0;
+    if (!known)
+      abort();
   }
   check_part(u.scheme, sizeof u.scheme);
   check_part(u.target, sizeof u.target);

@@ -2,9 +2,12 @@
  * bytes must come back as 0 or a TN_E code with the diagnostics, never a
  * crash, hang or unbounded allocation. On success the loaded rig must keep
  * the promises of rig.h (parents first, rest inside limits, unit axes,
- * channel ranges containing zero); a broken promise aborts. */
+ * channel ranges containing zero, park inside the channel range and the
+ * joint's limits, limits the streamer can stream, fault thresholds inside
+ * their documented ranges); a broken promise aborts. */
 #include "core/diag.h"
 #include "core/err.h"
+#include "hw/safety.h"
 #include "rig/rig.h"
 #include "rig/skelmap.h"
 
@@ -30,15 +33,29 @@ static void check_rig(const tn_rig *r) {
           j->rest_rad < j->min_rad - 1e-9 || j->rest_rad > j->max_rad + 1e-9 ||
           !(j->vel_rad_s > 0) || !(j->acc_rad_s2 > 0))
         abort();
+      tn_safety_limits lim = {j->min_rad, j->max_rad, j->vel_rad_s,
+                              j->acc_rad_s2};
+      if (tn_safety_limits_streamable(&lim, r->rate_hz, NULL, NULL, 0) ||
+          !(j->track_rad > 0) || j->track_rad > 2 * M_PI + 1e-12)
+        abort();
     }
   }
+  const tn_rig_safety *sf = &r->safety;
+  if (!(sf->tracking_rad > 0) || !(sf->tracking_s > 0) ||
+      sf->tracking_s > 10 || !(sf->park_s >= 0) || sf->park_s > 10 ||
+      !(sf->error_rate > 0) || sf->error_rate > 1 ||
+      !(sf->error_window_s * r->rate_hz >= 1) || sf->error_window_s > 60 ||
+      sf->max_errors < 1)
+    abort();
   if (roots != 1)
     abort();
   for (int i = 0; i < r->n_channels; i++) {
     const tn_rig_channel *c = &r->channels[i];
     if (c->joint < 0 || c->joint >= r->n_joints || c->device < 0 ||
         c->device >= r->n_devices || !(c->min < c->max) || c->zero < c->min ||
-        c->zero > c->max || c->units_per_rad == 0)
+        c->zero > c->max || c->units_per_rad == 0 || !(c->park >= c->min) ||
+        !(c->park <= c->max) ||
+        fabs(c->park_rad - (c->park - c->zero) / c->units_per_rad) > 1e-9)
       abort();
     for (int k = 0; k < i; k++)
       if (r->channels[k].device == c->device &&

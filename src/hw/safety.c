@@ -3,7 +3,10 @@
  * devices or trajectories; the streamer feeds it one target per tick. */
 #include "hw/safety.h"
 
+#include "core/err.h"
+
 #include <math.h>
+#include <stdio.h>
 
 int tn_safety_limits_check(const tn_safety_limits *l) {
   if (!l || !isfinite(l->min_rad) || !isfinite(l->max_rad) ||
@@ -126,4 +129,62 @@ long tn_safety_settle_ticks(const tn_safety_limits *l, double dt) {
   if (ticks > 1e9)
     ticks = 1e9;
   return (long)ceil(ticks) + 8;
+}
+
+#define RAD2DEG (180.0 / 3.14159265358979323846)
+
+int tn_safety_limits_streamable(const tn_safety_limits *l, double rate_hz,
+                                unsigned *culprit, char *why, size_t n) {
+  char dummy[4];
+  if (!why || n == 0) {
+    why = dummy;
+    n = sizeof dummy;
+  }
+  why[0] = '\0';
+  unsigned blame = 0;
+  if (tn_safety_limits_check(l)) {
+    blame = TN_SAFETY_POS;
+    snprintf(why, n,
+             "limits need finite min <= max and velocity and acceleration "
+             "> 0");
+  } else if (!isfinite(rate_hz) || !(rate_hz > 0)) {
+    snprintf(why, n, "the stream rate must be finite and > 0 Hz, not %g",
+             rate_hz);
+  } else {
+    double dt = 1 / rate_hz;
+    /* tn_safety_settle_ticks in seconds, without its cap of 1e9 ticks, so
+     * the message says how long it really would be. */
+    double t = l->vel_rad_s / l->acc_rad_s2 +
+               tn_safety_move_time(l->max_rad - l->min_rad, l->vel_rad_s,
+                                   l->acc_rad_s2);
+    double settle = (ceil(t / dt) + 8) * dt;
+    if (!(settle <= TN_SAFETY_MAX_SETTLE_S)) {
+      /* Blame the term that dominates: crossing the range at full speed
+       * (velocity), or getting to and from speed (acceleration). */
+      double range = l->max_rad - l->min_rad;
+      double cross = range / l->vel_rad_s;
+      double speed = 2 * l->vel_rad_s / l->acc_rad_s2;
+      double tri = 2 * sqrt(range / l->acc_rad_s2);
+      double ramp = speed < tri ? speed : tri;
+      double ticks = 8 * dt;
+      if (ticks > cross && ticks > ramp)
+        blame = 0;
+      else
+        blame = cross >= ramp ? TN_SAFETY_VEL : TN_SAFETY_ACC;
+      snprintf(why, n,
+               "settling from full speed across its range takes %.3g s at "
+               "%g Hz (vel %.3g rad/s = %.3g deg/s, acc %.3g rad/s^2 = %.3g "
+               "deg/s^2, range %.3g deg); at most %g s can be streamed",
+               settle, rate_hz, l->vel_rad_s, l->vel_rad_s * RAD2DEG,
+               l->acc_rad_s2, l->acc_rad_s2 * RAD2DEG, range * RAD2DEG,
+               TN_SAFETY_MAX_SETTLE_S);
+    } else {
+      if (culprit)
+        *culprit = 0;
+      return 0;
+    }
+  }
+  if (culprit)
+    *culprit = blame;
+  return TN_EINVAL;
 }

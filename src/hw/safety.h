@@ -22,6 +22,8 @@
 #ifndef TN_HW_SAFETY_H
 #define TN_HW_SAFETY_H
 
+#include <stddef.h>
+
 /* A joint's limits, SI units. vel and acc must be > 0 and finite;
  * min <= max. */
 typedef struct tn_safety_limits {
@@ -49,6 +51,28 @@ enum {
 
 /* 0 when l is usable (min <= max, all finite, vel and acc > 0), else -1. */
 int tn_safety_limits_check(const tn_safety_limits *l);
+
+/* Longest a joint may take to settle from anywhere: brake from full speed,
+ * then cross its whole range (tn_safety_settle_ticks at the stream's rate,
+ * which is also what the streamer allows a stop). Ten minutes: a stop that
+ * may take longer is not a stop, and a soft start (at most about 1.5 times
+ * this) that long is not a show. 1 deg/s over 360 deg (6 min) still
+ * passes; 1e-9 deg/s, or an acceleration of 1e-9 deg/s^2, does not. */
+#define TN_SAFETY_MAX_SETTLE_S 600.0
+
+/* Whether a joint with limits l can be streamed at rate_hz: l passes
+ * tn_safety_limits_check, rate_hz is finite and > 0, and the settle time
+ * (tn_safety_settle_ticks(l, 1 / rate_hz) ticks) is at most
+ * TN_SAFETY_MAX_SETTLE_S. The one rule for `tendon rig check` and the
+ * streamer, so a rig the checker passes is never refused at play and a rig
+ * that would make play wait forever is refused before it starts.
+ * Returns 0, or TN_EINVAL with a one-line reason in why (SI units with
+ * degrees beside them; may be NULL) and in *culprit (may be NULL) the limit
+ * to blame: TN_SAFETY_VEL (too slow to cross the range), TN_SAFETY_ACC
+ * (too little acceleration to reach or leave speed), TN_SAFETY_POS (the
+ * limits themselves are unusable), or 0 (the rate: too few ticks). */
+int tn_safety_limits_streamable(const tn_safety_limits *l, double rate_hz,
+                                unsigned *culprit, char *why, size_t why_size);
 
 /* Start at x0 (clamped into [min, max]) at rest. */
 void tn_safety_follower_init(tn_safety_follower *f, const tn_safety_limits *l,

@@ -10,6 +10,8 @@
 #include "core/alloc.h"
 #include "core/err.h"
 #include "hw/device.h"
+#include "hw/link.h"
+#include "hw/safety.h"
 #include "rig/rig_yaml.h"
 
 #include <math.h>
@@ -29,6 +31,16 @@
 #define DEFAULT_VEL_DEG_S 300.0
 #define DEFAULT_ACC_DEG_S2 3000.0
 #define MAX_NAME 63
+/* The fault thresholds of the safety section. A hobby servo under load lags
+ * its command by a few degrees and a bus servo by less, so 20 degrees held
+ * for a quarter second is a servo that is stalled, limp or disconnected,
+ * not one that is slow. 5 % of the ticks in a second (3 at 50 Hz) is where
+ * retries stop hiding a bad cable. */
+#define DEFAULT_TRACKING_DEG 20.0
+#define DEFAULT_TRACKING_S 0.25
+#define DEFAULT_PARK_S 0.5
+#define DEFAULT_ERROR_RATE 0.05
+#define DEFAULT_ERROR_WINDOW_S 1.0
 
 /* The canonical bone names as a NULL-terminated list for did-you-mean. */
 static void bone_list(const char *names[TN_BONE_COUNT + 1]) {
@@ -50,79 +62,12 @@ const char *tn_rig_fault_name(tn_rig_fault f) {
 /* --- URIs ------------------------------------------------------------------
  */
 
-static int all_digits(const char *s, size_t n) {
-  if (n == 0)
-    return 0;
-  for (size_t i = 0; i < n; i++)
-    if (s[i] < '0' || s[i] > '9')
-      return 0;
-  return 1;
-}
-
-static int is_hex4(const char *s, size_t n) {
-  if (n != 4)
-    return 0;
-  for (size_t i = 0; i < n; i++) {
-    char c = s[i];
-    if (!((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f') ||
-          (c >= 'A' && c <= 'F')))
-      return 0;
-  }
-  return 1;
-}
-
-/* "PATH?key=N&key=N" with the keys allowed; numbers positive decimal. */
-static int check_path_query(const char *rest, const char *scheme,
-                            const char *const *keys, char *why, size_t ws) {
-  const char *q = strchr(rest, '?');
-  size_t plen = q ? (size_t)(q - rest) : strlen(rest);
-  if (plen == 0) {
-    snprintf(why, ws, "%s: needs a device path, as in %s:/dev/ttyACM0", scheme,
-             scheme);
-    return TN_EINVAL;
-  }
-  if (!q)
-    return 0;
-  const char *p = q + 1;
-  while (*p) {
-    const char *amp = strchr(p, '&');
-    size_t len = amp ? (size_t)(amp - p) : strlen(p);
-    const char *eq = memchr(p, '=', len);
-    if (!eq) {
-      snprintf(why, ws, "%s: option '%.*s' needs a value (key=value)", scheme,
-               (int)(len > 40 ? 40 : len), p);
-      return TN_EINVAL;
-    }
-    size_t kl = (size_t)(eq - p);
-    int known = 0;
-    for (int i = 0; keys[i]; i++)
-      if (strlen(keys[i]) == kl && !memcmp(keys[i], p, kl))
-        known = 1;
-    if (!known) {
-      char list[96];
-      size_t k = 0;
-      list[0] = '\0';
-      for (int i = 0; keys[i] && k < sizeof list - 24; i++)
-        k += (size_t)snprintf(list + k, sizeof list - k, "%s%s", i ? ", " : "",
-                              keys[i]);
-      snprintf(why, ws, "%s: unknown option '%.*s' (expected: %s)", scheme,
-               (int)(kl > 40 ? 40 : kl), p, list);
-      return TN_EINVAL;
-    }
-    const char *v = eq + 1;
-    size_t vl = len - kl - 1;
-    if (!all_digits(v, vl) || vl > 9 || atol(v) <= 0) {
-      snprintf(why, ws, "%s: '%.*s' needs a positive whole number", scheme,
-               (int)(kl > 40 ? 40 : kl), p);
-      return TN_EINVAL;
-    }
-    p += len;
-    if (*p == '&')
-      p++;
-  }
-  return 0;
-}
-
+/* The link layer is the only judge of a URI: tn_link_uri_check runs the same
+ * parser, scheme table and backend checks as tn_link_open, so a rig that
+ * passes `rig check` never fails to open for its URI's form, and a URI
+ * that cannot open is refused here with the link layer's own words. `sim`
+ * is the one URI of the rig file that is not a link: the device exists
+ * only in the simulator. */
 int tn_rig_uri_check(const char *uri, char *why, size_t ws) {
   char dummy[8];
   if (!why || ws == 0) {
@@ -130,81 +75,9 @@ int tn_rig_uri_check(const char *uri, char *why, size_t ws) {
     ws = sizeof dummy;
   }
   why[0] = '\0';
-  if (!uri || !*uri) {
-    snprintf(why, ws, "empty URI");
-    return TN_EINVAL;
-  }
-  for (const char *c = uri; *c; c++)
-    if ((unsigned char)*c <= ' ' || (unsigned char)*c >= 127) {
-      snprintf(why, ws, "URI contains a space or control character");
-      return TN_EINVAL;
-    }
-  if (!strcmp(uri, "sim"))
+  if (uri && !strcmp(uri, "sim"))
     return 0;
-  const char *colon = strchr(uri, ':');
-  if (!colon) {
-    snprintf(why, ws,
-             "no scheme: expected serial:, tcp:, can:, slcan:, usb:, hid: or "
-             "sim");
-    return TN_EINVAL;
-  }
-  size_t sl = (size_t)(colon - uri);
-  const char *rest = colon + 1;
-  if (sl == 6 && !memcmp(uri, "serial", 6)) {
-    static const char *const k[] = {"baud", NULL};
-    return check_path_query(rest, "serial", k, why, ws);
-  }
-  if (sl == 5 && !memcmp(uri, "slcan", 5)) {
-    static const char *const k[] = {"bitrate", "baud", NULL};
-    return check_path_query(rest, "slcan", k, why, ws);
-  }
-  if (sl == 3 && !memcmp(uri, "tcp", 3)) {
-    const char *pc = strrchr(rest, ':');
-    if (!pc || pc == rest) {
-      snprintf(why, ws, "tcp: expected tcp:HOST:PORT");
-      return TN_EINVAL;
-    }
-    const char *port = pc + 1;
-    if (!all_digits(port, strlen(port)) || strlen(port) > 5 || atol(port) < 1 ||
-        atol(port) > 65535) {
-      snprintf(why, ws, "tcp: port must be 1..65535");
-      return TN_EINVAL;
-    }
-    return 0;
-  }
-  if (sl == 3 && !memcmp(uri, "can", 3)) {
-    size_t n = strlen(rest);
-    if (n == 0 || n > 15) {
-      snprintf(why, ws,
-               "can: expected an interface name (can:can0), at most "
-               "15 characters");
-      return TN_EINVAL;
-    }
-    for (size_t i = 0; i < n; i++)
-      if (rest[i] == '/' || rest[i] == ':' || rest[i] == '?') {
-        snprintf(why, ws, "can: interface names have no '/', ':' or '?'");
-        return TN_EINVAL;
-      }
-    return 0;
-  }
-  if ((sl == 3 && !memcmp(uri, "usb", 3)) ||
-      (sl == 3 && !memcmp(uri, "hid", 3))) {
-    const char *pc = strchr(rest, ':');
-    if (!pc || !is_hex4(rest, (size_t)(pc - rest)) ||
-        !is_hex4(pc + 1, strlen(pc + 1))) {
-      snprintf(why, ws,
-               "%.3s: expected %.3s:VID:PID with 4 hex digits each "
-               "(%.3s:1ffb:0089)",
-               uri, uri, uri);
-      return TN_EINVAL;
-    }
-    return 0;
-  }
-  snprintf(why, ws,
-           "unknown scheme '%.*s': expected serial:, tcp:, can:, slcan:, usb:, "
-           "hid: or sim",
-           (int)(sl > 20 ? 20 : sl), uri);
-  return TN_EINVAL;
+  return tn_link_uri_check(uri, NULL, why, ws) ? TN_EINVAL : 0;
 }
 
 /* --- loader state ------------------------------------------------------------
@@ -216,6 +89,7 @@ typedef struct jtmp {
   struct fy_node *parent_node; /* NULL when absent or null */
   const char *parent_name;     /* NULL for the root */
   int ok;                      /* its name was read */
+  int track_set;               /* limits.track given: no safety default */
 } jtmp;
 
 typedef struct loader {
@@ -313,7 +187,8 @@ static int ref_bone(loader *L, struct fy_node *v, struct fy_node *at,
 
 static const char *const joint_keys[] = {"name", "parent", "offset", "type",
                                          "axis", "limits", "rest",   NULL};
-static const char *const limit_keys[] = {"min", "max", "vel", "acc", NULL};
+static const char *const limit_keys[] = {"min", "max", "vel", "acc", "track",
+                                         NULL};
 static const char *const type_names[] = {"revolute", "fixed", NULL};
 
 static void read_axis(loader *L, struct fy_node *v, struct fy_node *at,
@@ -348,13 +223,15 @@ static void read_axis(loader *L, struct fy_node *v, struct fy_node *at,
 }
 
 static void read_limits(loader *L, struct fy_node *v, struct fy_node *at,
-                        tn_rig_joint *j, const char *jname, int *have) {
+                        tn_rig_joint *j, const char *jname, int *have,
+                        int *track_set) {
   tn_rig_yaml *y = &L->y;
   *have = 0;
+  *track_set = 0;
   if (!tn_rig_yaml_is_map(v)) {
     tn_rig_yaml_error(y, v, at,
-                      "'limits' must be a mapping {min, max, vel, acc} in "
-                      "degrees, not %s",
+                      "'limits' must be a mapping {min, max, vel, acc, "
+                      "track} in degrees, not %s",
                       tn_rig_yaml_kind(tn_rig_yaml_is_null(v) ? NULL : v));
     return;
   }
@@ -385,10 +262,25 @@ static void read_limits(loader *L, struct fy_node *v, struct fy_node *at,
     tn_rig_yaml_error(y, n, kn, "'vel' must be greater than 0 deg/s");
     bad = 1;
   }
+  struct fy_node *n_vel = kn ? n : NULL;
   n = tn_rig_yaml_get(y, v, "acc", &kn);
   if (kn && !tn_rig_yaml_num(y, n, kn, "acc", &acc) && !(acc > 0)) {
     tn_rig_yaml_error(y, n, kn, "'acc' must be greater than 0 deg/s^2");
     bad = 1;
+  }
+  struct fy_node *n_acc = kn ? n : NULL;
+  double track;
+  n = tn_rig_yaml_get(y, v, "track", &kn);
+  if (kn && !tn_rig_yaml_num(y, n, kn, "track", &track)) {
+    if (!(track > 0 && track <= 360)) {
+      tn_rig_yaml_error(y, n, kn,
+                        "'track' (the tracking error that faults joint "
+                        "'%s') must lie within (0, 360] degrees, not %g",
+                        jname, track);
+    } else {
+      j->track_rad = track * DEG;
+      *track_set = 1;
+    }
   }
   if (bad)
     return;
@@ -408,6 +300,32 @@ static void read_limits(loader *L, struct fy_node *v, struct fy_node *at,
   j->max_rad = mx * DEG;
   j->vel_rad_s = vel * DEG;
   j->acc_rad_s2 = acc * DEG;
+  /* The streamer's rule (hw/safety.h), checked here so that a rig the
+   * checker passes is never refused at play, and a joint so slow that a
+   * soft start or a stop would never end is refused before play begins.
+   * rate_hz is read before the joints. */
+  tn_safety_limits lim = {.min_rad = j->min_rad,
+                          .max_rad = j->max_rad,
+                          .vel_rad_s = j->vel_rad_s,
+                          .acc_rad_s2 = j->acc_rad_s2};
+  unsigned culprit = 0;
+  char why[240];
+  if (tn_safety_limits_streamable(&lim, L->r->rate_hz, &culprit, why,
+                                  sizeof why)) {
+    struct fy_node *at_node = v;
+    const char *hint = "raise 'rate_hz'";
+    if (culprit == TN_SAFETY_VEL) {
+      at_node = n_vel ? n_vel : v;
+      hint = n_vel ? "raise 'vel'" : "give 'vel'";
+    } else if (culprit == TN_SAFETY_ACC) {
+      at_node = n_acc ? n_acc : v;
+      hint = n_acc ? "raise 'acc'" : "give 'acc'";
+    }
+    tn_rig_yaml_error(y, at_node, v,
+                      "limits of joint '%s' are too small to stream: %s; %s",
+                      jname, why, hint);
+    return;
+  }
   *have = 1;
 }
 
@@ -503,7 +421,7 @@ static void read_joint(loader *L, struct fy_node *item, int idx) {
         y, item, NULL,
         "revolute joint '%s' needs 'limits' {min, max} in degrees", name);
   else
-    read_limits(L, li, lin, j, name, &have_limits);
+    read_limits(L, li, lin, j, name, &have_limits, &t->track_set);
   double rest = 0;
   int rest_ok = 1;
   if (ren)
@@ -709,7 +627,7 @@ static void read_device(loader *L, struct fy_node *item, int idx) {
   } else if (!tn_rig_yaml_str(y, v, kn, "uri", &uri)) {
     char why[200];
     if (tn_rig_uri_check(uri, why, sizeof why))
-      tn_rig_yaml_error(y, v, kn, "malformed URI '%.60s': %s", uri, why);
+      tn_rig_yaml_error(y, v, kn, "bad URI '%.60s': %s", uri, why);
     else
       dv->uri = tn_rig_yaml_strdup(y, uri);
   }
@@ -835,7 +753,7 @@ static void read_devices(loader *L, struct fy_node *seq, struct fy_node *key) {
  */
 
 static const char *const channel_keys[] = {
-    "device", "channel", "zero", "units_per_deg", "min", "max", NULL};
+    "device", "channel", "zero", "units_per_deg", "min", "max", "park", NULL};
 
 static int req_num(loader *L, struct fy_node *map, const char *key,
                    const char *owner, double *out) {
@@ -939,9 +857,43 @@ static void read_channel(loader *L, struct fy_node *key, struct fy_node *spec) {
                       c.min, c.max, c.zero);
     bad = 1;
   }
+  struct fy_node *pkk;
+  struct fy_node *pkn = tn_rig_yaml_get(y, spec, "park", &pkk);
+  double park = 0;
+  if (pkk && tn_rig_yaml_num(y, pkn, pkk, "park", &park))
+    bad = 1;
   if (bad)
     return;
   c.units_per_rad = upd / DEG;
+  const tn_rig_joint *jp = &r->joints[j];
+  if (pkk) {
+    /* Where the servo is left when the figure is switched off, and so the
+     * first command of the next show for a servo that cannot say where it
+     * is: it must be a value the streamer may send. */
+    if (park < c.min || park > c.max) {
+      tn_rig_yaml_error(y, pkn, pkk,
+                        "%s: park %g is outside the channel range [%g, %g]",
+                        owner, park, c.min, c.max);
+      return;
+    }
+    double a = (park - c.zero) / c.units_per_rad;
+    if (jp->max_rad > jp->min_rad &&
+        (a < jp->min_rad - 1e-9 || a > jp->max_rad + 1e-9)) {
+      tn_rig_yaml_error(y, pkn, pkk,
+                        "%s: park %g is %g deg, outside the joint's limits "
+                        "[%g, %g] (nothing may command a joint outside them)",
+                        owner, park, a / DEG, jp->min_rad / DEG,
+                        jp->max_rad / DEG);
+      return;
+    }
+    c.park = park;
+  } else {
+    /* The rest pose, where the figure is parked unless the file says
+     * otherwise; clamped as the driver would clamp it. */
+    double at_rest = c.zero + c.units_per_rad * jp->rest_rad;
+    c.park = at_rest < c.min ? c.min : at_rest > c.max ? c.max : at_rest;
+  }
+  c.park_rad = (c.park - c.zero) / c.units_per_rad;
   for (int k = 0; k < r->n_channels; k++)
     if (r->channels[k].device == c.device &&
         r->channels[k].channel == c.channel) {
@@ -1383,7 +1335,29 @@ static void read_retarget(loader *L, struct fy_node *map, struct fy_node *key) {
  */
 
 static const char *const safety_keys[] = {
-    "soft_start_s", "stop", "watchdog_ms", "on_fault", "max_errors", NULL};
+    "soft_start_s", "stop",    "watchdog_ms", "on_fault",       "max_errors",
+    "tracking_deg", "tracking_s", "park_s", "error_rate", "error_window_s",
+    NULL};
+
+/* A number under key within [lo, hi] (lo excluded when lo_open): 0 with *out
+ * set, or -1 (absent, or reported with its range and unit). */
+static int safety_num(loader *L, struct fy_node *map, const char *key,
+                      double lo, int lo_open, double hi, const char *unit,
+                      double *out) {
+  tn_rig_yaml *y = &L->y;
+  struct fy_node *kn;
+  struct fy_node *v = tn_rig_yaml_get(y, map, key, &kn);
+  double d;
+  if (!kn || tn_rig_yaml_num(y, v, kn, key, &d))
+    return -1;
+  if (!((lo_open ? d > lo : d >= lo) && d <= hi)) {
+    tn_rig_yaml_error(y, v, kn, "'%s' must lie within %c%g, %g] %s, not %g",
+                      key, lo_open ? '(' : '[', lo, hi, unit, d);
+    return -1;
+  }
+  *out = d;
+  return 0;
+}
 
 static void read_safety(loader *L, struct fy_node *map, struct fy_node *key) {
   tn_rig_yaml *y = &L->y;
@@ -1419,6 +1393,47 @@ static void read_safety(loader *L, struct fy_node *map, struct fy_node *key) {
   v = tn_rig_yaml_get(y, map, "max_errors", &kn);
   if (kn && !tn_rig_yaml_int(y, v, kn, "max_errors", 1, 1000, &l))
     s->max_errors = (int)l;
+  if (!safety_num(L, map, "tracking_deg", 0, 1, 360, "degrees", &d))
+    s->tracking_rad = d * DEG;
+  /* tracking_s 0 would fault on a single tick's lag, which is noise (and
+   * the streamer reads 0 as "the default"): the range starts above 0. */
+  if (!safety_num(L, map, "tracking_s", 0, 1, 10, "s", &d))
+    s->tracking_s = d;
+  if (!safety_num(L, map, "park_s", 0, 0, 10, "s", &d))
+    s->park_s = d;
+  int rate_ok = !safety_num(L, map, "error_rate", 0, 1, 1, "(a share of the "
+                            "ticks)", &d);
+  if (rate_ok)
+    s->error_rate = d;
+  int window_ok = !safety_num(L, map, "error_window_s", 0, 1, 60, "s", &d);
+  v = tn_rig_yaml_get(y, map, "error_window_s", &kn);
+  if (window_ok && d * L->r->rate_hz < 1) {
+    tn_rig_yaml_error(y, v, kn,
+                      "'error_window_s' %g s holds no whole tick at %g Hz "
+                      "(at least %g s)",
+                      d, L->r->rate_hz, 1 / L->r->rate_hz);
+    window_ok = 0;
+  }
+  if (window_ok)
+    s->error_window_s = d;
+  else if (s->error_window_s * L->r->rate_hz < 1)
+    s->error_window_s = 1 / L->r->rate_hz; /* the default, below 1 Hz */
+  /* A share so small that the window holds less than one failed tick makes
+   * every single failure a fault, whatever max_errors says: legal, but
+   * rarely what was meant. */
+  double ticks = floor(s->error_window_s * L->r->rate_hz + 1e-9);
+  if ((rate_ok || window_ok) && s->error_rate * ticks < 1) {
+    struct fy_node *at = NULL;
+    if (rate_ok)
+      at = tn_rig_yaml_get(y, map, "error_rate", &kn);
+    if (!at)
+      at = v;
+    tn_rig_yaml_warning(y, at, map,
+                        "error_rate %g of a %g s window is less than one of "
+                        "its %.0f ticks at %g Hz: a single failed tick will be "
+                        "a fault",
+                        s->error_rate, s->error_window_s, ticks, L->r->rate_hz);
+  }
 }
 
 /* --- the whole file --------------------------------------------------------
@@ -1581,6 +1596,14 @@ static void read_root(loader *L, struct fy_node *root) {
   v = tn_rig_yaml_get(y, root, "safety", &kn);
   if (kn)
     read_safety(L, v, kn);
+  /* A window of at least one tick, also at rates below 1 Hz. */
+  if (r->safety.error_window_s * r->rate_hz < 1)
+    r->safety.error_window_s = 1 / r->rate_hz;
+  /* Joints without limits.track fault at the rig's threshold. */
+  for (int i = 0; i < r->n_joints; i++)
+    if (!L->jt[i].track_set)
+      r->joints[i].track_rad =
+          r->joints[i].type == TN_RIG_FIXED ? 0 : r->safety.tracking_rad;
 }
 
 /* Sections are checked in dependency order (joints, devices, channels,
@@ -1634,6 +1657,11 @@ static int load_mem(const char *buf, size_t len, const char *path, tn_diag *d,
   r->safety.watchdog_ms = 250;
   r->safety.on_fault = TN_RIG_FAULT_STOP;
   r->safety.max_errors = 3;
+  r->safety.tracking_rad = DEFAULT_TRACKING_DEG * DEG;
+  r->safety.tracking_s = DEFAULT_TRACKING_S;
+  r->safety.park_s = DEFAULT_PARK_S;
+  r->safety.error_rate = DEFAULT_ERROR_RATE;
+  r->safety.error_window_s = DEFAULT_ERROR_WINDOW_S;
   r->description = tn_strdup("");
   r->path = tn_strdup(path ? path : "");
   L.r = r;

@@ -36,7 +36,10 @@ typedef struct tn_rig_joint {
   double vel_rad_s;        /* velocity limit (> 0) */
   double acc_rad_s2;       /* acceleration limit (> 0) */
   double rest_rad;         /* rest angle, inside [min_rad, max_rad] */
-  int line, col;           /* where the joint is declared */
+  double track_rad; /* tracking error |command - read-back| beyond which the
+                       joint is faulted (limits.track; default
+                       safety.tracking_rad); 0 for fixed joints */
+  int line, col;    /* where the joint is declared */
 } tn_rig_joint;
 
 typedef enum tn_rig_component {
@@ -92,6 +95,11 @@ typedef struct tn_rig_device {
 
 /* A joint's servo: device value = zero + units_per_rad * angle_rad, which
  * must stay inside [min, max] (device units: quarter-microseconds, ticks...).
+ * park is where the servo is left when the figure is switched off, and so
+ * where a servo that cannot report its position is assumed to be at the
+ * next start: the file's `park`, or the joint's rest angle encoded (clamped
+ * into [min, max]). It lies inside [min, max] and park_rad inside the
+ * joint's limits.
  */
 typedef struct tn_rig_channel {
   int joint;            /* index into joints[] */
@@ -100,6 +108,8 @@ typedef struct tn_rig_channel {
   double zero;          /* device value at the joint's zero angle */
   double units_per_rad; /* sign gives the direction; never 0 */
   double min, max;      /* device-side range, min < max, contains zero */
+  double park;          /* device units, inside [min, max] */
+  double park_rad;      /* park decoded: (park - zero) / units_per_rad */
   int line, col;        /* 1-based position in the file */
 } tn_rig_channel;
 
@@ -120,7 +130,20 @@ typedef struct tn_rig_safety {
   tn_rig_stop stop;      /* default TN_RIG_STOP_RAMP_TO_REST */
   int watchdog_ms;       /* no tick for this long means stop (default 250) */
   tn_rig_fault on_fault; /* default TN_RIG_FAULT_STOP */
-  int max_errors; /* consecutive I/O errors that make a fault (default 3) */
+  int max_errors; /* consecutive failed ticks that make a fault (default 3) */
+  /* The fault-safe streamer's thresholds (docs/rig-file.md): */
+  double tracking_rad;   /* tracking error that faults a joint, default for
+                            every joint's track_rad (tracking_deg, default
+                            20 deg; (0, 360] deg) */
+  double tracking_s;     /* how long the error must last (default 0.25;
+                            (0, 10] s) */
+  double park_s;         /* how long the park pose is held before the soft
+                            start of joints whose start is unknown (default
+                            0.5; 0..10 s) */
+  double error_rate;     /* share of failed ticks in the window that makes a
+                            fault (default 0.05; (0, 1]) */
+  double error_window_s; /* that window (default 1; (0, 60] s and at least
+                            one tick) */
 } tn_rig_safety;
 
 typedef struct tn_rig {
@@ -188,8 +211,11 @@ const char *tn_rig_stop_name(tn_rig_stop s);
 const char *tn_rig_fault_name(tn_rig_fault f);
 
 /* Check a device URI: 0, or TN_EINVAL with a one-line reason in why (always
- * NUL-terminated). Accepts serial:PATH[?baud=N], tcp:HOST:PORT, can:IF,
- * slcan:PATH[?bitrate=N], usb:VID:PID, hid:VID:PID (4 hex digits each), sim. */
+ * NUL-terminated; why may be NULL). Accepts `sim` and exactly the URIs the
+ * link layer opens (tn_link_uri_check in hw/link.h: serial:, tcp:, usb:
+ * where built with libusb, null:, their parameters and latency_ms); the
+ * planned schemes can:, slcan:, hid: are refused as "not implemented
+ * yet". */
 int tn_rig_uri_check(const char *uri, char *why, size_t why_size);
 
 /* Levenshtein distance (bytes), capped: returns cap+1 when larger. */

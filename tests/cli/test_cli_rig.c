@@ -17,8 +17,9 @@ static char *src_path(const char *rel) {
 
 static void test_check_ok(void **state) {
   (void)state;
-  static const char *const rigs[] = {"bust", "humanoid", "two_arm", "head"};
-  for (int i = 0; i < 4; i++) {
+  static const char *const rigs[] = {"bust", "humanoid", "two_arm", "head",
+                                     "so_arm"};
+  for (int i = 0; i < 5; i++) {
     char rel[64];
     snprintf(rel, sizeof rel, "config/rigs/%s.yaml", rigs[i]);
     char *p = src_path(rel);
@@ -218,10 +219,101 @@ static void test_detect(void **state) {
   free(dir);
 }
 
+/* rig check takes the link layer's word on URIs: what a link opens passes
+ * (null:, parity, stop bits, latency_ms), the planned schemes are refused
+ * as not implemented, and limits too small to stream are refused with
+ * their position, by the streamer's rule; the same file fails `play` the
+ * same way instead of starting a soft start that never ends. */
+static void test_check_links_and_limits(void **state) {
+  (void)state;
+  char *dir = tn_test_tmpdir();
+  char path[512];
+  snprintf(path, sizeof path, "%s/links.yaml", dir);
+  const char *good =
+      "name: links\n"
+      "joints:\n"
+      "  - {name: a, axis: y, limits: {min: -10, max: 10}}\n"
+      "  - {name: b, parent: a, axis: y, limits: {min: -10, max: 10}}\n"
+      "  - {name: c, parent: b, axis: y, limits: {min: -10, max: 10}}\n"
+      "devices:\n"
+      "  - {name: d1, driver: ssc32, uri: 'null:?baud=115200'}\n"
+      "  - {name: d2, driver: feetech, uri: "
+      "'serial:/dev/ttyUSB0?baud=1000000&parity=even&stop=2'}\n"
+      "  - {name: d3, driver: lx16a, uri: "
+      "'tcp:127.0.0.1:4000?baud=115200&latency_ms=3'}\n"
+      "channels:\n"
+      "  a: {device: d1, channel: 0, zero: 1500, units_per_deg: 10, min: 500, "
+      "max: 2500}\n"
+      "  b: {device: d2, channel: 1, zero: 2048, units_per_deg: 11.378, min: "
+      "0, max: 4095}\n"
+      "  c: {device: d3, channel: 1, zero: 500, units_per_deg: 4.1667, min: "
+      "0, max: 1000}\n";
+  assert_int_equal(tn_test_write_file(path, good, strlen(good)), 0);
+  char *out = NULL, *err = NULL;
+  int rc = tn_test_tendon(&out, &err, "rig", "check", path, NULL);
+  if (rc)
+    fprintf(stderr, "%s", err);
+  assert_int_equal(rc, 0);
+  assert_non_null(strstr(out, ": OK: rig 'links'"));
+  assert_string_equal(err, "");
+  free(out);
+  free(err);
+
+  const char *bad =
+      "name: bad\n"                                                  /* 1 */
+      "joints:\n"                                                    /* 2 */
+      "  - {name: a, axis: y, limits: {min: -90, max: 90, vel: 1e-9}}\n" /* 3 */
+      "devices:\n"                                                   /* 4 */
+      "  - {name: d, driver: cia402, uri: 'can:can0'}\n";            /* 5 */
+  assert_int_equal(tn_test_write_file(path, bad, strlen(bad)), 0);
+  assert_int_equal(tn_test_tendon(&out, &err, "rig", "check", path, NULL), 1);
+  assert_string_equal(out, "");
+  char want[1024];
+  snprintf(want, sizeof want,
+           "tendon: %s:3:57: error: limits of joint 'a' are too small to "
+           "stream: ",
+           path);
+  assert_non_null(strstr(err, want));
+  assert_non_null(strstr(err, "raise 'vel'\n"));
+  snprintf(want, sizeof want,
+           "tendon: %s:5:36: error: bad URI 'can:can0': link scheme 'can' is "
+           "not implemented yet (known: serial, tcp, ",
+           path);
+  assert_non_null(strstr(err, want));
+  snprintf(want, sizeof want, "tendon: %s: 2 errors\n", path);
+  assert_non_null(strstr(err, want));
+  free(out);
+  free(err);
+
+  /* play refuses the same file at load, before any soft start. */
+  const char *slow =
+      "name: slow\n"
+      "joints:\n"
+      "  - {name: a, axis: y, limits: {min: -90, max: 90, vel: 1e-9}}\n"
+      "devices:\n"
+      "  - {name: d, driver: maestro, uri: sim}\n"
+      "channels:\n"
+      "  a: {channel: 0, zero: 6000, units_per_deg: 40, min: 2000, max: "
+      "10000}\n";
+  assert_int_equal(tn_test_write_file(path, slow, strlen(slow)), 0);
+  rc = tn_test_tendon(&out, &err, "play", TN_DEMO_CLIP, "--rig", path, "--sim",
+                      NULL);
+  assert_int_equal(rc, 1);
+  snprintf(want, sizeof want, "%s:3:57: error: limits of joint 'a' are too "
+                              "small to stream",
+           path);
+  assert_non_null(strstr(err, want));
+  free(out);
+  free(err);
+  tn_test_rmdir(dir);
+  free(dir);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_check_ok),
       cmocka_unit_test(test_check_errors),
+      cmocka_unit_test(test_check_links_and_limits),
       cmocka_unit_test(test_show_json),
       cmocka_unit_test(test_detect),
   };

@@ -6,6 +6,8 @@
 #include "core/alloc.h"
 #include "core/diag.h"
 #include "core/err.h"
+#include "hw/link.h"
+#include "hw/safety.h"
 #include "motion/bvh.h"
 #include "motion/retarget.h"
 #include "rig/rig.h"
@@ -47,7 +49,7 @@ static void dump(const tn_diag *d) {
  */
 
 static const char *const example_rigs[] = {"bust", "humanoid", "two_arm",
-                                           "head"};
+                                           "head", "so_arm"};
 
 static void test_examples_load_clean(void **state) {
   (void)state;
@@ -508,18 +510,40 @@ static const err_case cases[] = {
     {"uri: usb pid",
      "name: t\njoints:\n  - {name: a, axis: y, limits: {min: "
      "-1, max: 1}}\ndevices:\n  - {name: d, driver: maestro, "
-     "uri: 'usb:1ffb:89'}\n",
-     5, 37, "4 hex digits"},
+     "uri: 'usb:1ffb:12345'}\n",
+#ifdef TN_HAVE_LIBUSB
+     5, 37, "expected usb:VID:PID[:SERIAL] in hex"},
+#else
+     5, 37, "built without libusb"},
+#endif
     {"uri: baud",
      "name: t\njoints:\n  - {name: a, axis: y, limits: {min: -1, "
      "max: 1}}\ndevices:\n  - {name: d, driver: maestro, uri: "
      "'serial:/dev/ttyACM0?baud=fast'}\n",
-     5, 37, "'baud' needs a positive whole number"},
+     5, 37,
+     "bad URI 'serial:/dev/ttyACM0?baud=fast': bad baud 'fast' (a whole "
+     "number 50..12000000)"},
     {"uri: scheme",
      "name: t\njoints:\n  - {name: a, axis: y, limits: {min: -1, "
      "max: 1}}\ndevices:\n  - {name: d, driver: maestro, uri: "
      "'bluetooth:00:11'}\n",
-     5, 37, "unknown scheme 'bluetooth'"},
+     5, 37, "unknown link scheme 'bluetooth' (known: serial, tcp"},
+    {"uri: planned scheme",
+     "name: t\njoints:\n  - {name: a, axis: y, limits: {min: -1, "
+     "max: 1}}\ndevices:\n  - {name: d, driver: cia402, uri: "
+     "'can:can0'}\n",
+     5, 36, "link scheme 'can' is not implemented yet (known: serial, tcp"},
+    {"uri: serial parameter",
+     "name: t\njoints:\n  - {name: a, axis: y, limits: {min: -1, "
+     "max: 1}}\ndevices:\n  - {name: d, driver: maestro, uri: "
+     "'serial:/dev/ttyACM0?bitrate=9600'}\n",
+     5, 37, "unknown parameter 'bitrate' (known: baud, data, parity, stop, "
+            "latency_ms)"},
+    {"uri: latency",
+     "name: t\njoints:\n  - {name: a, axis: y, limits: {min: -1, "
+     "max: 1}}\ndevices:\n  - {name: d, driver: maestro, uri: "
+     "'tcp:10.0.0.5:4000?latency_ms=fast'}\n",
+     5, 37, "bad latency_ms 'fast' (a whole number 0..10000)"},
     {"options not scalars",
      BASE "  - name: d2\n    driver: ssc32\n    uri: "
           "sim\n    options: {a: [1, 2]}\n",
@@ -626,6 +650,89 @@ static const err_case cases[] = {
      "'watchdog_ms' must be in 1..60000, not 0"},
     {"safety: fault policy", BASE "safety:\n  on_fault: panic\n", 12, 13,
      "unknown fault policy 'panic'"},
+    /* the fault-safe streamer's keys */
+    {"safety: tracking_deg 0", BASE "safety:\n  tracking_deg: 0\n", 12, 17,
+     "'tracking_deg' must lie within (0, 360] degrees, not 0"},
+    {"safety: tracking_deg 361", BASE "safety:\n  tracking_deg: 361\n", 12,
+     17, "'tracking_deg' must lie within (0, 360] degrees, not 361"},
+    {"safety: tracking_deg text", BASE "safety:\n  tracking_deg: far\n", 12,
+     17, "'tracking_deg' must be a number, not 'far'"},
+    {"safety: tracking_s", BASE "safety:\n  tracking_s: -0.1\n", 12, 15,
+     "'tracking_s' must lie within (0, 10] s, not -0.1"},
+    {"safety: tracking_s 0", BASE "safety:\n  tracking_s: 0\n", 12, 15,
+     "'tracking_s' must lie within (0, 10] s, not 0"},
+    {"safety: park_s", BASE "safety:\n  park_s: 11\n", 12, 11,
+     "'park_s' must lie within [0, 10] s, not 11"},
+    {"safety: error_rate 0", BASE "safety:\n  error_rate: 0\n", 12, 15,
+     "'error_rate' must lie within (0, 1] (a share of the ticks), not 0"},
+    {"safety: error_rate 1.5", BASE "safety:\n  error_rate: 1.5\n", 12, 15,
+     "'error_rate' must lie within (0, 1]"},
+    {"safety: error_window_s 0", BASE "safety:\n  error_window_s: 0\n", 12,
+     19, "'error_window_s' must lie within (0, 60] s, not 0"},
+    {"safety: error_window_s 61", BASE "safety:\n  error_window_s: 61\n", 12,
+     19, "'error_window_s' must lie within (0, 60] s, not 61"},
+    {"safety: error_window_s below a tick",
+     "rate_hz: 4\n" BASE "safety:\n  error_window_s: 0.2\n", 13, 19,
+     "'error_window_s' 0.2 s holds no whole tick at 4 Hz (at least 0.25 s)"},
+    {"safety: key near miss", BASE "safety:\n  tracking_dg: 5\n", 12, 3,
+     "did you mean 'tracking_deg'?"},
+    {"limits: track 0",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -1, max: 1, track: 0}\n",
+     5, 38,
+     "'track' (the tracking error that faults joint 'a') must lie within "
+     "(0, 360] degrees, not 0"},
+    {"limits: track 400",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -1, max: 1, track: 400}\n",
+     5, 38, "not 400"},
+    {"limits: track text",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -1, max: 1, track: near}\n",
+     5, 38, "'track' must be a number, not 'near'"},
+    {"limits: key near miss",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -1, max: 1, trak: 5}\n",
+     5, 31, "did you mean 'track'?"},
+    {"channel: park outside the channel",
+     BASE "channels:\n  neck: {device: dev, channel: 0, zero: 6000, "
+          "units_per_deg: 40, min: 3968, max: 8000, park: 9000}\n",
+     12, 94,
+     "channel of joint 'neck': park 9000 is outside the channel range "
+     "[3968, 8000]"},
+    {"channel: park outside the joint",
+     BASE "channels:\n  neck: {device: dev, channel: 0, zero: 6000, "
+          "units_per_deg: 40, min: 3968, max: 8000, park: 7000}\n",
+     12, 94,
+     "channel of joint 'neck': park 7000 is 25 deg, outside the joint's "
+     "limits [-10, 10]"},
+    {"channel: park text",
+     BASE "channels:\n  neck: {device: dev, channel: 0, zero: 6000, "
+          "units_per_deg: 40, min: 3968, max: 8000, park: off}\n",
+     12, 94, "'park' must be a number, not 'off'"},
+    /* limits too small to stream, by the streamer's rule (hw/safety.h) */
+    {"limits: vel too small to stream",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -90, max: 90, vel: 1e-9}\n",
+     5, 38,
+     "limits of joint 'a' are too small to stream: settling from full speed "
+     "across its range takes "},
+    {"limits: vel too small, hint",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -90, max: 90, vel: 1e-9}\n",
+     5, 38, "at most 600 s can be streamed; raise 'vel'"},
+    {"limits: acc too small to stream",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -90, max: 90, vel: 100, acc: 1e-9}\n",
+     5, 48, "too small to stream"},
+    {"limits: acc too small, hint",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -90, max: 90, vel: 100, acc: 1e-9}\n",
+     5, 48, "raise 'acc'"},
+    {"limits: a full turn at 1 deg/s both ways",
+     "name: t\njoints:\n  - name: a\n    axis: y\n"
+     "    limits: {min: -360, max: 360, vel: 1}\n",
+     5, 40, "takes 720 s at 50 Hz (vel 0.0175 rad/s = 1 deg/s"},
 };
 
 static void test_error_table(void **state) {
@@ -693,7 +800,7 @@ static void test_all_errors_in_one_pass(void **state) {
       {7, 5, "unknown key 'parnet' in joint 'neck'; did you mean 'parent'?"},
       {9, 19, "min 30 must be less than max -30"},
       {11, 25, "did you mean 'maestro'?"},
-      {11, 39, "needs a device path"},
+      {11, 39, "bad URI 'serial:': names no port"},
       {13, 3, "unknown joint 'jaw'"},
       {15, 9, "did you mean 'relax'?"},
   };
@@ -770,50 +877,81 @@ static void test_did_you_mean(void **state) {
   assert_int_equal(tn_rig_edit_distance("same", "same", 0), 0);
 }
 
+/* The rig accepts exactly what the link layer accepts, plus `sim`: every
+ * URI here gets the same verdict from tn_rig_uri_check and
+ * tn_link_uri_check (which tests/hw/test_link.c holds to tn_link_open), and
+ * the reason is the link layer's. */
 static void test_uri_check(void **state) {
   (void)state;
-  static const char *const good[] = {"sim",
-                                     "serial:/dev/ttyACM0",
-                                     "serial:/dev/ttyUSB0?baud=1000000",
-                                     "tcp:127.0.0.1:502",
-                                     "tcp:[::1]:8080",
-                                     "tcp:robot.local:5000",
-                                     "can:can0",
-                                     "can:vcan1",
-                                     "slcan:/dev/ttyACM1?bitrate=1000000",
-                                     "usb:1ffb:0089",
-                                     "hid:04D8:00dd"};
+  static const char *const good[] = {
+      "sim",
+      "null:",
+      "null:?baud=1000000",
+      "serial:/dev/ttyACM0",
+      "serial:/dev/ttyUSB0?baud=1000000",
+      "serial:/dev/ttyUSB0?baud=115200&parity=even",
+      "serial:/dev/ttyUSB0?stop=2",
+      "serial:/dev/ttyUSB0?parity=odd&data=7&stop=2&latency_ms=16",
+      "tcp:127.0.0.1:502",
+      "tcp:[::1]:8080",
+      "tcp:robot.local:5000?baud=115200&latency_ms=4",
+#ifdef TN_HAVE_LIBUSB
+      "usb:1ffb:0089",
+      "usb:1ffb:89",
+      "usb:1ffb:008a:00123456",
+#endif
+  };
   static const char *const bad[] = {"",
                                     "simulator",
+                                    "sim:",
                                     "serial:",
                                     "serial:?baud=9600",
                                     "serial:/dev/x?baud=0",
                                     "serial:/dev/x?speed=9600",
                                     "serial:/dev/x?baud",
+                                    "serial:/dev/x?parity=mark",
+                                    "serial:/dev/x?stop=3",
+                                    "serial:/dev/x?baud=9600&baud=9600",
                                     "tcp:host",
                                     "tcp::502",
                                     "tcp:host:0",
                                     "tcp:host:65536",
                                     "tcp:host:80x",
-                                    "can:",
-                                    "can:toolonginterfacename",
+                                    "tcp:host:80?stop=2",
+                                    "null:/dev/x",
+                                    "can:can0",
+                                    "can:vcan1",
+                                    "slcan:/dev/ttyACM1?bitrate=1000000",
+                                    "hid:04D8:00dd",
                                     "usb:1ffb",
-                                    "usb:1ffb:89",
-                                    "hid:xyzw:0001",
+                                    "usb:1ffb:12345",
                                     "ftp:host",
                                     "serial:/dev/tty ACM0"};
-  char why[200];
+  char why[200], lwhy[200];
   for (size_t i = 0; i < sizeof good / sizeof *good; i++) {
     if (tn_rig_uri_check(good[i], why, sizeof why))
       fprintf(stderr, "%s: %s\n", good[i], why);
     assert_int_equal(tn_rig_uri_check(good[i], why, sizeof why), 0);
+    if (strcmp(good[i], "sim") != 0)
+      assert_int_equal(tn_link_uri_check(good[i], NULL, lwhy, sizeof lwhy), 0);
   }
   for (size_t i = 0; i < sizeof bad / sizeof *bad; i++) {
     if (!tn_rig_uri_check(bad[i], why, sizeof why))
       fprintf(stderr, "accepted: '%s'\n", bad[i]);
     assert_int_equal(tn_rig_uri_check(bad[i], why, sizeof why), TN_EINVAL);
     assert_true(why[0] != '\0');
+    assert_true(tn_link_uri_check(bad[i], NULL, lwhy, sizeof lwhy) < 0);
+    assert_string_equal(why, lwhy);
   }
+  assert_int_equal(tn_rig_uri_check("can:can0", why, sizeof why), TN_EINVAL);
+  assert_string_equal(why, "link scheme 'can' is not implemented yet (known: "
+                           "serial, tcp, "
+#ifdef TN_HAVE_LIBUSB
+                           "usb, "
+#endif
+                           "null)");
+  assert_int_equal(tn_rig_uri_check(NULL, why, sizeof why), TN_EINVAL);
+  assert_int_equal(tn_rig_uri_check("sim", NULL, 0), 0);
 }
 
 /* Fail the k-th allocation for every k until a load succeeds: each failure
@@ -1137,6 +1275,211 @@ static void test_detect_demo_clip(void **state) {
   tn_skelmap_set_free(set);
 }
 
+/* ---- the fault-safe streamer's keys ---------------------------------------
+ */
+
+static void test_fault_keys_defaults(void **state) {
+  (void)state;
+  /* BASE: neck [-10, 10], rest 0, on a Maestro channel at 6000 + 40/deg. */
+  const char *text = BASE "channels:\n  neck: " CH_OK "\n";
+  tn_diag d;
+  tn_diag_init(&d);
+  tn_rig *r = NULL;
+  int rc = load_text(text, &d, &r);
+  if (rc || d.n)
+    dump(&d);
+  assert_int_equal(rc, 0);
+  assert_int_equal(d.n, 0);
+  const tn_rig_safety *sf = &r->safety;
+  assert_true(fabs(sf->tracking_rad - 20 * DEG) < 1e-15);
+  assert_true(sf->tracking_s == 0.25);
+  assert_true(sf->park_s == 0.5);
+  assert_true(sf->error_rate == 0.05);
+  assert_true(sf->error_window_s == 1);
+  assert_int_equal(sf->max_errors, 3);
+  int neck = tn_rig_find_joint(r, "neck"), base = tn_rig_find_joint(r, "base");
+  assert_true(fabs(r->joints[neck].track_rad - 20 * DEG) < 1e-15);
+  assert_true(r->joints[base].track_rad == 0); /* fixed: nothing to track */
+  /* park defaults to the rest angle (0) encoded: the channel's zero */
+  const tn_rig_channel *c = tn_rig_joint_channel(r, neck);
+  assert_non_null(c);
+  assert_true(c->park == 6000);
+  assert_true(c->park_rad == 0);
+  tn_rig_free(r);
+  tn_diag_free(&d);
+
+  /* A rest angle away from zero is encoded with the calibration, sign and
+   * all; one that maps past the channel range is clamped into it, as the
+   * driver would clamp it. */
+  text = "name: t\n"
+         "joints:\n"
+         "  - {name: a, axis: y, limits: {min: -30, max: 30}, rest: 10}\n"
+         "  - {name: b, parent: a, axis: y, limits: {min: -30, max: 30}, "
+         "rest: -20}\n"
+         "devices:\n  - {name: dev, driver: maestro, uri: sim}\n"
+         "channels:\n"
+         "  a: {channel: 0, zero: 6000, units_per_deg: -40, min: 3968, max: "
+         "8000}\n"
+         "  b: {channel: 1, zero: 6000, units_per_deg: 40, min: 5500, max: "
+         "8000}\n";
+  tn_diag_init(&d);
+  rc = load_text(text, &d, &r);
+  if (rc)
+    dump(&d);
+  assert_int_equal(rc, 0);
+  c = tn_rig_joint_channel(r, tn_rig_find_joint(r, "a"));
+  assert_true(fabs(c->park - 5600) < 1e-9); /* 6000 - 40 * 10 */
+  assert_true(fabs(c->park_rad - 10 * DEG) < 1e-12);
+  c = tn_rig_joint_channel(r, tn_rig_find_joint(r, "b"));
+  assert_true(c->park == 5500); /* 6000 - 800 = 5200, clamped */
+  assert_true(fabs(c->park_rad - -12.5 * DEG) < 1e-12);
+  assert_true(d.n_warnings >= 1); /* b's limits map outside its range */
+  tn_rig_free(r);
+  tn_diag_free(&d);
+}
+
+static void test_fault_keys_values(void **state) {
+  (void)state;
+  const char *text = "name: t\n"
+                     "rate_hz: 100\n"
+                     "joints:\n"
+                     "  - name: base\n"
+                     "    type: fixed\n"
+                     "  - name: neck\n"
+                     "    parent: base\n"
+                     "    axis: y\n"
+                     "    limits: {min: -10, max: 10, track: 4.5}\n"
+                     "  - name: tilt\n"
+                     "    parent: neck\n"
+                     "    axis: x\n"
+                     "    limits: {min: -10, max: 10}\n"
+                     "devices:\n"
+                     "  - {name: dev, driver: maestro, uri: sim}\n"
+                     "channels:\n"
+                     "  neck: {channel: 0, zero: 6000, units_per_deg: 40, "
+                     "min: 3968, max: 8000, park: 6200}\n"
+                     "  tilt: {channel: 1, zero: 6000, units_per_deg: -40, "
+                     "min: 3968, max: 8000, park: 6400}\n"
+                     "safety:\n"
+                     "  max_errors: 5\n"
+                     "  tracking_deg: 30\n"
+                     "  tracking_s: 0.1\n"
+                     "  park_s: 2.5\n"
+                     "  error_rate: 0.1\n"
+                     "  error_window_s: 0.5\n";
+  tn_diag d;
+  tn_diag_init(&d);
+  tn_rig *r = NULL;
+  int rc = load_text(text, &d, &r);
+  if (rc || d.n)
+    dump(&d);
+  assert_int_equal(rc, 0);
+  assert_int_equal(d.n, 0);
+  const tn_rig_safety *sf = &r->safety;
+  assert_int_equal(sf->max_errors, 5);
+  assert_true(fabs(sf->tracking_rad - 30 * DEG) < 1e-15);
+  assert_true(sf->tracking_s == 0.1);
+  assert_true(sf->park_s == 2.5);
+  assert_true(sf->error_rate == 0.1);
+  assert_true(sf->error_window_s == 0.5);
+  int neck = tn_rig_find_joint(r, "neck"), tilt = tn_rig_find_joint(r, "tilt");
+  /* its own track wins; the other takes the rig's threshold */
+  assert_true(fabs(r->joints[neck].track_rad - 4.5 * DEG) < 1e-15);
+  assert_true(fabs(r->joints[tilt].track_rad - 30 * DEG) < 1e-15);
+  const tn_rig_channel *c = tn_rig_joint_channel(r, neck);
+  assert_true(c->park == 6200);
+  assert_true(fabs(c->park_rad - 5 * DEG) < 1e-12); /* 200 / 40 */
+  c = tn_rig_joint_channel(r, tilt);
+  assert_true(c->park == 6400);
+  assert_true(fabs(c->park_rad - -10 * DEG) < 1e-12); /* at its limit */
+  tn_rig_free(r);
+  tn_diag_free(&d);
+}
+
+/* A share of the window under one tick: legal, but every failure faults,
+ * which the file should hear about at the key that caused it. */
+static void test_error_rate_warning(void **state) {
+  (void)state;
+  const char *text = BASE "safety:\n  error_rate: 0.01\n";
+  tn_diag d;
+  tn_diag_init(&d);
+  tn_rig *r = NULL;
+  assert_int_equal(load_text(text, &d, &r), 0);
+  assert_int_equal(d.n_errors, 0);
+  assert_int_equal(d.n_warnings, 1);
+  assert_int_equal(d.msgs[0].line, 12);
+  assert_int_equal(d.msgs[0].col, 15);
+  assert_non_null(strstr(d.msgs[0].text,
+                         "error_rate 0.01 of a 1 s window is less than one of "
+                         "its 50 ticks at 50 Hz: a single failed tick will be "
+                         "a fault"));
+  tn_rig_free(r);
+  tn_diag_free(&d);
+}
+
+/* The loader refuses exactly what the streamer's rule refuses: right at the
+ * bound and just past it. 600 s of settling at 50 Hz: vel/acc + range/vel
+ * + vel/acc + 8 ticks. */
+static void test_limits_streamable_bound(void **state) {
+  (void)state;
+  /* range 360 deg, acc 100 deg/s^2: settle = 2 v/a + 360/v + 0.16 s.
+   * v = 0.6 deg/s: 0.012 + 600 + 0.16 > 600 (refused); v = 0.61: 590.3
+   * (accepted). */
+  static const struct {
+    const char *vel;
+    int ok;
+  } vels[] = {{"0.6", 0}, {"0.61", 1}, {"300", 1}};
+  for (size_t i = 0; i < 3; i++) {
+    char text[512];
+    snprintf(text, sizeof text,
+             "name: t\njoints:\n  - name: a\n    axis: y\n"
+             "    limits: {min: -180, max: 180, vel: %s, acc: 100}\n",
+             vels[i].vel);
+    tn_diag d;
+    tn_diag_init(&d);
+    tn_rig *r = NULL;
+    int rc = load_text(text, &d, &r);
+    tn_safety_limits lim = {-M_PI, M_PI, atof(vels[i].vel) * DEG, 100 * DEG};
+    int rule = tn_safety_limits_streamable(&lim, 50, NULL, NULL, 0);
+    if ((rc == 0) != vels[i].ok)
+      dump(&d);
+    assert_int_equal(rc == 0, vels[i].ok);
+    assert_int_equal(rule == 0, vels[i].ok);
+    tn_rig_free(r);
+    tn_diag_free(&d);
+  }
+}
+
+static void test_examples_streamable(void **state) {
+  (void)state;
+  /* Every bundled rig passes the streamer's rule at its own rate, so the
+   * new check refuses none of them (test_examples_load_clean loads them). */
+  for (size_t i = 0; i < sizeof example_rigs / sizeof *example_rigs; i++) {
+    char rel[64];
+    snprintf(rel, sizeof rel, "config/rigs/%s.yaml", example_rigs[i]);
+    char *p = src_path(rel);
+    tn_rig *r = NULL;
+    assert_int_equal(tn_rig_load_file(p, NULL, &r), 0);
+    for (int j = 0; j < r->n_joints; j++) {
+      const tn_rig_joint *jj = &r->joints[j];
+      if (jj->type != TN_RIG_REVOLUTE)
+        continue;
+      tn_safety_limits lim = {jj->min_rad, jj->max_rad, jj->vel_rad_s,
+                              jj->acc_rad_s2};
+      assert_int_equal(
+          tn_safety_limits_streamable(&lim, r->rate_hz, NULL, NULL, 0), 0);
+      /* and the new per-joint keys got their defaults */
+      assert_true(jj->track_rad == r->safety.tracking_rad);
+      const tn_rig_channel *c = tn_rig_joint_channel(r, j);
+      assert_true(c->park >= c->min && c->park <= c->max);
+      assert_true(c->park_rad >= jj->min_rad - 1e-9 &&
+                  c->park_rad <= jj->max_rad + 1e-9);
+    }
+    tn_rig_free(r);
+    free(p);
+  }
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_examples_load_clean),
@@ -1151,6 +1494,11 @@ int main(void) {
       cmocka_unit_test(test_euler_axis_warning),
       cmocka_unit_test(test_did_you_mean),
       cmocka_unit_test(test_uri_check),
+      cmocka_unit_test(test_fault_keys_defaults),
+      cmocka_unit_test(test_fault_keys_values),
+      cmocka_unit_test(test_error_rate_warning),
+      cmocka_unit_test(test_limits_streamable_bound),
+      cmocka_unit_test(test_examples_streamable),
       cmocka_unit_test(test_alloc_failures),
       cmocka_unit_test(test_hostile_inputs),
       cmocka_unit_test(test_skelmap_files),
