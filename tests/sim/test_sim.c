@@ -180,6 +180,34 @@ static void test_sim_errors(void **state) {
   tn_hw_device_config d2 = {.name = "bus", .driver = "dynamixel",
                             .options = badopt, .n_options = 1};
   assert_int_equal(tn_sim_new(&s, &d2, 1, NULL, NULL), TN_EINVAL);
+  /* The message names what was refused; a fault without a device goes to
+   * those that can show it. */
+  char msg[256] = "";
+  tn_hw_device_config rig[] = {{.name = "head", .driver = "maestro"},
+                               {.name = "bus", .driver = "dynamixel"}};
+  tn_sim_options m = {.err_msg = msg, .err_msg_size = sizeof msg};
+  m.faults = bad, m.n_faults = 1;
+  assert_int_equal(tn_sim_new(&s, rig, 2, &m, &where), TN_EPARSE);
+  assert_non_null(strstr(msg, "fault 'drop:2': expected"));
+  m.faults = nodev;
+  assert_int_equal(tn_sim_new(&s, rig, 2, &m, &where), TN_EINVAL);
+  assert_string_equal(msg, "fault 'arms:drop:0.1': no device named 'arms' "
+                           "(devices: head, bus)");
+  const char *heat[] = {"head:overheat:2@1s"};
+  m.faults = heat;
+  assert_int_equal(tn_sim_new(&s, rig, 2, &m, &where), TN_ENOTSUP);
+  assert_int_equal(where, 0);
+  assert_non_null(strstr(msg, "fault 'head:overheat:2@1s': device 'head' "
+                              "(maestro) cannot show overheat: a PWM board"));
+  const char *any[] = {"overheat:*@1s", "stall:*@2s"};
+  m.faults = any, m.n_faults = 2;
+  assert_int_equal(tn_sim_new(&s, rig, 2, &m, &where), 0);
+  tn_sim_free(s);
+  assert_int_equal(tn_sim_new(&s, rig, 1, &m, &where), TN_ENOTSUP);
+  assert_non_null(strstr(msg, "no device can show overheat"));
+  m.faults = NULL, m.n_faults = 0;
+  assert_int_equal(tn_sim_new(&s, &odrive, 1, &m, &where), TN_ENOTSUP);
+  assert_string_equal(msg, "device 'x': no emulator for driver 'odrive'");
 }
 
 int main(void) {
