@@ -26,5 +26,12 @@
 int tn_bus_reply_read(tn_dev *d, tn_bus_rx *rx, tn_ns deadline, uint8_t *frame,
                       size_t cap, const char *drv, unsigned id,
                       const char *what);
+/* The same for a reply whose length the request fixes (expect bytes; 0:
+ * unknown): a frame still incomplete at the deadline although as many
+ * bytes as the reply has came is one whose length field was damaged,
+ * TN_ECRC rather than TN_ESHORT. */
+int tn_bus_reply_read_n(tn_dev *d, tn_bus_rx *rx, tn_ns deadline,
+                        uint8_t *frame, size_t cap, size_t expect,
+                        const char *drv, unsigned id, const char *what);
 
 #endif

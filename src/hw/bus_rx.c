@@ -18,14 +18,14 @@ static void clear_bad(tn_bus_rx *rx) {
 void tn_bus_rx_init(tn_bus_rx *rx, tn_bus_find_fn find, tn_bus_valid_fn valid) {
   rx->find = find;
   rx->valid = valid;
-  rx->n = 0;
-  rx->got = 0;
-  clear_bad(rx);
+  tn_bus_rx_reset(rx);
 }
 
 void tn_bus_rx_reset(tn_bus_rx *rx) {
   rx->n = 0;
   rx->got = 0;
+  rx->dropping = 0;
+  rx->skipped = 0;
   clear_bad(rx);
 }
 
@@ -46,6 +46,25 @@ static void consume(tn_bus_rx *rx, size_t k) {
   rx->n -= k;
 }
 
+/* Bytes that are not part of a frame handed out. */
+static void drop(tn_bus_rx *rx, size_t k) {
+  rx->dropping += k < rx->n ? k : rx->n;
+  consume(rx, k);
+}
+
+/* Hand out the valid frame of fl bytes at the buffer's start. */
+static int hand_out(tn_bus_rx *rx, uint8_t *frame, size_t cap, size_t fl) {
+  if (fl > cap) {
+    drop(rx, fl);
+    return TN_ELONG;
+  }
+  memcpy(frame, rx->buf, fl);
+  consume(rx, fl);
+  rx->skipped = rx->dropping;
+  rx->dropping = 0;
+  return (int)fl;
+}
+
 size_t tn_bus_rx_feed(tn_bus_rx *rx, const uint8_t *data, size_t n) {
   size_t room = sizeof rx->buf - rx->n;
   size_t k = n < room ? n : room;
@@ -59,10 +78,10 @@ int tn_bus_rx_next(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
   for (;;) {
     size_t off, fl;
     if (rx->find(rx->buf, rx->n, &off, &fl) != 1) {
-      consume(rx, off);
+      drop(rx, off);
       /* A full buffer the finder cannot use can never become a frame. */
       if (rx->n == sizeof rx->buf)
-        rx->n = 0;
+        drop(rx, rx->n);
       return 0;
     }
     int rc = rx->valid ? rx->valid(rx->buf + off, fl) : 0;
@@ -72,7 +91,7 @@ int tn_bus_rx_next(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
       rx->bad_alone = 0;
       if (off + fl > rx->bad_end)
         rx->bad_end = off + fl;
-      consume(rx, off + 1);
+      drop(rx, off + 1);
       continue;
     }
     if (rx->bad_end && off < rx->bad_end) {
@@ -82,18 +101,13 @@ int tn_bus_rx_next(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
       /* The rejected candidate ended before this frame: a damaged frame
        * of its own, reported before the frame after it. */
       int bad = rx->bad;
-      consume(rx, off);
+      drop(rx, off);
       clear_bad(rx);
+      rx->dropping = 0; /* reported: what follows starts afresh */
       return bad;
     }
-    consume(rx, off);
-    if (fl > cap) {
-      consume(rx, fl);
-      return TN_ELONG;
-    }
-    memcpy(frame, rx->buf, fl);
-    consume(rx, fl);
-    return (int)fl;
+    drop(rx, off);
+    return hand_out(rx, frame, cap, fl);
   }
 }
 
@@ -105,6 +119,7 @@ static int only_damage(const tn_bus_rx *rx) {
 static int take_damage(tn_bus_rx *rx) {
   int bad = rx->bad;
   rx->n = 0;
+  rx->dropping = 0;
   clear_bad(rx);
   return bad;
 }
@@ -125,14 +140,8 @@ int tn_bus_rx_pause(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
       i++;
       continue;
     }
-    consume(rx, i);
-    if (fl > cap) {
-      consume(rx, fl);
-      return TN_ELONG;
-    }
-    memcpy(frame, rx->buf, fl);
-    consume(rx, fl);
-    return (int)fl;
+    drop(rx, i);
+    return hand_out(rx, frame, cap, fl);
   }
   return 0;
 }
@@ -142,7 +151,7 @@ int tn_bus_rx_gap(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
     return take_damage(rx);
   int partial = rx->n > 0;
   while (rx->n) {
-    consume(rx, 1);
+    drop(rx, 1);
     int r = tn_bus_rx_next(rx, frame, cap);
     if (r != 0)
       return r;
@@ -154,7 +163,9 @@ int tn_bus_rx_gap(tn_bus_rx *rx, uint8_t *frame, size_t cap) {
 
 int tn_bus_rx_frame(tn_bus_rx *rx, tn_link *link, tn_ns deadline,
                     tn_ns interbyte_ns, uint8_t *frame, size_t cap) {
-  rx->got = 0;
+  /* Bytes left from the read that brought the last frame are this
+   * reply's first ones. */
+  rx->got = rx->n;
   if (!rx->bad_end && !rx->bad_alone)
     rx->bad = 0;
   int r = tn_bus_rx_next(rx, frame, cap);

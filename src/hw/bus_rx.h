@@ -36,7 +36,12 @@ typedef struct tn_bus_rx {
    * frame of its own, not a false header in front of a real one. */
   size_t bad_end;
   int bad_alone;
-  size_t got; /* bytes tn_bus_rx_frame has read in this call */
+  size_t got; /* bytes tn_bus_rx_frame had for this frame: those left
+                 buffered when it was called and those it read */
+  /* Bytes dropped as noise before the frame last handed out, and since:
+   * a frame from the wrong servo after dropped bytes means the right
+   * servo's reply was there, damaged past recognition. */
+  size_t skipped, dropping;
   size_t n;
   uint8_t buf[TN_BUS_RX_CAP];
 } tn_bus_rx;

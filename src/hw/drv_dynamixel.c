@@ -129,8 +129,9 @@ static int status(tn_dev *d, uint8_t id, int n_params) {
       (size_t)(n_params > 0 ? n_params : 0);
   tn_ns deadline = tn_dev_reply_deadline(d, s->tx_pending, expect);
   s->tx_pending = 0;
-  int r = tn_bus_reply_read(d, &s->rx, deadline, s->frame, sizeof s->frame,
-                            "dynamixel", id, "status packet");
+  int r = tn_bus_reply_read_n(d, &s->rx, deadline, s->frame, sizeof s->frame,
+                              n_params >= 0 ? expect : 0, "dynamixel", id,
+                              "status packet");
   if (r < 0)
     return r;
   int rc =
@@ -160,8 +161,15 @@ static int status(tn_dev *d, uint8_t id, int n_params) {
     return tn_dev_fail(d, rc, "dynamixel: id %u: error byte 0x%02X", id,
                        s->pk.error);
   }
+  size_t skipped = s->rx.skipped;
   tn_link_flush(l);
   tn_bus_rx_reset(&s->rx);
+  /* Another servo's reply after bytes that were no frame: this servo's
+   * reply was there, damaged (its header), and the next one's came. */
+  if (rc == TN_EBADID && skipped)
+    return tn_dev_fail(d, TN_ECRC, "dynamixel: id %u: damaged status packet "
+                       "(%zu bytes that were no frame, then id %u's)", id,
+                       skipped, s->pk.id);
   if (rc == TN_EBADID)
     return tn_dev_fail(d, rc, "dynamixel: status from id %u, expected %u",
                        s->pk.id, id);

@@ -90,8 +90,9 @@ static int reply(tn_dev *d, uint8_t id, int n_params) {
   tn_ns deadline = tn_dev_reply_deadline(
       d, s->tx_pending, (size_t)(TN_FT_MIN_REPLY_LEN + n_params));
   s->tx_pending = 0;
-  int r = tn_bus_reply_read(d, &s->rx, deadline, s->frame, sizeof s->frame,
-                            "feetech", id, "reply");
+  int r = tn_bus_reply_read_n(d, &s->rx, deadline, s->frame, sizeof s->frame,
+                              (size_t)(TN_FT_MIN_REPLY_LEN + n_params),
+                              "feetech", id, "reply");
   if (r < 0)
     return r;
   int rc = tn_ft_reply_decode(s->frame, (size_t)r, id, n_params, &s->pk);
@@ -103,8 +104,15 @@ static int reply(tn_dev *d, uint8_t id, int n_params) {
     tn_dev_count_reply(d);
     return 0;
   }
+  size_t skipped = s->rx.skipped;
   tn_link_flush(l);
   tn_bus_rx_reset(&s->rx);
+  /* Another servo's reply after bytes that were no frame: this servo's
+   * reply was there, damaged (its header), and the next one's came. */
+  if (rc == TN_EBADID && skipped)
+    return tn_dev_fail(d, TN_ECRC, "feetech: id %u: damaged reply (%zu bytes "
+                       "that were no frame, then id %u's)", id, skipped,
+                       s->pk.id);
   if (rc == TN_EBADID)
     return tn_dev_fail(d, rc, "feetech: reply from id %u, expected %u",
                        s->pk.id, id);

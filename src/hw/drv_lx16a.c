@@ -64,8 +64,8 @@ static int query(tn_dev *d, uint8_t id, uint8_t cmd, int n_params) {
     return rc;
   /* The 6-byte request is still leaving; the reply is 6 + n_params. */
   tn_ns deadline = tn_dev_reply_deadline(d, (size_t)k, (size_t)(6 + n_params));
-  int r = tn_bus_reply_read(d, &s->rx, deadline, s->frame, sizeof s->frame,
-                            "lx16a", id, "reply");
+  int r = tn_bus_reply_read_n(d, &s->rx, deadline, s->frame, sizeof s->frame,
+                              (size_t)(6 + n_params), "lx16a", id, "reply");
   if (r < 0)
     return r;
   rc = tn_lx_reply_decode(s->frame, (size_t)r, id, cmd, n_params, &s->pk);
@@ -73,8 +73,13 @@ static int query(tn_dev *d, uint8_t id, uint8_t cmd, int n_params) {
     tn_dev_count_reply(d);
     return 0;
   }
+  size_t skipped = s->rx.skipped;
   tn_link_flush(l);
   tn_bus_rx_reset(&s->rx);
+  if (rc == TN_EBADID && skipped)
+    return tn_dev_fail(d, TN_ECRC, "lx16a: id %u: damaged reply (%zu bytes "
+                       "that were no frame, then id %u's)", id, skipped,
+                       s->pk.id);
   if (rc == TN_EBADID)
     return tn_dev_fail(d, rc, "lx16a: reply from id %u, expected %u", s->pk.id,
                        id);

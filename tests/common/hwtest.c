@@ -64,15 +64,75 @@ static void write_all(int fd, const uint8_t *b, size_t n) {
   }
 }
 
+static int64_t mono_ns(void) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return (int64_t)t.tv_sec * 1000000000 + t.tv_nsec;
+}
+
+static int queue_at(tn_hwtest_pty *p, const uint8_t *b, size_t n,
+                    int64_t due) {
+  while (n) {
+    size_t k = n < sizeof p->later[0].b ? n : sizeof p->later[0].b;
+    if (p->n_later == sizeof p->later / sizeof p->later[0])
+      return -1;
+    /* Kept in due order; equal times keep the order they were queued. */
+    size_t i = p->n_later;
+    while (i > 0 && p->later[i - 1].due > due) {
+      p->later[i] = p->later[i - 1];
+      i--;
+    }
+    p->later[i].due = due;
+    p->later[i].n = k;
+    memcpy(p->later[i].b, b, k);
+    p->n_later++;
+    b += k;
+    n -= k;
+  }
+  return 0;
+}
+
+void tn_hwtest_reply_delay_set(tn_hwtest_pty *p, int64_t delay_ns) {
+  pthread_mutex_lock(&p->mu);
+  p->reply_delay_ns = delay_ns > 0 ? delay_ns : 0;
+  pthread_mutex_unlock(&p->mu);
+}
+
+int tn_hwtest_send_later(tn_hwtest_pty *p, const void *buf, size_t n,
+                         int64_t delay_ns) {
+  return queue_at(p, buf, n, mono_ns() + (delay_ns > 0 ? delay_ns : 0));
+}
+
+/* Write the held replies that are due; the poll timeout (ms) until the
+ * next one, or 1000. */
+static int flush_due(tn_hwtest_pty *p) {
+  int64_t now = mono_ns();
+  size_t k = 0;
+  while (k < p->n_later && p->later[k].due <= now) {
+    write_all(p->master, p->later[k].b, p->later[k].n);
+    k++;
+  }
+  if (k) {
+    memmove(p->later, p->later + k, (p->n_later - k) * sizeof p->later[0]);
+    p->n_later -= k;
+  }
+  if (!p->n_later)
+    return 1000;
+  int64_t ms = (p->later[0].due - now + 999999) / 1000000;
+  return ms < 1 ? 1 : ms > 1000 ? 1000 : (int)ms;
+}
+
 static void *responder(void *arg) {
   tn_hwtest_pty *p = arg;
   for (;;) {
     struct pollfd pf[2] = {{.fd = p->master, .events = POLLIN},
                            {.fd = p->stop_pipe[0], .events = POLLIN}};
-    if (poll(pf, 2, 1000) < 0 && errno != EINTR)
+    int wait_ms = flush_due(p);
+    if (poll(pf, 2, wait_ms) < 0 && errno != EINTR)
       break;
     if (pf[1].revents)
       break;
+    flush_due(p);
     if (!(pf[0].revents & POLLIN)) {
       if (pf[0].revents & (POLLHUP | POLLERR)) {
         /* No slave open right now (between opens): don't spin. */
@@ -92,12 +152,18 @@ static void *responder(void *arg) {
      * mutex in log_bytes orders the two threads. */
     uint8_t fresh[sizeof p->pending];
     memcpy(fresh, p->pending + first_new, (size_t)r);
+    pthread_mutex_lock(&p->mu);
+    int64_t delay = p->reply_delay_ns;
+    pthread_mutex_unlock(&p->mu);
+    int64_t arrived = mono_ns();
     for (;;) {
       uint8_t tx[1024];
       size_t tx_len = 0;
       size_t used =
           p->fn(p->user, p->pending, p->n_pending, tx, sizeof tx, &tx_len);
-      if (tx_len)
+      if (tx_len && delay > 0)
+        queue_at(p, tx, tx_len, arrived + delay);
+      else if (tx_len)
         write_all(p->master, tx, tx_len);
       if (used == 0 || used > p->n_pending)
         break;
@@ -121,6 +187,7 @@ int tn_hwtest_responder_start(tn_hwtest_pty *p, tn_hwtest_fn fn, void *user) {
   p->fn = fn;
   p->user = user;
   p->n_pending = 0;
+  p->n_later = 0;
   if (pthread_create(&p->thread, NULL, responder, p) != 0)
     return -1;
   p->running = 1;

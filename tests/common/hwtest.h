@@ -35,6 +35,15 @@ typedef struct tn_hwtest_pty {
   pthread_cond_t cv;
   uint8_t log[16384];
   size_t log_n;
+  /* replies held back (tn_hwtest_reply_delay_set, tn_hwtest_send_later):
+   * written by the responder thread when due, CLOCK_MONOTONIC ns */
+  int64_t reply_delay_ns;
+  struct tn_hwtest_later {
+    int64_t due;
+    size_t n;
+    uint8_t b[64];
+  } later[128];
+  size_t n_later;
 } tn_hwtest_pty;
 
 /* Open a pty pair in raw mode; uri gets "serial:<slave>?baud=<baud>".
@@ -43,6 +52,17 @@ tn_hwtest_pty *tn_hwtest_pty_open(unsigned baud);
 /* Start/stop the responder thread (stop is idempotent). 0 or -1. */
 int tn_hwtest_responder_start(tn_hwtest_pty *p, tn_hwtest_fn fn, void *user);
 void tn_hwtest_responder_stop(tn_hwtest_pty *p);
+/* Hold every reply the responder makes for delay_ns after the request that
+ * caused it arrived (0: answer at once): a device that answers late. The
+ * device side's own timing, not a test waiting. */
+void tn_hwtest_reply_delay_set(tn_hwtest_pty *p, int64_t delay_ns);
+/* From inside a responder function: write bytes (up to 64) delay_ns from
+ * now, after those already queued for an earlier time. A fake bus of
+ * servos each answering late schedules each reply here. 0 or -1 (queue
+ * full, too long). */
+int tn_hwtest_send_later(tn_hwtest_pty *p, const void *buf, size_t n,
+                         int64_t delay_ns);
+
 /* Copy of the bytes the device side has received and acted on (the
  * responder has run on them; up to cap); returns the total count (may
  * exceed cap). */
