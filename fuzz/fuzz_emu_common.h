@@ -26,9 +26,12 @@ static inline int tn_fuzz_emu_run(const char *driver, const tn_hw_option *opts,
   tn_emu *e;
   if (tn_emu_new(&e, &c, 0) != 0)
     return 0;
+  /* A PWM board refuses overload (TN_ENOTSUP); the rest apply to all. */
   static const char *const faults[] = {"stall:1@0.01s", "overload:2@0.02s",
-                                       "brownout@0.05s", "corrupt:0.1"};
-  for (int i = 0; i < 4; i++) {
+                                       "brownout@0.05s", "corrupt:0.1",
+                                       "silent:0.03s+0.01s"};
+  tn_emu_samples_set(e, 5000000);
+  for (int i = 0; i < 5; i++) {
     tn_sim_fault f;
     if (tn_sim_fault_parse(faults[i], &f) == 0)
       tn_emu_add_fault(e, &f);
