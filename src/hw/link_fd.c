@@ -64,6 +64,7 @@ static int os_fail(tn_link *l, unsigned flags, int e, const char *what) {
 int tn_fd_write(tn_link *l, int fd, unsigned flags, const uint8_t *buf,
                 size_t len, size_t *sent, tn_ns deadline) {
   size_t done = 0;
+  int hangups = 0;
   *sent = 0;
   while (done < len) {
     ssize_t r = (flags & TN_FD_SOCKET)
@@ -72,6 +73,7 @@ int tn_fd_write(tn_link *l, int fd, unsigned flags, const uint8_t *buf,
     if (r > 0) {
       done += (size_t)r;
       *sent = done;
+      hangups = 0;
       continue;
     }
     if (r < 0 && errno != EINTR && errno != EAGAIN && errno != EWOULDBLOCK)
@@ -85,7 +87,12 @@ int tn_fd_write(tn_link *l, int fd, unsigned flags, const uint8_t *buf,
       return tn_link_fail(l, TN_ETIMEOUT, 0,
                           "write %s: %zu of %zu bytes by the deadline",
                           tn_link_uri_text(l), done, len);
-    if ((ev & (POLLHUP | POLLERR | POLLNVAL)) && !(ev & POLLOUT))
+    /* A hang-up with POLLOUT still set gets one more write (which reports
+     * the errno); a second pass without progress is the answer, so a
+     * descriptor that keeps polling "hung up, writable" and refusing
+     * cannot spin until the deadline. */
+    if ((ev & (POLLHUP | POLLERR | POLLNVAL)) &&
+        (!(ev & POLLOUT) || ++hangups > 1))
       return tn_link_fail(l, gone_code(flags), 0, "write %s: hung up",
                           tn_link_uri_text(l));
   }
