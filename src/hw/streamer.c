@@ -130,7 +130,7 @@ struct tn_stream {
   int hurried;
   double cpu_sum_us;
   pthread_t th;
-  int started, joined;
+  int prepared, started, joined;
   volatile sig_atomic_t stop_req;
   char errmsg[256];
   tn_stream_result res;
@@ -1571,10 +1571,10 @@ static int check_devices(tn_stream *s) {
   return 0;
 }
 
-int tn_stream_start(tn_stream *s) {
+int tn_stream_prepare(tn_stream *s) {
   if (!s)
     return TN_EINVAL;
-  if (s->started)
+  if (s->started || s->prepared)
     return TN_ESTATE;
   s->errmsg[0] = '\0';
   int rc = check_devices(s);
@@ -1623,6 +1623,20 @@ int tn_stream_start(tn_stream *s) {
     arm_device_watchdog(s, d, 0);
     if (d->st.watchdog != 1)
       d->wd_ns = 0;
+  }
+  s->prepared = 1;
+  return 0;
+}
+
+int tn_stream_start(tn_stream *s) {
+  if (!s)
+    return TN_EINVAL;
+  if (s->started)
+    return TN_ESTATE;
+  if (!s->prepared) {
+    int rc = tn_stream_prepare(s);
+    if (rc < 0)
+      return rc;
   }
   pthread_attr_t attr;
   pthread_attr_init(&attr);

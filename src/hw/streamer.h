@@ -308,12 +308,16 @@ void tn_stream_free(tn_stream *s);
 /* Budget reports are available right after tn_stream_new. */
 const tn_budget_report *tn_stream_budget(const tn_stream *s, int device);
 
-/* Check every device's presence, read and validate start poses, set
- * on-device speed limits, switch torque on, arm the watchdogs and start the
- * thread; nothing is commanded before every check has passed. 0, TN_ESTATE
- * (already started), TN_EIO (thread creation failed), or the presence
- * check's error (TN_ETIMEOUT, ...) with tn_stream_errmsg naming the device.
- * After a failure nothing was sent but the checks themselves. */
+/* Everything before the first command, on the calling thread: check every
+ * device's presence, read and validate start poses (tn_stream_joint_stats
+ * then says how each joint will start), set on-device speed limits, switch
+ * torque on, arm the watchdogs. 0, TN_ESTATE (already prepared or started),
+ * or the presence check's error (TN_ETIMEOUT, ...) with tn_stream_errmsg
+ * naming the device; after a failure nothing was sent but the checks. */
+int tn_stream_prepare(tn_stream *s);
+/* Prepare (when not done yet) and start the thread. 0, TN_ESTATE (already
+ * started), TN_EIO (thread creation failed), or tn_stream_prepare's
+ * errors. */
 int tn_stream_start(tn_stream *s);
 /* Why tn_stream_start failed ("" when it did not). */
 const char *tn_stream_errmsg(const tn_stream *s);
