@@ -1,7 +1,10 @@
 /* `tendon hw list | ping | move`: find serial ports and known USB devices,
- * ask devices who they are, and move one rig joint for calibration. It
- * talks to hardware only through hw/device.h and hw/link_list.h, and never
- * streams (that is `tendon play`'s work). */
+ * ask devices who they are, and move one rig joint for calibration. ping
+ * and move first check that the device answers (tn_dev_check), so a wrong
+ * port, a wrong baud or an unpowered bus fails with a message that says
+ * so instead of "moved"; --no-check is for write-only wiring. It talks to
+ * hardware only through hw/device.h and hw/link_list.h, and never streams
+ * (that is `tendon play`'s work). */
 #include "cli/cli.h"
 
 #include "core/err.h"
@@ -27,9 +30,9 @@ static void usage(FILE *f) {
   fprintf(f,
           "usage: tendon hw list [--json] [--all-usb]\n"
           "       tendon hw ping URI --driver NAME [--ids A-B] "
-          "[--option KEY=VALUE]...\n"
+          "[--option KEY=VALUE]... [--no-check]\n"
           "       tendon hw move --rig FILE --joint NAME --deg X "
-          "[--speed DEG_S]\n"
+          "[--speed DEG_S] [--no-check]\n"
           "\n"
           "list   serial ports (with USB VID:PID, product and serial where\n"
           "       sysfs has them) and USB devices tendon has a driver for\n"
@@ -38,7 +41,14 @@ static void usage(FILE *f) {
           "       the range (bus servos; Pololu-protocol device numbers);\n"
           "       prints model, firmware and position (device units)\n"
           "move   move one joint of a rig to X degrees, clamped to the\n"
-          "       joint's limits, at --speed or the joint's velocity limit\n"
+          "       joint's limits, at --speed or the joint's velocity limit;\n"
+          "       a servo whose start position cannot be read (hobby PWM\n"
+          "       servos) moves at its own speed, and move says so\n"
+          "\n"
+          "Both first check that the device answers (each bus ID, or the\n"
+          "controller) and fail (exit 1) naming the port and baud when it\n"
+          "does not. --no-check skips that, for write-only wiring (a TTL\n"
+          "line with no return wire).\n"
           "\n"
           "URIs: serial:/dev/ttyACM0?baud=115200, tcp:HOST:PORT, "
           "usb:1ffb:008a\n"
@@ -185,14 +195,41 @@ static int parse_ids(const char *s, int max_id, int *lo, int *hi) {
   return 0;
 }
 
+/* "serial:/dev/ttyUSB0 at 1000000 baud" for messages. */
+static void port_text(tn_dev *d, char *buf, size_t n) {
+  const tn_link *l = tn_dev_link_const(d);
+  unsigned baud = (unsigned)tn_link_line(l)->baud;
+  if (baud)
+    snprintf(buf, n, "%s at %u baud", tn_link_uri_text(l), baud);
+  else
+    snprintf(buf, n, "%s", tn_link_uri_text(l));
+}
+
+/* The presence check before anything is sent: 0 to go on, or TN_EXIT_FAIL
+ * after printing why. A protocol that cannot answer as configured (write
+ * only) is a note, not a failure. */
+static int presence(tn_dev *d) {
+  char msg[512];
+  int rc = tn_dev_check(d, msg, sizeof msg);
+  if (rc == 0)
+    return 0;
+  if (rc == TN_ENOTSUP) {
+    fprintf(stderr, "tendon: %s\n", msg);
+    return 0;
+  }
+  return tn_cli_fail("%s", msg[0] ? msg : tn_strerror(rc));
+}
+
 static int cmd_ping(int argc, char **argv) {
   const char *uri = NULL, *driver = NULL, *ids = NULL, *v;
   tn_hw_option opts[MAX_OPTS];
   char *optbuf[MAX_OPTS];
-  int nopt = 0, rc;
+  int nopt = 0, rc, check = 1;
   int status = TN_EXIT_OK;
   for (int i = 2; i < argc; i++) {
-    if ((rc = tn_cli_opt(argc, argv, &i, "--driver", &v))) {
+    if (!strcmp(argv[i], "--no-check")) {
+      check = 0;
+    } else if ((rc = tn_cli_opt(argc, argv, &i, "--driver", &v))) {
       if (rc < 0)
         goto usage_out;
       driver = v;
@@ -266,6 +303,21 @@ static int cmd_ping(int argc, char **argv) {
     status = tn_cli_fail("%s", msg[0] ? msg : tn_strerror(rc));
     goto out;
   }
+  /* A controller without --ids: the presence check is its ping, with the
+   * message naming port and baud. (With --ids the scan itself is the
+   * check: a missing ID is what it looks for.) The check's Get Errors
+   * clears a Maestro's error register: its bits are kept for the line
+   * printed below. */
+  uint32_t seen_bits = 0;
+  if (check && !ids && !bus) {
+    if ((status = presence(d)) != 0) {
+      tn_dev_close(d);
+      goto out;
+    }
+    tn_dev_stats st0;
+    tn_dev_stats_get(d, &st0);
+    seen_bits = st0.last_error_bits;
+  }
   int found = 0, hard = 0;
   int n_ping = ids ? hi - lo + 1 : 1;
   for (int k = 0; k < n_ping && !hard; k++) {
@@ -306,17 +358,23 @@ static int cmd_ping(int argc, char **argv) {
     }
     tn_dev_stats st;
     tn_dev_stats_get(d, &st);
-    if (st.last_error_bits) {
+    uint32_t bits = st.last_error_bits | (k == 0 ? seen_bits : 0);
+    if (bits) {
       char text[256];
-      tn_dev_error_bits_describe(d, st.last_error_bits, text, sizeof text);
+      tn_dev_error_bits_describe(d, bits, text, sizeof text);
       printf(", errors: %s", text);
     }
     printf("\n");
   }
+  char where[TN_LINK_URI_MAX + 32];
+  port_text(d, where, sizeof where);
   tn_dev_close(d);
   if (ids)
     fprintf(stderr, "tendon: %d device(s) answered on IDs %d-%d\n", found, lo,
             hi);
+  if (ids && !found)
+    fprintf(stderr, "tendon: nothing answered on %s (wrong port or baud, no "
+            "power, or no return line?)\n", where);
   status = found ? TN_EXIT_OK : TN_EXIT_FAIL;
   goto out;
 usage_out:
@@ -332,9 +390,11 @@ out:
 static int cmd_move(int argc, char **argv) {
   const char *rig_path = NULL, *joint = NULL, *deg_s = NULL, *speed_s = NULL;
   const char *v;
-  int rc;
+  int rc, check = 1;
   for (int i = 2; i < argc; i++) {
-    if ((rc = tn_cli_opt(argc, argv, &i, "--rig", &v))) {
+    if (!strcmp(argv[i], "--no-check")) {
+      check = 0;
+    } else if ((rc = tn_cli_opt(argc, argv, &i, "--rig", &v))) {
       if (rc < 0)
         return TN_EXIT_USAGE;
       rig_path = v;
@@ -409,6 +469,27 @@ static int cmd_move(int argc, char **argv) {
     status = tn_cli_fail("%s", msg[0] ? msg : tn_strerror(rc));
     goto out;
   }
+  if (check && (status = presence(d)) != 0)
+    goto out;
+  status = TN_EXIT_FAIL;
+  /* Where the joint is now. A hobby servo on a PWM board cannot say: the
+   * Maestro reports the pulse it puts out (0 while the channel is off),
+   * the SSC-32 nothing the driver trusts. Without it no one can ramp the
+   * first move: the servo goes to the target at its own full speed, and
+   * on a PWM board the controller's own speed limit starts only once it
+   * has a pulse to ramp from. */
+  double cur = (double)NAN;
+  const char *why = NULL;
+  if (!(tn_dev_caps(d) & TN_DEV_CAP_READ_POS))
+    why = "the device cannot read positions";
+  else if ((rc = tn_dev_read_positions(d, NULL, &cur, 1)) < 0)
+    why = tn_dev_errmsg(d)[0] ? tn_dev_errmsg(d) : tn_strerror(rc);
+  else if (!isfinite(cur))
+    why = "the channel is off";
+  char why_buf[256] = "";
+  if (why)
+    snprintf(why_buf, sizeof why_buf, "%s", why);
+  int bus = (tn_dev_caps(d) & TN_DEV_CAP_BUS_IDS) != 0;
   rc = tn_dev_set_speed(d, 0, speed);
   tn_ns move_ns = 0;
   if (rc == TN_ENOTSUP && (tn_dev_caps(d) & TN_DEV_CAP_MOVE_TIME)) {
@@ -416,23 +497,34 @@ static int cmd_move(int argc, char **argv) {
      * is distance / speed. Without a present position the distance is
      * taken from the farther joint limit, so the move is never faster
      * than asked; it may be slower. */
-    double cur = (double)NAN, dist;
-    if (tn_dev_read_positions(d, NULL, &cur, 1) == 0 && isfinite(cur)) {
+    double dist;
+    if (!why) {
       dist = fabs(rad - cur);
     } else {
       double a = fabs(rad - jt->min_rad), b = fabs(rad - jt->max_rad);
       dist = a > b ? a : b;
-      fprintf(stderr, "tendon: %s: cannot read the present position; timing "
-              "the move over the farther joint limit\n", joint);
+      fprintf(stderr, "tendon: %s: cannot read the present position (%s); "
+              "timing the move over the farther joint limit\n", joint,
+              why_buf);
     }
     if (speed > 0)
       move_ns = (tn_ns)llround(dist / speed * (double)TN_NS_PER_S);
     rc = 0;
+  } else if (why && bus && rc == 0) {
+    /* A bus servo knows its own position: its speed limit holds even
+     * when the host could not read it. */
+    fprintf(stderr, "tendon: %s: the start position is unknown (%s); the "
+            "servo limits its own speed to %g deg/s\n", joint, why_buf,
+            speed * RAD2DEG);
+  } else if (why) {
+    fprintf(stderr, "tendon: %s: the start position is unknown (%s); the "
+            "servo will move at its own speed to the first target\n", joint,
+            why_buf);
   }
-  if (rc == TN_ENOTSUP)
+  if (rc == TN_ENOTSUP && !why)
     fprintf(stderr, "tendon: %s cannot limit speed on the device; the joint "
             "moves at the servo's own speed\n", cfg.driver);
-  else if (rc < 0) {
+  else if (rc < 0 && rc != TN_ENOTSUP) {
     status = tn_cli_fail("set speed: %s", tn_dev_errmsg(d));
     goto out;
   }

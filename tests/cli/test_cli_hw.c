@@ -1,6 +1,10 @@
-/* `tendon hw` end to end: the real binary talks to a Maestro responder on
- * the other end of a pseudo-terminal (ping, move with a rig written by the
- * test), plus usage errors and `hw list`. */
+/* `tendon hw` end to end: the real binary talks to devices played on the
+ * other end of a pseudo-terminal (ping, move with a rig written by the
+ * test): the presence check first (nothing answering: exit 1 naming port
+ * and baud; --no-check skips it), the warning for a start position that
+ * cannot be read, plus usage errors and `hw list`. The devices are
+ * threads that a loaded machine may leave waiting longer than the drivers'
+ * 3 ms reply margin (made for wires), so rigs and pings here give 40 ms. */
 #include "hwtest.c"
 
 #include "testutil.h"
@@ -104,7 +108,7 @@ static void test_ping_maestro(void **state) {
   assert_int_equal(tn_hwtest_responder_start(p, maestro_side, &f), 0);
   char *out = NULL, *err = NULL;
   int rc = tn_test_tendon(&out, &err, "hw", "ping", p->uri, "--driver",
-                          "maestro", NULL);
+                          "maestro", "--option", "timeout_ms=40", NULL);
   if (rc)
     fprintf(stderr, "%s", err);
   assert_int_equal(rc, 0);
@@ -158,6 +162,7 @@ static void test_move_joint(void **state) {
            "  - name: arm\n"
            "    driver: maestro\n"
            "    uri: %s\n"
+           "    options: { timeout_ms: 40 }\n"
            "channels:\n"
            "  elbow: { device: arm, channel: 0, zero: 6000, units_per_deg: "
            "20, min: 4000, max: 8000 }\n",
@@ -170,25 +175,35 @@ static void test_move_joint(void **state) {
     fprintf(stderr, "%s", err);
   assert_int_equal(rc, 0);
   assert_non_null(strstr(out, "elbow -> 30 deg"));
+  /* The channel is off (position 0): nobody knows where the shaft is, and
+   * the Maestro sends the first pulse without a ramp. */
+  assert_non_null(strstr(err, "elbow: the start position is unknown (the "
+                              "channel is off); the servo will move at its "
+                              "own speed to the first target"));
   free(out);
   free(err);
-  /* speed: 90 deg/s x 20 qus/deg = 1800 qus/s = 18 per 10 ms; then target
-   * 6000 + 30 x 20 = 6600 = 51 x 128 + 72 */
-  uint8_t want[] = {0x87, 0x00, 0x12, 0x00, 0x84, 0x00, 0x48, 0x33};
+  /* Get Errors (the presence check), Get Position of channel 0, speed: 90
+   * deg/s x 20 qus/deg = 1800 qus/s = 18 per 10 ms; then target 6000 + 30
+   * x 20 = 6600 = 51 x 128 + 72 */
+  uint8_t want[] = {0xA1, 0x90, 0x00, 0x87, 0x00, 0x12,
+                    0x00, 0x84, 0x00, 0x48, 0x33};
   uint8_t got[64];
   assert_int_equal(tn_hwtest_wait_received(p, sizeof want, 2000),
                    sizeof want);
   tn_hwtest_received(p, got, sizeof got);
   assert_memory_equal(got, want, sizeof want);
   tn_hwtest_received_clear(p);
-  /* outside the joint's limits: clamped to 45 deg = 6900, at 30 deg/s */
+  /* outside the joint's limits: clamped to 45 deg = 6900, at 30 deg/s;
+   * the Maestro now reports the pulse it puts out: a known start */
   rc = tn_test_tendon(&out, &err, "hw", "move", "--rig", path, "--joint",
                       "elbow", "--deg", "60", "--speed", "30", NULL);
   assert_int_equal(rc, 0);
   assert_non_null(strstr(err, "outside the joint's limits"));
+  assert_null(strstr(err, "start position is unknown"));
   free(out);
   free(err);
-  uint8_t want2[] = {0x87, 0x00, 0x06, 0x00, 0x84, 0x00, 0x74, 0x35};
+  uint8_t want2[] = {0xA1, 0x90, 0x00, 0x87, 0x00, 0x06,
+                     0x00, 0x84, 0x00, 0x74, 0x35};
   assert_int_equal(tn_hwtest_wait_received(p, sizeof want2, 2000),
                    sizeof want2);
   tn_hwtest_received(p, got, sizeof got);
@@ -209,7 +224,8 @@ static void test_move_joint(void **state) {
  * swallows everything else (the host bytes are kept by hwtest). */
 typedef struct lxfake {
   int pos;
-  int silent;
+  int silent; /* no answer to POS_READ */
+  int mute;   /* no answer at all */
 } lxfake;
 
 static size_t lx_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
@@ -222,15 +238,20 @@ static size_t lx_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
   size_t len = (size_t)rx[3] + 3;
   if (n < len)
     return 0;
-  if (rx[4] == 28 && !f->silent && cap >= 8) {
-    uint8_t r[8] = {0x55, 0x55, rx[2], 5, 28, (uint8_t)(f->pos & 0xFF),
-                    (uint8_t)((f->pos >> 8) & 0xFF), 0};
+  /* POS_READ (28) with pos; ID_READ (14) and VIN_READ (27, 7.4 V) for
+   * the presence check's ping. */
+  int v = rx[4] == 28 ? f->pos : rx[4] == 27 ? 7400 : rx[2];
+  int nv = rx[4] == 14 ? 1 : 2;
+  if ((rx[4] == 14 || rx[4] == 27 || (rx[4] == 28 && !f->silent)) &&
+      !f->mute && cap >= 8) {
+    uint8_t r[8] = {0x55, 0x55, rx[2], (uint8_t)(3 + nv), rx[4],
+                    (uint8_t)(v & 0xFF), (uint8_t)((v >> 8) & 0xFF), 0};
     unsigned sum = 0;
-    for (int i = 2; i < 7; i++)
+    for (int i = 2; i < 5 + nv; i++)
       sum += r[i];
-    r[7] = (uint8_t)~sum;
-    memcpy(tx, r, 8);
-    *tx_len = 8;
+    r[5 + nv] = (uint8_t)~sum;
+    memcpy(tx, r, (size_t)(6 + nv));
+    *tx_len = (size_t)(6 + nv);
   }
   return len;
 }
@@ -283,6 +304,7 @@ static void test_move_lx16a_time(void **state) {
            "  - name: bus\n"
            "    driver: lx16a\n"
            "    uri: %s\n"
+           "    options: { timeout_ms: 40 }\n"
            "channels:\n"
            "  neck_pan: { device: bus, channel: 2, zero: 500, units_per_deg: "
            "4, min: 0, max: 1000 }\n",
@@ -318,8 +340,9 @@ static void test_move_lx16a_time(void **state) {
     assert_non_null(strstr(out, want));
     free(out);
     free(err);
-    /* POS_READ request (6 bytes), then the move (10) */
-    assert_int_equal(tn_hwtest_wait_received(p, 16, 2000), 16);
+    /* The presence check's ID_READ and VIN_READ (6 + 6 bytes), the
+     * POS_READ request (6), then the move (10) */
+    assert_int_equal(tn_hwtest_wait_received(p, 28, 2000), 28);
     uint8_t got[256];
     size_t n = tn_hwtest_received(p, got, sizeof got);
     int pos = -1;
@@ -347,7 +370,7 @@ static void ping_bus(const char *driver, const char *initial,
   assert_non_null(uri);
   char *out = NULL, *err = NULL;
   int rc = tn_test_tendon(&out, &err, "hw", "ping", uri, "--driver", driver,
-                          "--ids", "1-2", NULL);
+                          "--ids", "1-2", "--option", "timeout_ms=40", NULL);
   if (rc)
     fprintf(stderr, "%s", err);
   assert_int_equal(rc, 0);
@@ -400,6 +423,212 @@ static void test_ping_lx16a(void **state) {
   ping_bus("lx16a", "700", "");
 }
 
+/* ---- the presence check ---------------------------------------------- */
+
+/* A device that never answers (unpowered, wrong port, wrong baud). */
+static size_t mute_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
+                        size_t cap, size_t *tx_len) {
+  (void)user, (void)rx, (void)tx, (void)cap, (void)tx_len;
+  return n;
+}
+
+/* An SSC-32: VER and group moves (kept for the test to look at). */
+static size_t ssc32_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
+                         size_t cap, size_t *tx_len) {
+  (void)user;
+  const uint8_t *cr = memchr(rx, '\r', n);
+  if (!cr)
+    return 0;
+  size_t len = (size_t)(cr - rx) + 1;
+  if (len == 4 && !memcmp(rx, "VER\r", 4) && cap >= 15) {
+    memcpy(tx, "SSC32-V2.50USB\r", 15);
+    *tx_len = 15;
+  }
+  return len;
+}
+
+/* A one-joint rig on driver at uri (channel line as the rig writes it);
+ * the path is written into path. */
+static void one_joint_rig(const char *dir, const char *driver,
+                          const char *uri, const char *channel, char *path,
+                          size_t n) {
+  char yaml[2048];
+  snprintf(path, n, "%s/%s.yaml", dir, driver);
+  snprintf(yaml, sizeof yaml,
+           "name: one\n"
+           "rate_hz: 50\n"
+           "joints:\n"
+           "  - name: base\n"
+           "    type: fixed\n"
+           "  - name: elbow\n"
+           "    parent: base\n"
+           "    offset: [0, 0.1, 0]\n"
+           "    axis: x\n"
+           "    limits: { min: -45, max: 45, vel: 90, acc: 500 }\n"
+           "retarget:\n"
+           "  joints:\n"
+           "    elbow: { bone: l_forearm, relative_to: l_upper_arm, "
+           "component: \"euler:YXZ:1\" }\n"
+           "devices:\n"
+           "  - name: arm\n"
+           "    driver: %s\n"
+           "    uri: %s\n"
+           "    options: { timeout_ms: 40 }\n"
+           "channels:\n"
+           "  elbow: { device: arm, %s }\n",
+           driver, uri, channel);
+  assert_int_equal(tn_test_write_file(path, yaml, strlen(yaml)), 0);
+}
+
+/* Nothing answers: ping fails (exit 1) with the check's message, which
+ * names the port and the baud; --no-check asks anyway and fails with the
+ * plain timeout. */
+static void test_ping_nothing_answers(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  assert_non_null(p);
+  assert_int_equal(tn_hwtest_responder_start(p, mute_side, NULL), 0);
+  char *out = NULL, *err = NULL;
+  int rc = tn_test_tendon(&out, &err, "hw", "ping", p->uri, "--driver",
+                          "maestro", NULL);
+  assert_int_equal(rc, 1);
+  char want[512];
+  snprintf(want, sizeof want, "the maestro did not answer on %s at 115200 "
+           "baud", p->uri);
+  if (!strstr(err, want))
+    fail_msg("'%s' lacks '%s'", err, want);
+  assert_non_null(strstr(err, "(wrong port or baud, no power, or no return "
+                              "line?)"));
+  assert_string_equal(out, "");
+  free(out);
+  free(err);
+  rc = tn_test_tendon(&out, &err, "hw", "ping", p->uri, "--driver", "maestro",
+                      "--no-check", NULL);
+  assert_int_equal(rc, 1);
+  assert_non_null(strstr(err, "no reply within"));
+  free(out);
+  free(err);
+  /* A bus scan that finds nobody says where it looked. */
+  rc = tn_test_tendon(&out, &err, "hw", "ping", p->uri, "--driver", "lx16a",
+                      "--ids", "1-2", NULL);
+  assert_int_equal(rc, 1);
+  snprintf(want, sizeof want, "nothing answered on %s at 115200 baud (wrong "
+           "port or baud", p->uri);
+  assert_non_null(strstr(err, want));
+  free(out);
+  free(err);
+  tn_hwtest_pty_close(p);
+}
+
+/* hw move on a device that does not answer: exit 1 before any target goes
+ * out, with the device, the port and the baud named. --no-check (write-only
+ * wiring) sends the move, and says the start position is unknown. */
+static void test_move_checks_presence(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  assert_non_null(p);
+  assert_int_equal(tn_hwtest_responder_start(p, mute_side, NULL), 0);
+  char *dir = tn_test_tmpdir();
+  char path[512];
+  one_joint_rig(dir, "maestro", p->uri,
+                "channel: 0, zero: 6000, units_per_deg: 20, min: 4000, max: "
+                "8000",
+                path, sizeof path);
+  char *out = NULL, *err = NULL;
+  int rc = tn_test_tendon(&out, &err, "hw", "move", "--rig", path, "--joint",
+                          "elbow", "--deg", "30", NULL);
+  assert_int_equal(rc, 1);
+  char want[512];
+  snprintf(want, sizeof want, "arm: the maestro did not answer on %s at "
+           "115200 baud", p->uri);
+  if (!strstr(err, want))
+    fail_msg("'%s' lacks '%s'", err, want);
+  assert_null(strstr(out, "elbow ->"));
+  free(out);
+  free(err);
+  /* Only the check's Get Errors went out: no speed, no target. */
+  uint8_t got[64];
+  assert_int_equal(tn_hwtest_wait_received(p, 1, 2000), 1);
+  assert_int_equal(tn_hwtest_received(p, got, sizeof got), 1);
+  assert_int_equal(got[0], 0xA1);
+  tn_hwtest_received_clear(p);
+  rc = tn_test_tendon(&out, &err, "hw", "move", "--rig", path, "--joint",
+                      "elbow", "--deg", "30", "--no-check", NULL);
+  if (rc)
+    fprintf(stderr, "%s", err);
+  assert_int_equal(rc, 0);
+  assert_non_null(strstr(err, "elbow: the start position is unknown"));
+  assert_non_null(strstr(err, "the servo will move at its own speed to the "
+                              "first target"));
+  assert_non_null(strstr(out, "elbow -> 30 deg"));
+  free(out);
+  free(err);
+  /* Get Position (no answer), Set Speed, Set Target 6600 */
+  const uint8_t want2[] = {0x90, 0x00, 0x87, 0x00, 0x12,
+                           0x00, 0x84, 0x00, 0x48, 0x33};
+  assert_int_equal(tn_hwtest_wait_received(p, sizeof want2, 2000),
+                   sizeof want2);
+  tn_hwtest_received(p, got, sizeof got);
+  assert_memory_equal(got, want2, sizeof want2);
+  tn_test_rmdir(dir);
+  free(dir);
+  tn_hwtest_pty_close(p);
+}
+
+/* An SSC-32 answers VER (present) but cannot read positions: the move
+ * goes out, with the warning. An LX-16A bus without the servo: exit 1
+ * naming the missing id. */
+static void test_move_ssc32_and_missing_servo(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  assert_non_null(p);
+  assert_int_equal(tn_hwtest_responder_start(p, ssc32_side, NULL), 0);
+  char *dir = tn_test_tmpdir();
+  char path[512];
+  one_joint_rig(dir, "ssc32", p->uri,
+                "channel: 3, zero: 1500, units_per_deg: 10, min: 900, max: "
+                "2100",
+                path, sizeof path);
+  char *out = NULL, *err = NULL;
+  int rc = tn_test_tendon(&out, &err, "hw", "move", "--rig", path, "--joint",
+                          "elbow", "--deg", "20", NULL);
+  if (rc)
+    fprintf(stderr, "%s", err);
+  assert_int_equal(rc, 0);
+  assert_non_null(strstr(err, "elbow: the start position is unknown (the "
+                              "device cannot read positions); the servo will "
+                              "move at its own speed"));
+  free(out);
+  free(err);
+  /* VER, then the move: 1700 us at 90 deg/s x 10 us/deg = 900 us/s */
+  const char *want = "VER\r#3P1700S900\r";
+  uint8_t got[64];
+  assert_int_equal(tn_hwtest_wait_received(p, strlen(want), 2000),
+                   strlen(want));
+  tn_hwtest_received(p, got, sizeof got);
+  assert_memory_equal(got, want, strlen(want));
+  tn_hwtest_pty_close(p);
+  p = tn_hwtest_pty_open(115200);
+  lxfake f = {.pos = 500, .mute = 1};
+  assert_int_equal(tn_hwtest_responder_start(p, lx_side, &f), 0);
+  one_joint_rig(dir, "lx16a", p->uri,
+                "channel: 2, zero: 500, units_per_deg: 4, min: 0, max: 1000",
+                path, sizeof path);
+  rc = tn_test_tendon(&out, &err, "hw", "move", "--rig", path, "--joint",
+                      "elbow", "--deg", "20", NULL);
+  assert_int_equal(rc, 1);
+  char w2[512];
+  snprintf(w2, sizeof w2, "arm: id 2 did not answer a ping on %s at 115200 "
+           "baud", p->uri);
+  if (!strstr(err, w2))
+    fail_msg("'%s' lacks '%s'", err, w2);
+  free(out);
+  free(err);
+  tn_test_rmdir(dir);
+  free(dir);
+  tn_hwtest_pty_close(p);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_usage),
@@ -410,6 +639,9 @@ int main(void) {
       cmocka_unit_test(test_ping_dynamixel),
       cmocka_unit_test(test_ping_feetech),
       cmocka_unit_test(test_ping_lx16a),
+      cmocka_unit_test(test_ping_nothing_answers),
+      cmocka_unit_test(test_move_checks_presence),
+      cmocka_unit_test(test_move_ssc32_and_missing_servo),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
