@@ -123,6 +123,10 @@ static void usage(FILE *f) {
       "                        (e.g. a pty served by `tendon sim`); repeatable\n"
       "  --log OUT.csv         every tick: time,<joint>_cmd,<joint>_pos,...\n"
       "                        (seconds, degrees; _pos empty when unknown)\n"
+      "  --sim-record OUT.csv  with --sim: what the simulated servos did,\n"
+      "                        from the emulators' side, 200 times a second:\n"
+      "                        time_s,joint,pos_deg,holding (1 torque or\n"
+      "                        pulses on, 0 limp)\n"
       "  --json                the summary as JSON on stdout\n"
       "  --speed K             play K times as fast (default 1)\n"
       "  --loop N              play N times (default 1; 0 = until stopped)\n"
@@ -230,7 +234,7 @@ static void errors_text(const tn_dev_stats *st, char *buf, size_t n) {
 }
 
 typedef struct play_opts {
-  const char *in, *rig_path, *log_path, *smap, *skel_dir;
+  const char *in, *rig_path, *log_path, *rec_path, *smap, *skel_dir;
   const char *overrides[MAX_OVERRIDES];
   int n_overrides;
   const char *faults[MAX_FAULTS];
@@ -556,6 +560,64 @@ static int write_log(tn_cli_out *o, const tn_stream *s,
   return tn_cli_out_commit(o);
 }
 
+/* The emulators' own record of the show (their samplers), one row per
+ * sample and joint, in the joint's degrees: what the servos physically did,
+ * independent of what the streamer believes it sent. Committed here. */
+#define REC_PERIOD_NS (5 * TN_NS_PER_MS)
+static int write_sim_record(tn_cli_out *o, const observer *obs,
+                            const tn_stream_joint *joints, int nj) {
+  FILE *f = o->f;
+  fputs("time_s,joint,pos_deg,holding\n", f);
+  tn_ns t_first = -1;
+  for (int j = 0; j < nj; j++) {
+    tn_emu *e = obs->emu[j];
+    if (!e)
+      continue;
+    tn_ns t;
+    if (tn_emu_samples_n(e) > 0 && tn_emu_sample_get(e, 0, &t, NULL, NULL) == 0 &&
+        (t_first < 0 || t < t_first))
+      t_first = t;
+  }
+  int nmax = 0;
+  for (int j = 0; j < nj; j++)
+    if (obs->emu[j] && tn_emu_n_channels(obs->emu[j]) > nmax)
+      nmax = tn_emu_n_channels(obs->emu[j]);
+  double *pos = calloc((size_t)(nmax > 0 ? nmax : 1), sizeof *pos);
+  uint8_t *hold = calloc((size_t)(nmax > 0 ? nmax : 1), 1);
+  if (!pos || !hold) {
+    free(pos);
+    free(hold);
+    tn_cli_out_abort(o);
+    return tn_cli_fail("out of memory writing the recording");
+  }
+  long rows = 0;
+  for (int j = 0; j < nj; j++) {
+    tn_emu *e = obs->emu[j];
+    if (!e)
+      continue;
+    int n = tn_emu_samples_n(e);
+    for (int k = 0; k < n; k++) {
+      tn_ns t;
+      if (tn_emu_sample_get(e, k, &t, pos, hold) != 0)
+        break;
+      fprintf(f, "%.6f,%s,%.4f,%d\n", (double)(t - t_first) * 1e-9,
+              joints[j].name,
+              tn_dev_channel_decode(obs->cal[j], pos[obs->emu_ch[j]]) *
+                  RAD2DEG,
+              hold[obs->emu_ch[j]] ? 1 : 0);
+      if ((++rows & 4095) == 0 && tn_cli_out_check(o) != 0) {
+        free(pos);
+        free(hold);
+        tn_cli_out_abort(o);
+        return TN_EXIT_FAIL;
+      }
+    }
+  }
+  free(pos);
+  free(hold);
+  return tn_cli_out_commit(o);
+}
+
 static int parse_args(int argc, char **argv, play_opts *o) {
   const char *speed_s = NULL, *loop_s = NULL, *from_s = NULL, *to_s = NULL,
              *rate_s = NULL, *wd_s = NULL, *seed_s = NULL;
@@ -615,6 +677,8 @@ static int parse_args(int argc, char **argv, play_opts *o) {
       o->faults[o->n_faults++] = v;
     } else if ((r = tn_cli_opt(argc, argv, &i, "--rig", &o->rig_path)) != 0 ||
                (r = tn_cli_opt(argc, argv, &i, "--log", &o->log_path)) != 0 ||
+               (r = tn_cli_opt(argc, argv, &i, "--sim-record", &o->rec_path)) !=
+                   0 ||
                (r = tn_cli_opt(argc, argv, &i, "--speed", &speed_s)) != 0 ||
                (r = tn_cli_opt(argc, argv, &i, "--loop", &loop_s)) != 0 ||
                (r = tn_cli_opt(argc, argv, &i, "--from", &from_s)) != 0 ||
@@ -643,6 +707,10 @@ static int parse_args(int argc, char **argv, play_opts *o) {
   }
   if (o->n_faults && !o->sim) {
     tn_cli_usage_error(argv[0], "--fault needs --sim");
+    return -1;
+  }
+  if (o->rec_path && !o->sim) {
+    tn_cli_usage_error(argv[0], "--sim-record needs --sim");
     return -1;
   }
   if (o->fast && !o->sim) {
@@ -828,7 +896,7 @@ int tn_cmd_play(int argc, char **argv) {
 
   int rc = TN_EXIT_FAIL, played = 0;
   saved_signals sigs = {.installed = 0};
-  tn_cli_out out = {.f = NULL}, logf = {.f = NULL};
+  tn_cli_out out = {.f = NULL}, logf = {.f = NULL}, recf = {.f = NULL};
   tn_rig *rig = NULL;
   tn_clip *c = NULL;
   tn_skelmap_set *set = NULL;
@@ -850,6 +918,8 @@ int tn_cmd_play(int argc, char **argv) {
   signals_install(&sigs);
   /* Outputs first: a log that cannot be written must not cost a show. */
   if (o.log_path && tn_cli_out_open(&logf, o.log_path) != 0)
+    goto done;
+  if (o.rec_path && tn_cli_out_open(&recf, o.rec_path) != 0)
     goto done;
   if (tn_cli_out_open(&out, "-") != 0)
     goto done;
@@ -1011,6 +1081,10 @@ int tn_cmd_play(int argc, char **argv) {
         }
         goto done;
       }
+      /* The emulators' own record starts before anything can move. */
+      for (int k = 0; o.rec_path && k < n; k++)
+        tn_emu_samples_set(sim ? tn_sim_emu(sim, k) : tn_cli_vsim_emu(vs, k),
+                           REC_PERIOD_NS);
       if (sim) {
         int os = 0;
         err = tn_sim_start(sim, &os);
@@ -1201,12 +1275,20 @@ int tn_cmd_play(int argc, char **argv) {
   if (o.log_path && write_log(&logf, s, joints, nj) != TN_EXIT_OK &&
       code == TN_EXIT_OK)
     code = TN_EXIT_FAIL;
+  if (o.rec_path) {
+    if (sim)
+      tn_sim_stop(sim); /* the samplers are the serving threads' */
+    if (write_sim_record(&recf, &obs, joints, nj) != TN_EXIT_OK &&
+        code == TN_EXIT_OK)
+      code = TN_EXIT_FAIL;
+  }
   rc = code;
 done:
   /* A signal that ended the command before the show: 128 + it too. */
   if (!played && rc != TN_EXIT_USAGE && g_first_sig)
     rc = 128 + g_first_sig;
   tn_cli_out_abort(&logf);
+  tn_cli_out_abort(&recf);
   tn_cli_out_abort(&out);
   tn_stream_free(s);
   if (pd)

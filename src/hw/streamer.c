@@ -90,6 +90,7 @@ typedef struct dev_state {
   int win_n, win_pos, win_fail;
   int readback_every;
   int readback_asked; /* the caller asked for read-back */
+  int can_read;     /* the device reads positions and has a return line */
   int status_every, status_count, status_rr;
   tn_ns poll_ns;    /* one health poll that is answered, its reply
                        included: the room it needs in a tick */
@@ -560,7 +561,8 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
     double rate = dv->rate_hz > 0 ? dv->rate_hz : cfg->rate_hz;
     d->readback_asked = dv->readback_every > 0;
     d->readback_every = dv->readback_every;
-    if (d->readback_every && !(tn_dev_caps(d->dev) & TN_DEV_CAP_READ_POS))
+    d->can_read = !dv->no_check && (tn_dev_caps(d->dev) & TN_DEV_CAP_READ_POS);
+    if (!d->can_read)
       d->readback_every = 0;
     d->active = d->n > 0;
     d->mode = d->active ? DM_PLAY : DM_IDLE;
@@ -602,7 +604,9 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
       break;
     }
     /* Health polls about POLL_HZ, never more often than every tick. */
-    if (dv->status_every > 0)
+    if (dv->no_check)
+      d->status_every = 0;
+    else if (dv->status_every > 0)
       d->status_every = dv->status_every;
     else if (dv->status_every == 0 &&
              (tn_dev_caps(d->dev) & TN_DEV_CAP_READ_STATUS))
@@ -1036,7 +1040,7 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
   }
   int gone = rc == TN_EGONE || rc == TN_ECLOSED;
   /* Read back when asked, and while a stop waits for its confirmation. */
-  int rb_due = !failed && (tn_dev_caps(d->dev) & TN_DEV_CAP_READ_POS) &&
+  int rb_due = !failed && d->can_read &&
                ((d->readback_every > 0 &&
                  d->st.ticks % (uint64_t)d->readback_every == 0) ||
                 (stopping && d->cmd_settled));
@@ -1176,7 +1180,7 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
            fabs(s->fol[j].v) <= SETTLE_EPS;
     }
     d->cmd_settled = ok;
-    if (ok && !(tn_dev_caps(d->dev) & TN_DEV_CAP_READ_POS)) {
+    if (ok && !d->can_read) {
       d->st.reach = d->last_write_ok ? TN_STREAM_REACH_COMMANDED
                                      : TN_STREAM_REACH_NOT_REACHED;
       d->mode = DM_IDLE;
@@ -1493,7 +1497,7 @@ static void start_poses(tn_stream *s) {
     dev_state *d = &s->ds[k];
     if (!d->active)
       continue;
-    if (tn_dev_caps(d->dev) & TN_DEV_CAP_READ_POS) {
+    if (d->can_read) {
       read_start(s, d, got, kind);
     } else {
       for (int i = 0; i < d->n; i++)

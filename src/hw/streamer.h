@@ -118,8 +118,9 @@ typedef struct tn_stream_device {
   int status_every;     /* health poll (read_status) every N ticks, in the
                            tick's spare time; 0: about 10 Hz where the
                            device has one; < 0: never */
-  int no_check;         /* 1: no presence check at start (write-only
-                           wiring without a return line) */
+  int no_check;         /* 1: write-only wiring, no return line: no
+                           presence check, no read-back (start positions
+                           are unknown), no health polls */
 } tn_stream_device;
 
 typedef struct tn_stream_safety {
