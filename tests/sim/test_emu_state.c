@@ -507,9 +507,9 @@ static void test_sampler(void **state) {
     assert_true(pa[1] == 1000);
   }
   /* The move: 5159 ticks/s from 26 ms, there by about 220 ms. */
-  double p100;
-  assert_int_equal(tn_emu_sample_get(a, 10, NULL, &p100, NULL), 0);
-  assert_true(fabs(p100 - (1000 + 5159.0 * (0.100 - 0.0262))) < 7);
+  double p100[2]; /* one per channel */
+  assert_int_equal(tn_emu_sample_get(a, 10, NULL, p100, NULL), 0);
+  assert_true(fabs(p100[0] - (1000 + 5159.0 * (0.100 - 0.0262))) < 7);
   double last[2];
   assert_int_equal(tn_emu_sample_get(a, n - 1, NULL, last, NULL), 0);
   assert_true(last[0] == 2000);
