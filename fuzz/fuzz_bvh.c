@@ -5,7 +5,9 @@
  * and frames, and world positions equal to within 1e-6 of the clip's scale
  * (the sum of every joint's largest translation: 9 printed digits lose far
  * less). The options (root convention, rotation order on writing) are taken
- * from the input's length so that the corpus exercises them all. */
+ * from the input's length so that the corpus exercises them all. Inputs
+ * that are another format (C3D, ASF, AMC) must be refused as such, in one
+ * message, and a clip that reads has a Frame Time within the 10 s bound. */
 #include "core/diag.h"
 #include "core/err.h"
 #include "motion/bvh.h"
@@ -75,6 +77,15 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
   tn_bvh_info info;
   int rc =
       tn_bvh_read_mem((const char *)data, size, "fuzz", &ro, &c, &info, &d);
+  /* Another format is named only for what is not a BVH, always the same
+   * way, and never for an input the reader accepts. */
+  const char *other = tn_bvh_guess_format((const char *)data, size);
+  if (other && other != tn_bvh_guess_format((const char *)data, size))
+    abort();
+  if (rc == TN_ENOTSUP &&
+      (!other || d.n != 1 || d.msgs[0].line != 0 ||
+       !strstr(d.msgs[0].text, other)))
+    abort();
   if (rc != 0) {
     /* A failure always says why, and leaves no clip. */
     if (c || d.n_errors != 1)
@@ -83,6 +94,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     return 0;
   }
   if (!c || d.n_errors != 0)
+    abort();
+  /* What reads has a Frame Time the bound allows, so it writes back. */
+  if (!(c->frame_time_s > 0 && c->frame_time_s <= TN_BVH_MAX_FRAME_TIME_S))
     abort();
   tn_diag_free(&d);
   check_clip(c);

@@ -1,5 +1,6 @@
 /* Skeleton and clip: building, channel bookkeeping, sampling between frames,
- * resampling, trimming and slicing, with values worked out by hand. */
+ * resampling, trimming and slicing, with values worked out by hand; the
+ * output frame bound (counted before allocating). */
 #include "testutil.h"
 
 #include "core/alloc.h"
@@ -289,6 +290,67 @@ static void test_clip_alloc_failures(void **state) {
   tn_clip_free(c);
 }
 
+/* The frame bound: counts at and over the limit, the hard cap for NULL or
+ * out-of-range limits, counts that are not finite numbers. */
+static void test_clip_limit(void **state) {
+  (void)state;
+  assert_true(tn_clip_frames_for(1.0, 0.1) == 11);
+  assert_true(tn_clip_frames_for(0.3, 0.1) == 4); /* 2.9999999999999996 */
+  assert_true(tn_clip_frames_for(0.0, 0.1) == 1);
+  tn_clip_limit l;
+  tn_clip_limit_init(&l, 10);
+  assert_int_equal(tn_clip_limit_check(&l, 10), 0);
+  assert_string_equal(l.msg, "");
+  assert_int_equal(tn_clip_limit_check(&l, 11), TN_ELIMIT);
+  assert_true(l.frames == 11);
+  assert_string_equal(l.msg, "11 output frames, more than the limit of 10");
+  assert_int_equal(tn_clip_limit_check(&l, HUGE_VAL), TN_ELIMIT);
+  assert_int_equal(tn_clip_limit_check(&l, nan("")), TN_ELIMIT);
+  assert_int_equal(tn_clip_limit_check(&l, 3e20), TN_ELIMIT);
+  assert_string_equal(l.msg, "3e+20 output frames, more than the limit of 10");
+  /* 0, NULL and limits beyond the cap mean the cap. */
+  tn_clip_limit_init(&l, 0);
+  assert_int_equal(tn_clip_limit_check(&l, TN_CLIP_MAX_FRAMES), 0);
+  assert_int_equal(tn_clip_limit_check(&l, TN_CLIP_MAX_FRAMES + 1.0),
+                   TN_ELIMIT);
+  tn_clip_limit_init(&l, 2L * TN_CLIP_MAX_FRAMES);
+  assert_int_equal(tn_clip_limit_check(&l, TN_CLIP_MAX_FRAMES + 1.0),
+                   TN_ELIMIT);
+  assert_int_equal(tn_clip_limit_check(NULL, TN_CLIP_MAX_FRAMES), 0);
+  assert_int_equal(tn_clip_limit_check(NULL, TN_CLIP_MAX_FRAMES + 1.0),
+                   TN_ELIMIT);
+}
+
+/* Resampling 3 frames 10 s apart at a microsecond asks for 20000001 frames:
+ * refused with that count before a single allocation. At the limit it is
+ * made. */
+static void test_clip_resample_limited(void **state) {
+  (void)state;
+  tn_clip *c = make_clip();
+  c->frame_time_s = 10;
+  tn_clip_limit l;
+  tn_clip_limit_init(&l, 1000000);
+  tn_clip *out = (tn_clip *)1;
+  unsigned long before = tn_alloc_count();
+  assert_int_equal(tn_clip_resample_limited(c, 1e-6, &l, &out), TN_ELIMIT);
+  assert_int_equal(tn_alloc_count(), before);
+  assert_null(out);
+  assert_true(l.frames == 20000001);
+  assert_string_equal(l.msg,
+                      "20000001 output frames, more than the limit of 1000000");
+  /* 20 s at 0.5 s is 41 frames. */
+  tn_clip_limit_init(&l, 41);
+  assert_int_equal(tn_clip_resample_limited(c, 0.5, &l, &out), 0);
+  assert_int_equal(out->n_frames, 41);
+  tn_clip_free(out);
+  tn_clip_limit_init(&l, 40);
+  assert_int_equal(tn_clip_resample_limited(c, 0.5, &l, &out), TN_ELIMIT);
+  assert_true(l.frames == 41);
+  /* Without a limit, the hard cap: 20000001 > TN_CLIP_MAX_FRAMES. */
+  assert_int_equal(tn_clip_resample(c, 1e-6, &out), TN_ELIMIT);
+  tn_clip_free(c);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_skeleton_build),
@@ -298,6 +360,8 @@ int main(void) {
       cmocka_unit_test(test_clip_resample),
       cmocka_unit_test(test_clip_trim_slice),
       cmocka_unit_test(test_clip_alloc_failures),
+      cmocka_unit_test(test_clip_limit),
+      cmocka_unit_test(test_clip_resample_limited),
   };
   return cmocka_run_group_tests_name("clip", tests, NULL, NULL);
 }

@@ -333,6 +333,63 @@ static void test_alloc_failures(void **state) {
   tn_clip_free(c);
 }
 
+/* Every time operation that can grow a clip counts its output against the
+ * caller's limit before allocating: over it, TN_ELIMIT with the count and
+ * no allocation at all; at it, the clip is made. The counts are worked out
+ * from the 1 s, 11-frame clip at 0.1 s. */
+static void test_frame_limits(void **state) {
+  (void)state;
+  tn_clip *c = make_clip(), *o = (tn_clip *)1;
+  tn_clip_limit l;
+  tn_warp_key slow[2] = {{0, 0}, {1, 1e6}};
+  double src[1] = {1}, dst[1] = {1e6};
+  struct {
+    const char *what;
+    double frames; /* the output they ask for */
+  } cases[] = {
+      {"speed 1e-9", 1e10 + 1}, /* 1 s / 1e-9 at 0.1 s */
+      {"shift 1e9", 1e10 + 11}, /* (1e9 + 1) s at 0.1 s */
+      {"warp", 1e7 + 1},        /* source 1 s shown at 1e6 s */
+      {"align", 1e7 + 1},
+      {"resample 1e7", 1e7 + 1},
+  };
+  for (int i = 0; i < 5; i++) {
+    tn_clip_limit_init(&l, 1000000);
+    unsigned long before = tn_alloc_count();
+    int r = i == 0   ? tn_edit_speed_limited(c, 1e-9, &l, &o)
+            : i == 1 ? tn_edit_shift_limited(c, 1e9, &l, &o)
+            : i == 2 ? tn_edit_warp_limited(c, slow, 2, &l, &o)
+            : i == 3 ? tn_edit_align_events_limited(c, src, dst, 1, &l, &o)
+                     : tn_edit_resample_limited(c, 1e7, &l, &o);
+    if (r != TN_ELIMIT || l.frames != cases[i].frames)
+      fail_msg("%s: %s, %.17g frames", cases[i].what, tn_err_name(r),
+               l.frames);
+    assert_null(o);
+    /* align sorts a copy of its keys; nothing else allocates */
+    assert_true(tn_alloc_count() - before <= (i == 3 ? 2u : 1u));
+    assert_non_null(strstr(l.msg, "more than the limit of 1000000"));
+  }
+  /* At the limit: speed 0.5 makes 21 frames, shift 0.5 makes 16. */
+  tn_clip_limit_init(&l, 21);
+  assert_int_equal(tn_edit_speed_limited(c, 0.5, &l, &o), 0);
+  assert_int_equal(o->n_frames, 21);
+  tn_clip_free(o);
+  tn_clip_limit_init(&l, 20);
+  assert_int_equal(tn_edit_speed_limited(c, 0.5, &l, &o), TN_ELIMIT);
+  assert_true(l.frames == 21);
+  assert_string_equal(l.msg, "21 output frames, more than the limit of 20");
+  tn_clip_limit_init(&l, 16);
+  assert_int_equal(tn_edit_shift_limited(c, 0.5, &l, &o), 0);
+  assert_int_equal(o->n_frames, 16);
+  tn_clip_free(o);
+  tn_clip_limit_init(&l, 15);
+  assert_int_equal(tn_edit_shift_limited(c, 0.5, &l, &o), TN_ELIMIT);
+  /* The plain forms keep the hard cap. */
+  assert_int_equal(tn_edit_speed(c, 1e-9, &o), TN_ELIMIT);
+  assert_int_equal(tn_edit_resample(c, 2e7, &o), TN_ELIMIT);
+  tn_clip_free(c);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_speed),      cmocka_unit_test(test_shift),
@@ -341,6 +398,7 @@ int main(void) {
       cmocka_unit_test(test_scale_angles), cmocka_unit_test(test_offset),
       cmocka_unit_test(test_layer),      cmocka_unit_test(test_root_path),
       cmocka_unit_test(test_alloc_failures),
+      cmocka_unit_test(test_frame_limits),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
