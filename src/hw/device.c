@@ -583,12 +583,15 @@ int tn_dev_check(tn_dev *d, char *msg, size_t n) {
   msg[0] = '\0';
   if (!d)
     return TN_EINVAL;
-  const char *name = d->cfg->name && d->cfg->name[0] ? d->cfg->name
-                                                     : d->ops->name;
+  /* "arm: ..." names the rig's device; a device opened without a name
+   * (hw ping) is the port, which the message names anyway. */
+  char name[80] = "";
+  if (d->cfg->name && d->cfg->name[0])
+    snprintf(name, sizeof name, "%s: ", d->cfg->name);
   char at[TN_LINK_URI_MAX + 48];
   where(d, at, sizeof at);
   if (!d->ops->ping || !(d->caps & TN_DEV_CAP_PING)) {
-    snprintf(msg, n, "%s: the %s driver as configured cannot ask the device "
+    snprintf(msg, n, "%sthe %s driver as configured cannot ask the device "
              "whether it is there (a write-only protocol); not checked", name,
              d->ops->name);
     return TN_ENOTSUP;
@@ -597,7 +600,7 @@ int tn_dev_check(tn_dev *d, char *msg, size_t n) {
   if (!(d->caps & TN_DEV_CAP_BUS_IDS)) {
     int rc = tn_dev_ping(d, -1, &info);
     if (rc < 0)
-      snprintf(msg, n, "%s: the %s did not answer %s: %s (%s)", name,
+      snprintf(msg, n, "%sthe %s did not answer %s: %s (%s)", name,
                d->ops->name, at, d->errmsg[0] ? d->errmsg : tn_strerror(rc),
                check_hint(rc));
     return rc;
@@ -631,13 +634,13 @@ int tn_dev_check(tn_dev *d, char *msg, size_t n) {
   if (w >= sizeof ids)
     snprintf(ids + sizeof ids - 5, 5, "...");
   if (missing == 1)
-    snprintf(msg, n, "%s: id %d did not answer a ping %s: %s (%s)", name,
+    snprintf(msg, n, "%sid %d did not answer a ping %s: %s (%s)", name,
              first_id, at, why, check_hint(first));
   else if (missing == d->n_ch)
-    snprintf(msg, n, "%s: none of ids %s answered a ping %s: %s (%s)", name,
+    snprintf(msg, n, "%snone of ids %s answered a ping %s: %s (%s)", name,
              ids, at, why, check_hint(first));
   else
-    snprintf(msg, n, "%s: ids %s of %d did not answer a ping %s: %s (%s)",
+    snprintf(msg, n, "%sids %s of %d did not answer a ping %s: %s (%s)",
              name, ids, d->n_ch, at, why, check_hint(first));
   return first;
 }
