@@ -42,6 +42,7 @@
 #define MAX_OVERRIDES 64
 #define MAX_FAULTS 32
 #define MAX_OPTS 80
+#define SIM_PTY_LATENCY_MS 5
 
 /* The first signal decides the exit status; each one counts towards the
  * streamer's stop level (1 stop, 2 hurry). */
@@ -908,6 +909,7 @@ int tn_cmd_play(int argc, char **argv) {
   int npd = 0;
   tn_sim *sim = NULL;
   tn_cli_vsim *vs = NULL;
+  static char sim_uri[TN_RIG_MAX_DEVICES][TN_LINK_URI_MAX + 32];
   tn_stream_joint *joints = NULL;
   tn_stream_device *sdev = NULL;
   tn_stream *s = NULL;
@@ -1096,8 +1098,16 @@ int tn_cmd_play(int argc, char **argv) {
       }
       for (int k = 0; k < n; k++) {
         pd[map[k]].sim_index = k;
-        if (sim)
-          pd[map[k]].cfg.uri = tn_sim_uri(sim, k);
+        if (!sim)
+          continue;
+        /* An emulator behind a pty answers from a thread of this process,
+         * which a loaded host schedules a few milliseconds late, as a
+         * USB-serial adapter's latency timer would: the reply deadlines
+         * allow for it the same way. */
+        snprintf(sim_uri[k], sizeof sim_uri[k], "%s%slatency_ms=%d",
+                 tn_sim_uri(sim, k), strchr(tn_sim_uri(sim, k), '?') ? "&" : "?",
+                 SIM_PTY_LATENCY_MS);
+        pd[map[k]].cfg.uri = sim_uri[k];
       }
     }
   }

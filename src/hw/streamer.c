@@ -1005,6 +1005,12 @@ static void where(const tn_stream *s, const dev_state *d, int ch, char *buf,
 static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
   tn_ns cap = t + (d->period_ns < TICK_CAP_NS ? d->period_ns : TICK_CAP_NS);
   int stopping = d->mode == DM_STOP;
+  /* Once the stop's commands have settled nothing moves: the read-back
+   * that confirms the arrival may take longer than a tick (a Maestro
+   * answers one channel per request), up to TICK_CAP_NS; the deadlines it
+   * passes are missed ticks of a holding device. */
+  if (stopping && d->cmd_settled)
+    cap = t + TICK_CAP_NS;
   int counting = !stopping && (s->ph == PH_PLAY || s->ph == PH_HOLD_END);
   for (int i = 0; i < d->n; i++) {
     int j = d->jidx[i];
