@@ -41,11 +41,10 @@ static void check_rig(const tn_rig *r) {
     }
   }
   const tn_rig_safety *sf = &r->safety;
-  if (!(sf->tracking_rad > 0) || !(sf->tracking_s > 0) ||
-      sf->tracking_s > 10 || !(sf->park_s >= 0) || sf->park_s > 10 ||
-      !(sf->error_rate > 0) || sf->error_rate > 1 ||
-      !(sf->error_window_s * r->rate_hz >= 1) || sf->error_window_s > 60 ||
-      sf->max_errors < 1)
+  if (!(sf->tracking_rad > 0) || !(sf->tracking_s > 0) || sf->tracking_s > 10 ||
+      !(sf->park_s >= 0) || sf->park_s > 10 || !(sf->error_rate > 0) ||
+      sf->error_rate > 1 || !(sf->error_window_s * r->rate_hz >= 1) ||
+      sf->error_window_s > 60 || sf->max_errors < 1)
     abort();
   if (roots != 1)
     abort();

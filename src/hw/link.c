@@ -105,8 +105,9 @@ static int uri_split(const char *uri, tn_link_uri *out, char *why, size_t n) {
     size_t len = amp ? (size_t)(amp - p) : strlen(p);
     const char *eq = memchr(p, '=', len);
     if (!eq || eq == p)
-      return why_set(why, n, "parameter '%.*s' needs a name and a value "
-                             "(key=value)",
+      return why_set(why, n,
+                     "parameter '%.*s' needs a name and a value "
+                     "(key=value)",
                      (int)(len > 40 ? 40 : len), p);
     if (out->n_params == TN_LINK_MAX_PARAMS)
       return why_set(why, n, "more than %d parameters", TN_LINK_MAX_PARAMS);
@@ -274,8 +275,8 @@ static void known_list(char *buf, size_t cap) {
   size_t k = 0;
   buf[0] = '\0';
   for (int i = 0; backends[i] && k < cap; i++) {
-    int n = snprintf(buf + k, cap - k, "%s%s", i ? ", " : "",
-                     backends[i]->scheme);
+    int n =
+        snprintf(buf + k, cap - k, "%s%s", i ? ", " : "", backends[i]->scheme);
     if (n < 0)
       break;
     k += (size_t)n;
@@ -325,8 +326,8 @@ typedef struct prepared {
 /* Everything tn_link_open does before it touches the OS: the same code for
  * open and for tn_link_uri_check, which is what makes them agree. */
 static int prepare(const tn_link_ops *ops, const tn_link_uri *parsed,
-                   const tn_line_settings *line_default, prepared *p,
-                   char *why, size_t n) {
+                   const tn_line_settings *line_default, prepared *p, char *why,
+                   size_t n) {
   memset(p, 0, sizeof *p);
   p->u = *parsed;
   for (int i = 0; i < p->u.n_params; i++)

@@ -14,10 +14,10 @@
  * spent once however many calls it takes. Nothing here blocks without one:
  * write, read, drain and control wait at most until their deadline, flush
  * and close are bounded by a byte count or a short fixed time (a flooding
- * peer or a stuck adapter is reported, never waited out). The clock is CLOCK_MONOTONIC for
- * every OS backend; an in-process backend (an emulator on simulated time)
- * may be given a manual clock with tn_link_set_clock, and then every
- * deadline its callers compute is on that clock.
+ * peer or a stuck adapter is reported, never waited out). The clock is
+ * CLOCK_MONOTONIC for every OS backend; an in-process backend (an emulator on
+ * simulated time) may be given a manual clock with tn_link_set_clock, and then
+ * every deadline its callers compute is on that clock.
  *
  * Threads: a tn_link is used by one thread at a time; different links are
  * independent. */
@@ -167,8 +167,8 @@ struct tn_link_ops {
    * out), *line the settings already parsed from them. Never blocks.
    * Returns 0, or TN_EINVAL with a one-line reason in why (why_size > 0,
    * NUL-terminated; it names the bad part, not the whole URI). */
-  int (*check)(const tn_link_uri *uri, const tn_line_settings *line,
-               char *why, size_t why_size);
+  int (*check)(const tn_link_uri *uri, const tn_line_settings *line, char *why,
+               size_t why_size);
 
   /* Required. Open the endpoint that uri->target names, applying the line
    * settings in *line (already parsed from the URI by the caller, defaults

@@ -114,10 +114,9 @@ static int string_ascii(libusb_device_handle *h, uint8_t idx, char *out,
   if (ms == 0 || cap == 0)
     return -1;
   /* String 0 lists the languages; ask in the first one. */
-  int r = libusb_control_transfer(h, LIBUSB_ENDPOINT_IN,
-                                  LIBUSB_REQUEST_GET_DESCRIPTOR,
-                                  LIBUSB_DT_STRING << 8, 0, buf, sizeof buf,
-                                  (unsigned)ms);
+  int r = libusb_control_transfer(
+      h, LIBUSB_ENDPOINT_IN, LIBUSB_REQUEST_GET_DESCRIPTOR,
+      LIBUSB_DT_STRING << 8, 0, buf, sizeof buf, (unsigned)ms);
   if (r < 4 || buf[1] != LIBUSB_DT_STRING)
     return -1;
   uint16_t lang = (uint16_t)(buf[2] | buf[3] << 8);
@@ -131,9 +130,8 @@ static int string_ascii(libusb_device_handle *h, uint8_t idx, char *out,
     return -1;
   size_t k = 0;
   for (int i = 2; i + 1 < buf[0] && k + 1 < cap; i += 2)
-    out[k++] = buf[i + 1] == 0 && buf[i] >= 0x20 && buf[i] < 0x7f
-                   ? (char)buf[i]
-                   : '?';
+    out[k++] =
+        buf[i + 1] == 0 && buf[i] >= 0x20 && buf[i] < 0x7f ? (char)buf[i] : '?';
   out[k] = '\0';
   return 0;
 }

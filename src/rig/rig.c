@@ -187,8 +187,8 @@ static int ref_bone(loader *L, struct fy_node *v, struct fy_node *at,
 
 static const char *const joint_keys[] = {"name", "parent", "offset", "type",
                                          "axis", "limits", "rest",   NULL};
-static const char *const limit_keys[] = {"min", "max", "vel", "acc", "track",
-                                         NULL};
+static const char *const limit_keys[] = {"min", "max",   "vel",
+                                         "acc", "track", NULL};
 static const char *const type_names[] = {"revolute", "fixed", NULL};
 
 static void read_axis(loader *L, struct fy_node *v, struct fy_node *at,
@@ -1335,9 +1335,9 @@ static void read_retarget(loader *L, struct fy_node *map, struct fy_node *key) {
  */
 
 static const char *const safety_keys[] = {
-    "soft_start_s", "stop",    "watchdog_ms", "on_fault",       "max_errors",
-    "tracking_deg", "tracking_s", "park_s", "error_rate", "error_window_s",
-    NULL};
+    "soft_start_s", "stop",           "watchdog_ms", "on_fault",
+    "max_errors",   "tracking_deg",   "tracking_s",  "park_s",
+    "error_rate",   "error_window_s", NULL};
 
 /* A number under key within [lo, hi] (lo excluded when lo_open): 0 with *out
  * set, or -1 (absent, or reported with its range and unit). */
@@ -1401,8 +1401,10 @@ static void read_safety(loader *L, struct fy_node *map, struct fy_node *key) {
     s->tracking_s = d;
   if (!safety_num(L, map, "park_s", 0, 0, 10, "s", &d))
     s->park_s = d;
-  int rate_ok = !safety_num(L, map, "error_rate", 0, 1, 1, "(a share of the "
-                            "ticks)", &d);
+  int rate_ok = !safety_num(L, map, "error_rate", 0, 1, 1,
+                            "(a share of the "
+                            "ticks)",
+                            &d);
   if (rate_ok)
     s->error_rate = d;
   int window_ok = !safety_num(L, map, "error_window_s", 0, 1, 60, "s", &d);

@@ -260,11 +260,11 @@ static void test_check_links_and_limits(void **state) {
   free(err);
 
   const char *bad =
-      "name: bad\n"                                                  /* 1 */
-      "joints:\n"                                                    /* 2 */
+      "name: bad\n"                                                      /* 1 */
+      "joints:\n"                                                        /* 2 */
       "  - {name: a, axis: y, limits: {min: -90, max: 90, vel: 1e-9}}\n" /* 3 */
-      "devices:\n"                                                   /* 4 */
-      "  - {name: d, driver: cia402, uri: 'can:can0'}\n";            /* 5 */
+      "devices:\n"                                                       /* 4 */
+      "  - {name: d, driver: cia402, uri: 'can:can0'}\n";                /* 5 */
   assert_int_equal(tn_test_write_file(path, bad, strlen(bad)), 0);
   assert_int_equal(tn_test_tendon(&out, &err, "rig", "check", path, NULL), 1);
   assert_string_equal(out, "");
@@ -299,8 +299,9 @@ static void test_check_links_and_limits(void **state) {
   rc = tn_test_tendon(&out, &err, "play", TN_DEMO_CLIP, "--rig", path, "--sim",
                       NULL);
   assert_int_equal(rc, 1);
-  snprintf(want, sizeof want, "%s:3:57: error: limits of joint 'a' are too "
-                              "small to stream",
+  snprintf(want, sizeof want,
+           "%s:3:57: error: limits of joint 'a' are too "
+           "small to stream",
            path);
   assert_non_null(strstr(err, want));
   free(out);

@@ -881,8 +881,7 @@ static void test_latency_sysfs(void **state) {
   /* ftdi_sio: the attribute sits on the usb-serial port device that the
    * tty's "device" link points at. */
   mkdirs(root, "devices/pci0/usb1/1-2/1-2:1.0/ttyUSB0/tty/ttyUSB0");
-  put_file(root, "devices/pci0/usb1/1-2/1-2:1.0/ttyUSB0/latency_timer",
-           "16\n");
+  put_file(root, "devices/pci0/usb1/1-2/1-2:1.0/ttyUSB0/latency_timer", "16\n");
   mkdirs(root, "class/tty");
   put_link(root, "class/tty/ttyUSB0",
            "devices/pci0/usb1/1-2/1-2:1.0/ttyUSB0/tty/ttyUSB0");
@@ -987,9 +986,8 @@ static tn_link *flood_open(flooder *f, int *ls) {
   assert_int_equal(pthread_create(&f->thread, NULL, flood_main, f), 0);
   /* Wait (bounded) until the flood is on: the socket holds input. */
   uint8_t one;
-  assert_int_equal(tn_link_read(l, &one, 1, tn_clock_now() + 2 * TN_NS_PER_S,
-                                0),
-                   1);
+  assert_int_equal(
+      tn_link_read(l, &one, 1, tn_clock_now() + 2 * TN_NS_PER_S, 0), 1);
   assert_int_equal(one, 0xA5);
   return l;
 }
@@ -1043,9 +1041,9 @@ static void test_tcp_flood_read_deadline(void **state) {
   tn_link *l = flood_open(&f, &ls);
   /* A frame-sized read returns its bytes at once. */
   uint8_t small[16];
-  assert_int_equal(tn_link_read(l, small, sizeof small,
-                                tn_clock_now() + TN_NS_PER_S, 0),
-                   16);
+  assert_int_equal(
+      tn_link_read(l, small, sizeof small, tn_clock_now() + TN_NS_PER_S, 0),
+      16);
   assert_int_equal(small[15], 0xA5);
   /* A read larger than the flood delivers by its deadline returns at the
    * deadline with what came, not when the peer stops. */
@@ -1191,9 +1189,9 @@ static void test_drain_deadline(void **state) {
    * answers at once, and never waits past its deadline either way. */
   uint8_t buf[65536];
   memset(buf, 0x42, sizeof buf);
-  assert_int_equal(tn_link_write(l, buf, sizeof buf,
-                                 tn_clock_now() + 20 * TN_NS_PER_MS),
-                   TN_ETIMEOUT);
+  assert_int_equal(
+      tn_link_write(l, buf, sizeof buf, tn_clock_now() + 20 * TN_NS_PER_MS),
+      TN_ETIMEOUT);
   t0 = tn_clock_now();
   rc = tn_link_drain(l, t0 + 50 * TN_NS_PER_MS);
   assert_true(rc == 0 || rc == TN_ETIMEOUT);
@@ -1214,8 +1212,7 @@ static void test_null_never_blocks(void **state) {
   uint8_t b[4] = {1, 2, 3, 4};
   tn_ns t0 = tn_clock_now();
   assert_int_equal(tn_link_write(l, b, 4, t0 + TN_NS_PER_S), 0);
-  assert_int_equal(tn_link_read(l, b, 4, t0 + 5 * TN_NS_PER_S, 0),
-                   TN_ETIMEOUT);
+  assert_int_equal(tn_link_read(l, b, 4, t0 + 5 * TN_NS_PER_S, 0), TN_ETIMEOUT);
   assert_int_equal(tn_link_flush(l), 0);
   assert_int_equal(tn_link_drain(l, t0 + 5 * TN_NS_PER_S), 0);
   assert_true(tn_clock_now() - t0 < SLACK_NS);

@@ -29,9 +29,8 @@ static void test_usable_limits_pass(void **state) {
   for (size_t i = 0; i < sizeof ok / sizeof *ok; i++) {
     unsigned culprit = 99;
     char why[200] = "untouched";
-    assert_int_equal(tn_safety_limits_streamable(&ok[i], 50, &culprit, why,
-                                                 sizeof why),
-                     0);
+    assert_int_equal(
+        tn_safety_limits_streamable(&ok[i], 50, &culprit, why, sizeof why), 0);
     assert_int_equal(culprit, 0);
     assert_string_equal(why, "");
   }
@@ -59,9 +58,11 @@ static void test_blame(void **state) {
   assert_int_equal(culprit, TN_SAFETY_ACC);
 
   /* Unusable limits: the position bit, whatever else. */
-  const tn_safety_limits bad[] = {
-      lim_deg(10, -10, 300, 3000), lim_deg(-10, 10, 0, 3000),
-      lim_deg(-10, 10, 300, -1), {NAN, 1, 1, 1}, {0, 1, INFINITY, 1}};
+  const tn_safety_limits bad[] = {lim_deg(10, -10, 300, 3000),
+                                  lim_deg(-10, 10, 0, 3000),
+                                  lim_deg(-10, 10, 300, -1),
+                                  {(double)NAN, 1, 1, 1},
+                                  {0, 1, (double)INFINITY, 1}};
   for (size_t i = 0; i < sizeof bad / sizeof *bad; i++) {
     culprit = 0;
     assert_int_equal(
@@ -74,12 +75,12 @@ static void test_blame(void **state) {
   /* The rate: none, or so low that the 8 landing ticks alone exceed the
    * bound (0.01 Hz: 800 s), blames no limit. */
   l = lim_deg(-90, 90, 300, 3000);
-  const double rates[] = {0, -5, NAN, INFINITY};
+  const double rates[] = {0, -5, (double)NAN, (double)INFINITY};
   for (size_t i = 0; i < sizeof rates / sizeof *rates; i++) {
     culprit = 99;
-    assert_int_equal(tn_safety_limits_streamable(&l, rates[i], &culprit, why,
-                                                 sizeof why),
-                     TN_EINVAL);
+    assert_int_equal(
+        tn_safety_limits_streamable(&l, rates[i], &culprit, why, sizeof why),
+        TN_EINVAL);
     assert_int_equal(culprit, 0);
     assert_non_null(strstr(why, "stream rate"));
   }
@@ -114,9 +115,8 @@ static void test_agrees_with_settle_ticks(void **state) {
         for (int ih = 0; ih < 3; ih++) {
           static const double range_deg[] = {1, 45, 180, 720};
           static const double hz[] = {1, 50, 1000};
-          tn_safety_limits l =
-              lim_deg(-range_deg[ir] / 2, range_deg[ir] / 2,
-                      3 * pow(10, iv), 7 * pow(10, ia));
+          tn_safety_limits l = lim_deg(-range_deg[ir] / 2, range_deg[ir] / 2,
+                                       3 * pow(10, iv), 7 * pow(10, ia));
           double dt = 1 / hz[ih];
           long ticks = tn_safety_settle_ticks(&l, dt);
           if (ticks >= 1000000000L)

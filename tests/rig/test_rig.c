@@ -537,8 +537,9 @@ static const err_case cases[] = {
      "name: t\njoints:\n  - {name: a, axis: y, limits: {min: -1, "
      "max: 1}}\ndevices:\n  - {name: d, driver: maestro, uri: "
      "'serial:/dev/ttyACM0?bitrate=9600'}\n",
-     5, 37, "unknown parameter 'bitrate' (known: baud, data, parity, stop, "
-            "latency_ms)"},
+     5, 37,
+     "unknown parameter 'bitrate' (known: baud, data, parity, stop, "
+     "latency_ms)"},
     {"uri: latency",
      "name: t\njoints:\n  - {name: a, axis: y, limits: {min: -1, "
      "max: 1}}\ndevices:\n  - {name: d, driver: maestro, uri: "
@@ -653,10 +654,10 @@ static const err_case cases[] = {
     /* the fault-safe streamer's keys */
     {"safety: tracking_deg 0", BASE "safety:\n  tracking_deg: 0\n", 12, 17,
      "'tracking_deg' must lie within (0, 360] degrees, not 0"},
-    {"safety: tracking_deg 361", BASE "safety:\n  tracking_deg: 361\n", 12,
-     17, "'tracking_deg' must lie within (0, 360] degrees, not 361"},
-    {"safety: tracking_deg text", BASE "safety:\n  tracking_deg: far\n", 12,
-     17, "'tracking_deg' must be a number, not 'far'"},
+    {"safety: tracking_deg 361", BASE "safety:\n  tracking_deg: 361\n", 12, 17,
+     "'tracking_deg' must lie within (0, 360] degrees, not 361"},
+    {"safety: tracking_deg text", BASE "safety:\n  tracking_deg: far\n", 12, 17,
+     "'tracking_deg' must be a number, not 'far'"},
     {"safety: tracking_s", BASE "safety:\n  tracking_s: -0.1\n", 12, 15,
      "'tracking_s' must lie within (0, 10] s, not -0.1"},
     {"safety: tracking_s 0", BASE "safety:\n  tracking_s: 0\n", 12, 15,
@@ -667,8 +668,8 @@ static const err_case cases[] = {
      "'error_rate' must lie within (0, 1] (a share of the ticks), not 0"},
     {"safety: error_rate 1.5", BASE "safety:\n  error_rate: 1.5\n", 12, 15,
      "'error_rate' must lie within (0, 1]"},
-    {"safety: error_window_s 0", BASE "safety:\n  error_window_s: 0\n", 12,
-     19, "'error_window_s' must lie within (0, 60] s, not 0"},
+    {"safety: error_window_s 0", BASE "safety:\n  error_window_s: 0\n", 12, 19,
+     "'error_window_s' must lie within (0, 60] s, not 0"},
     {"safety: error_window_s 61", BASE "safety:\n  error_window_s: 61\n", 12,
      19, "'error_window_s' must lie within (0, 60] s, not 61"},
     {"safety: error_window_s below a tick",
