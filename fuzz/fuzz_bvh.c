@@ -82,9 +82,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
   const char *other = tn_bvh_guess_format((const char *)data, size);
   if (other && other != tn_bvh_guess_format((const char *)data, size))
     abort();
-  if (rc == TN_ENOTSUP &&
-      (!other || d.n != 1 || d.msgs[0].line != 0 ||
-       !strstr(d.msgs[0].text, other)))
+  if (rc == TN_ENOTSUP && (!other || d.n != 1 || d.msgs[0].line != 0 ||
+                           !strstr(d.msgs[0].text, other)))
     abort();
   if (rc != 0) {
     /* A failure always says why, and leaves no clip. */

@@ -110,7 +110,7 @@ int tn_cli_positional(const char *cmd, const char *a, const char *what,
   return 0;
 }
 
-/* ---- outputs -------------------------------------------------------------- */
+/* ---- outputs ------------------------------------------------------------ */
 
 /* A tn_cli_out on standard output has printed its write error, so main()'s
  * last check does not print it a second time. */
@@ -235,8 +235,8 @@ int tn_cli_out_open(tn_cli_out *o, const char *path) {
     if (exists && !S_ISREG(st.st_mode))
       direct = 1;
     /* A file fopen could not write is not replaced behind its back either. */
-    if (exists && S_ISREG(st.st_mode) && access(o->dest ? o->dest : path,
-                                                W_OK) != 0)
+    if (exists && S_ISREG(st.st_mode) &&
+        access(o->dest ? o->dest : path, W_OK) != 0)
       return out_open_failed(o, path, errno);
     if (!direct) {
       if (!o->dest && !(o->dest = strdup(path)))
@@ -254,8 +254,8 @@ int tn_cli_out_open(tn_cli_out *o, const char *path) {
           return out_open_failed(o, path, e);
         direct = 1;
       } else {
-        mode_t mode = exists ? st.st_mode & 07777
-                             : (mode_t)(0666 & ~current_umask());
+        mode_t mode =
+            exists ? st.st_mode & 07777 : (mode_t)(0666 & ~current_umask());
         if (fchmod(o->fd, mode) != 0)
           return out_open_failed(o, path, errno);
         if (exists && (st.st_uid != geteuid() || st.st_gid != getegid()) &&
@@ -267,8 +267,8 @@ int tn_cli_out_open(tn_cli_out *o, const char *path) {
     }
     if (direct) {
       out_free(o);
-      o->fd = open(path, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOCTTY,
-                   0666);
+      o->fd =
+          open(path, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOCTTY, 0666);
       if (o->fd < 0)
         return out_open_failed(o, path, errno);
     }
@@ -406,8 +406,7 @@ int tn_cli_finish(int rc) {
   if (!bad)
     return stdout_reported && rc == TN_EXIT_OK ? TN_EXIT_FAIL : rc;
   if (!stdout_reported)
-    fprintf(stderr, "tendon: stdout: write error: %s\n",
-            strerror(e ? e : EIO));
+    fprintf(stderr, "tendon: stdout: write error: %s\n", strerror(e ? e : EIO));
   stdout_reported = 1;
   return rc ? rc : TN_EXIT_FAIL;
 }

@@ -85,8 +85,8 @@ typedef struct tn_cli_out {
   int err;          /* errno of the first failed write, close or sync; 0 */
   int reported;     /* the write error was printed */
   int is_stdout;
-  char *tmp;        /* the temporary file (owned), NULL when writing directly */
-  char *dest;       /* what tmp is renamed to (owned) */
+  char *tmp;  /* the temporary file (owned), NULL when writing directly */
+  char *dest; /* what tmp is renamed to (owned) */
 } tn_cli_out;
 
 /* Open path for writing (see above). Returns 0, or TN_EXIT_FAIL after

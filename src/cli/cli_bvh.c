@@ -128,8 +128,8 @@ int tn_cli_bvh_load(const char *path, const tn_bvh_read_opts *o,
     raisable |= strstr(d.msgs[k].text, "input limit of") != NULL ||
                 strstr(d.msgs[k].text, "exceeds the limit of") != NULL;
   if (raisable) {
-    size_t in = ro.max_input_bytes ? ro.max_input_bytes
-                                   : TN_BVH_DEFAULT_MAX_INPUT;
+    size_t in =
+        ro.max_input_bytes ? ro.max_input_bytes : TN_BVH_DEFAULT_MAX_INPUT;
     fprintf(stderr,
             "tendon: note: --max-input-mb N and --max-frames N raise the "
             "limits (now %zu MiB, %ld frames)\n",

@@ -289,8 +289,8 @@ int tn_cmd_ik(int argc, char **argv) {
     }
     for (int i = 0; i < nj; i++)
       fprintf(f, "%.6f,", q[i] / TN_DEG);
-    fprintf(f, "%.3e,%.3e,%d,%d\n", res.err_pos_m, t[k].n == 7 ? res.err_rot_rad : 0.0,
-            res.iterations, res.ok);
+    fprintf(f, "%.3e,%.3e,%d,%d\n", res.err_pos_m,
+            t[k].n == 7 ? res.err_rot_rad : 0.0, res.iterations, res.ok);
     ok += res.ok;
     /* A full disk or a closed reader stops the solving too. */
     if (tn_cli_out_check(&out) != 0) {

@@ -56,8 +56,8 @@ static const char *root_mode_source(const tn_bvh_info *in, int forced) {
   return forced ? "forced" : in->root_mode_detected ? "detected" : "default";
 }
 
-static void print_text(FILE *f, const char *path, const tn_clip *c, const tn_bvh_info *in,
-                       int n_end, int forced) {
+static void print_text(FILE *f, const char *path, const tn_clip *c,
+                       const tn_bvh_info *in, int n_end, int forced) {
   const tn_skeleton *s = c->skel;
   double h_m = tn_skeleton_height(s);
   const char *unit = tn_cli_unit_name(in->unit_m);
@@ -69,56 +69,63 @@ static void print_text(FILE *f, const char *path, const tn_clip *c, const tn_bvh
   fprintf(f, "frames:        %d", c->n_frames);
   if (in->frames_declared != c->n_frames || in->frame_lines != c->n_frames)
     fprintf(f, " (Frames: says %d, %d data lines)", in->frames_declared,
-           in->frame_lines);
+            in->frame_lines);
   fprintf(f, "\n");
   fprintf(f, "frame time:    %.9g s (%.6g fps)\n", c->frame_time_s,
-         1.0 / c->frame_time_s);
+          1.0 / c->frame_time_s);
   fprintf(f, "duration:      %.6g s\n", tn_clip_duration(c));
-  fprintf(f, "height:        %.6g file units = %.4g m\n", h_m / in->unit_m, h_m);
+  fprintf(f, "height:        %.6g file units = %.4g m\n", h_m / in->unit_m,
+          h_m);
   fprintf(f, "unit:          %.9g m per file unit (%s%s)\n", in->unit_m,
-         unit ? unit : "custom", in->unit_guessed ? ", guessed" : ", given");
+          unit ? unit : "custom", in->unit_guessed ? ", guessed" : ", given");
   fprintf(f, "root position: %s OFFSET (%s)\n", root_mode_name(in->root_mode),
-         root_mode_source(in, forced));
+          root_mode_source(in, forced));
   fprintf(f, "\n%-4s %-28s %-28s %-5s %s\n", "#", "joint", "parent", "order",
-         "channels");
+          "channels");
   for (int i = 0; i < s->n_joints; i++) {
     const tn_joint *j = &s->joints[i];
     char ch[128];
     channel_list(j, ch, sizeof ch);
     fprintf(f, "%-4d %-28s %-28s %-5s %s\n", i, j->name,
-           j->parent >= 0 ? s->joints[j->parent].name : "-",
-           j->end_site ? "end" : j->has_rot ? tn_euler_order_name(j->rot_order)
-                                            : "-",
-           ch);
+            j->parent >= 0 ? s->joints[j->parent].name : "-",
+            j->end_site  ? "end"
+            : j->has_rot ? tn_euler_order_name(j->rot_order)
+                         : "-",
+            ch);
   }
 }
 
-static void print_json(FILE *f, const char *path, const tn_clip *c, const tn_bvh_info *in,
-                       int n_end, int forced) {
+static void print_json(FILE *f, const char *path, const tn_clip *c,
+                       const tn_bvh_info *in, int n_end, int forced) {
   const tn_skeleton *s = c->skel;
   double h_m = tn_skeleton_height(s);
   const char *unit = tn_cli_unit_name(in->unit_m);
   fprintf(f, "{\"file\": ");
   tn_cli_json_str(f, path);
   fprintf(f, ",\n \"joints\": %d,\n \"end_sites\": %d,\n \"channels\": %d,\n",
-         s->n_joints - n_end, n_end, s->n_channels);
-  fprintf(f, " \"frames\": %d,\n \"frames_declared\": %d,\n \"frame_lines\": %d,\n",
-         c->n_frames, in->frames_declared, in->frame_lines);
+          s->n_joints - n_end, n_end, s->n_channels);
+  fprintf(
+      f, " \"frames\": %d,\n \"frames_declared\": %d,\n \"frame_lines\": %d,\n",
+      c->n_frames, in->frames_declared, in->frame_lines);
   fprintf(f, " \"frame_time\": %.9g,\n \"fps\": %.9g,\n \"duration\": %.9g,\n",
-         c->frame_time_s, 1.0 / c->frame_time_s, tn_clip_duration(c));
+          c->frame_time_s, 1.0 / c->frame_time_s, tn_clip_duration(c));
   fprintf(f, " \"root\": ");
   tn_cli_json_str(f, s->n_joints > 0 ? s->joints[0].name : "");
-  fprintf(f, ",\n \"height\": %.9g,\n \"height_m\": %.9g,\n", h_m / in->unit_m, h_m);
+  fprintf(f, ",\n \"height\": %.9g,\n \"height_m\": %.9g,\n", h_m / in->unit_m,
+          h_m);
   fprintf(f, " \"unit_m\": %.9g,\n \"unit\": ", in->unit_m);
   if (unit)
     tn_cli_json_str(f, unit);
   else
     fprintf(f, "null");
-  fprintf(f, ",\n \"unit_guessed\": %s,\n", in->unit_guessed ? "true" : "false");
-  fprintf(f, " \"root_position\": \"%s\",\n \"root_position_detected\": %s,\n"
-         " \"root_position_source\": \"%s\",\n",
-         root_mode_name(in->root_mode), in->root_mode_detected ? "true" : "false",
-         root_mode_source(in, forced));
+  fprintf(f, ",\n \"unit_guessed\": %s,\n",
+          in->unit_guessed ? "true" : "false");
+  fprintf(f,
+          " \"root_position\": \"%s\",\n \"root_position_detected\": %s,\n"
+          " \"root_position_source\": \"%s\",\n",
+          root_mode_name(in->root_mode),
+          in->root_mode_detected ? "true" : "false",
+          root_mode_source(in, forced));
   /* joint_names and rotation_orders are parallel: ROOT and JOINT entries in
    * file order; End Sites are listed separately. */
   const char *keys[] = {"joint_names", "rotation_orders", "parents"};

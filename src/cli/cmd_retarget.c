@@ -307,8 +307,8 @@ int tn_cmd_retarget(int argc, char **argv) {
    * floor(d * rate + 1e-6) + 1 frames); say so before it allocates them. */
   tn_clip_limit lim;
   tn_clip_limit_init(&lim, tn_cli_max_frames(&bopts));
-  if (tn_clip_limit_check(&lim, floor(tn_clip_duration(c) * rate + 1e-6) +
-                                    1) != 0) {
+  if (tn_clip_limit_check(&lim, floor(tn_clip_duration(c) * rate + 1e-6) + 1) !=
+      0) {
     char what[96];
     snprintf(what, sizeof what, "%s at %g Hz", in, rate);
     tn_cli_frames_fail(what, &lim);

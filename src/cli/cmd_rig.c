@@ -27,22 +27,22 @@ static const char *const order_names[] = {"XYZ", "XZY", "YXZ",
                                           "YZX", "ZXY", "ZYX"};
 
 static void usage(FILE *f) {
-  fprintf(f,
-          "usage: tendon rig check FILE\n"
-          "       tendon rig show FILE [--json] [-o OUT]\n"
-          "       tendon rig detect MOCAP.bvh [--skeletons DIR] [--source-map "
-          "FILE]\n"
-          "                         [--json]\n"
-          "\n"
-          "check  validate a rig file; prints a one-line summary, or every\n"
-          "       error as path:line:col: error: ... (exit 1)\n"
-          "show   print the rig as loaded (angles in degrees); --json for\n"
-          "       scripts\n"
-          "detect which skeleton naming map (config/skeletons/*.yaml) fits a\n"
-          "       BVH's joint names, and what each canonical bone maps to.\n"
-          "       Maps come from --skeletons DIR, else $TENDON_SKELETONS, else\n"
-          "       ./config/skeletons; --source-map FILE uses that map only;\n"
-          "       it also takes the BVH reader options:\n" TN_CLI_BVH_OPTS_HELP);
+  fprintf(
+      f, "usage: tendon rig check FILE\n"
+         "       tendon rig show FILE [--json] [-o OUT]\n"
+         "       tendon rig detect MOCAP.bvh [--skeletons DIR] [--source-map "
+         "FILE]\n"
+         "                         [--json]\n"
+         "\n"
+         "check  validate a rig file; prints a one-line summary, or every\n"
+         "       error as path:line:col: error: ... (exit 1)\n"
+         "show   print the rig as loaded (angles in degrees); --json for\n"
+         "       scripts\n"
+         "detect which skeleton naming map (config/skeletons/*.yaml) fits a\n"
+         "       BVH's joint names, and what each canonical bone maps to.\n"
+         "       Maps come from --skeletons DIR, else $TENDON_SKELETONS, else\n"
+         "       ./config/skeletons; --source-map FILE uses that map only;\n"
+         "       it also takes the BVH reader options:\n" TN_CLI_BVH_OPTS_HELP);
 }
 
 static void component_str(const tn_rig_map *m, char *buf, size_t n) {
@@ -393,10 +393,10 @@ static int cmd_detect(int argc, char **argv) {
       fprintf(f, "]}\n");
     } else {
       fprintf(f, "%s: skeleton map '%s' (%s): %d of %d canonical bones\n", file,
-             m->name, m->description, sc.found, TN_BONE_COUNT);
+              m->name, m->description, sc.found, TN_BONE_COUNT);
       for (int b = 0; b < TN_BONE_COUNT; b++)
         fprintf(f, "  %-12s %s\n", tn_bone_name(b),
-               jb[b] < 0 ? "-" : clip->skel->joints[jb[b]].name);
+                jb[b] < 0 ? "-" : clip->skel->joints[jb[b]].name);
       for (int i = 0; i < set->n; i++) {
         if (i == best)
           continue;

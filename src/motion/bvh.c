@@ -1261,7 +1261,8 @@ int tn_bvh_read_file(const char *path, const tn_bvh_read_opts *opts,
                   kind);
     return TN_EINVAL;
   }
-  int fd = is_stdin ? STDIN_FILENO : open(path, O_RDONLY | O_CLOEXEC | O_NOCTTY);
+  int fd =
+      is_stdin ? STDIN_FILENO : open(path, O_RDONLY | O_CLOEXEC | O_NOCTTY);
   if (fd < 0) {
     int e = errno;
     tn_diag_error(diag, path, 0, 0, "cannot open: %s", strerror(e));

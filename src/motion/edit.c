@@ -63,7 +63,8 @@ int tn_edit_speed_limited(const tn_clip *c, double k, tn_clip_limit *lim,
     return TN_EINVAL;
   double d = tn_clip_duration(c), ft = c->frame_time_s;
   int n;
-  if ((err = frames_for(d / k, ft, lim, &n)) || (err = clip_like(c, n, ft, out)))
+  if ((err = frames_for(d / k, ft, lim, &n)) ||
+      (err = clip_like(c, n, ft, out)))
     return err;
   for (int f = 0; f < n; f++)
     tn_clip_sample(c, fmin(k * (double)f * ft, d), tn_clip_rot(*out, f),
@@ -291,8 +292,8 @@ int tn_edit_align_events(const tn_clip *c, const double *src_s,
 }
 
 int tn_edit_align_events_limited(const tn_clip *c, const double *src_s,
-                                 const double *out_s, int n,
-                                 tn_clip_limit *lim, tn_clip **out) {
+                                 const double *out_s, int n, tn_clip_limit *lim,
+                                 tn_clip **out) {
   if (out)
     *out = NULL;
   if (!src_s || !out_s || n < 1 || n > TN_CLIP_MAX_FRAMES)

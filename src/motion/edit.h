@@ -81,8 +81,8 @@ int tn_edit_warp_limited(const tn_clip *c, const tn_warp_key *keys, int n,
 int tn_edit_align_events(const tn_clip *c, const double *src_s,
                          const double *out_s, int n, tn_clip **out);
 int tn_edit_align_events_limited(const tn_clip *c, const double *src_s,
-                                 const double *out_s, int n,
-                                 tn_clip_limit *lim, tn_clip **out);
+                                 const double *out_s, int n, tn_clip_limit *lim,
+                                 tn_clip **out);
 
 /* Resample to rate_hz frames per second over the same duration
  * (tn_clip_resample_limited with frame time 1 / rate_hz). */

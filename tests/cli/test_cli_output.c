@@ -33,7 +33,8 @@
 #error "TN_DEMO_CLIP must name the generated demo clip"
 #endif
 
-/* ---- running tendon with chosen stdin, stdout and limits ------------------ */
+/* ---- running tendon with chosen stdin, stdout and limits ------------------
+ */
 
 typedef struct run_opts {
   const char *stdout_path; /* opened O_WRONLY as stdout; NULL: captured */
@@ -162,7 +163,8 @@ static int run(const run_opts *o, char **out, char **err, double *secs,
 
 static const run_opts plain = {NULL, -1, 0, 0, 0, 0};
 
-/* ---- file-system helpers --------------------------------------------------- */
+/* ---- file-system helpers ---------------------------------------------------
+ */
 
 static char *path_in(const char *dir, const char *name) {
   size_t n = strlen(dir) + strlen(name) + 2;
@@ -241,7 +243,8 @@ static char *demo_as_converted(void) {
   return out;
 }
 
-/* ---- -o targets ------------------------------------------------------------ */
+/* ---- -o targets ------------------------------------------------------------
+ */
 
 /* New files get 0666 & ~umask as with fopen; an overwritten file keeps its
  * mode; a symlink stays a symlink and its target gets the contents; nothing
@@ -296,8 +299,7 @@ static void test_targets_written(void **state) {
  * new path and leaves no temporary file, for convert and edit alike. */
 static void test_failed_write_keeps_files(void **state) {
   (void)state;
-  const char *cmds[][3] = {{"convert", NULL, NULL},
-                           {"edit", "--speed", "0.5"}};
+  const char *cmds[][3] = {{"convert", NULL, NULL}, {"edit", "--speed", "0.5"}};
   for (int c = 0; c < 2; c++) {
     char *dir = tn_test_tmpdir();
     char *pre = path_in(dir, "pre.bvh"), *link = path_in(dir, "link.bvh");
@@ -310,8 +312,9 @@ static void test_failed_write_keeps_files(void **state) {
     for (int k = 0; k < 3; k++) {
       run_opts o = plain;
       o.fsize_limit = 4096; /* the output is 66 kB */
-      char *args[8] = {(char *)cmds[c][0], TN_DEMO_CLIP, "-o", (char *)outs[k],
-                       (char *)cmds[c][1], (char *)cmds[c][2], NULL};
+      char *args[8] = {
+          (char *)cmds[c][0], TN_DEMO_CLIP,       "-o", (char *)outs[k],
+          (char *)cmds[c][1], (char *)cmds[c][2], NULL};
       char *err = NULL;
       assert_int_equal(run(&o, NULL, &err, NULL, args), 1);
       char want[4200];
@@ -353,8 +356,8 @@ static void test_device_node_target(void **state) {
     skip();
   }
   assert_int_equal(make_node(null, 1, 3), 0);
-  const char *cmds[][3] = {{"convert", NULL, NULL}, {"edit", "--despike", NULL},
-                           {"fk", NULL, NULL}};
+  const char *cmds[][3] = {
+      {"convert", NULL, NULL}, {"edit", "--despike", NULL}, {"fk", NULL, NULL}};
   for (int c = 0; c < 3; c++) {
     char *args[8] = {(char *)cmds[c][0], TN_DEMO_CLIP, "-o", full,
                      (char *)cmds[c][1], NULL};
@@ -405,8 +408,8 @@ static void test_fifo_target(void **state) {
       _exit(total > 0 ? 0 : 1);
     }
     /* 1000 fps makes an output of megabytes, far beyond the pipe. */
-    char *args[] = {"edit", TN_DEMO_CLIP, "--resample", "1000", "-o", fifo,
-                    NULL};
+    char *args[] = {"edit", TN_DEMO_CLIP, "--resample", "1000",
+                    "-o",   fifo,         NULL};
     int rc = run(&plain, NULL, NULL, NULL, args);
     int st;
     assert_int_equal(waitpid(rd, &st, 0), rd);
@@ -430,7 +433,8 @@ static void test_fifo_target(void **state) {
   free(dir);
 }
 
-/* ---- stdout ---------------------------------------------------------------- */
+/* ---- stdout ----------------------------------------------------------------
+ */
 
 /* Every command's results to a full stdout: exit 1 and the one exact line,
  * once. /dev/full is only opened as stdout here, never given as a path. */
@@ -480,7 +484,8 @@ static void test_stdout_full(void **state) {
   free(dir);
 }
 
-/* ---- outputs opened before the work ---------------------------------------- */
+/* ---- outputs opened before the work ----------------------------------------
+ */
 
 /* -o into a folder that does not exist fails at once, with stdin a pipe
  * that never delivers a byte: a command that read its input first would
@@ -537,7 +542,8 @@ static void test_output_opened_first(void **state) {
   free(dir);
 }
 
-/* ---- sim --record at a real signal ------------------------------------------ */
+/* ---- sim --record at a real signal ------------------------------------------
+ */
 
 typedef struct sim_child {
   pid_t pid;
@@ -637,8 +643,8 @@ static void test_sim_record_at_signal(void **state) {
   for (int s = 0; s < 2; s++) {
     char *dir = tn_test_tmpdir();
     char *rec = path_in(dir, "rec.csv");
-    char *args[] = {"--driver", "dynamixel", "--ids", "1,2", "--record", rec,
-                    "--record-hz", "200", NULL};
+    char *args[] = {"--driver", "dynamixel",   "--ids", "1,2", "--record",
+                    rec,        "--record-hz", "200",   NULL};
     sim_child c;
     assert_int_equal(start_sim(&c, args), 0);
     char *during = listing(dir);
@@ -696,7 +702,8 @@ static void test_sim_record_full(void **state) {
   free(dir);
 }
 
-/* ---- sim --fault ------------------------------------------------------------ */
+/* ---- sim --fault ------------------------------------------------------------
+ */
 
 static void test_sim_fault_usage(void **state) {
   (void)state;
@@ -713,14 +720,15 @@ static void test_sim_fault_usage(void **state) {
   assert_int_equal(run(&plain, NULL, &err, NULL, a2), 2);
   assert_non_null(strstr(err, "bad fault spec 'maestro:drop:7'"));
   free(err);
-  char *a3[] = {"sim", "--driver", "lx16a", "--name", "arm", "--fault",
-                "leg:silent:1+1", NULL};
+  char *a3[] = {"sim", "--driver", "lx16a",          "--name",
+                "arm", "--fault",  "leg:silent:1+1", NULL};
   assert_int_equal(run(&plain, NULL, &err, NULL, a3), 2);
   assert_non_null(strstr(err, "no device 'leg' (devices: arm)"));
   free(err);
 }
 
-/* ---- BVH input bounds -------------------------------------------------------- */
+/* ---- BVH input bounds
+ * -------------------------------------------------------- */
 
 static const char tiny_head[] =
     "HIERARCHY\nROOT a\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Zrotation Xrotation "
@@ -753,8 +761,7 @@ static void test_bvh_input_bounds(void **state) {
   /* Devices are refused at once, by every command that reads BVH. */
   char *a1[] = {"info", "/dev/zero", NULL};
   expect_fail(a1, 1,
-              "tendon: /dev/zero: error: is a character device, not a file",
-              2);
+              "tendon: /dev/zero: error: is a character device, not a file", 2);
   char *a2[] = {"fk", "/dev/urandom", NULL};
   expect_fail(a2, 1, "tendon: /dev/urandom: error: is a character device", 2);
   char rig[4096];
@@ -797,8 +804,8 @@ static void test_bvh_input_bounds(void **state) {
   free(out);
   /* The retargeter's output counts too: the demo's 6 s (361 frames at
    * 60 fps) at 1 kHz is 6001 frames. */
-  char *a10[] = {"retarget", TN_DEMO_CLIP, "--rig",  rig, "--max-frames",
-                 "361",        "--rate",     "1000", NULL};
+  char *a10[] = {"retarget", TN_DEMO_CLIP, "--rig", rig, "--max-frames",
+                 "361",      "--rate",     "1000",  NULL};
   expect_fail(a10, 1,
               "at 1000 Hz: 6001 output frames, more than the limit of 361", 2);
   /* An input frame count above --max-frames is refused as read. */

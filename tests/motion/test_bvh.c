@@ -1146,8 +1146,9 @@ static const bad_case bad[] = {
     {"Frame Time: missing value", HIER "MOTION\nFrames: 2\nFrame Time:\n", 0,
      TN_EPARSE, 19, 1,
      "unexpected end of file: expected a number after 'Frame Time:'"},
-    {"Frame Time: 100000 s", HIER "MOTION\nFrames: 2\nFrame Time: 100000\n" L19 L20,
-     0, TN_EPARSE, 18, 13, "Frame Time 100000 s is longer than the 10 s limit"},
+    {"Frame Time: 100000 s",
+     HIER "MOTION\nFrames: 2\nFrame Time: 100000\n" L19 L20, 0, TN_EPARSE, 18,
+     13, "Frame Time 100000 s is longer than the 10 s limit"},
     {"Frame Time: just above 10 s",
      HIER "MOTION\nFrames: 2\nFrame Time: 10.000001\n" L19 L20, 0, TN_EPARSE,
      18, 13, "Frame Time 10 s is longer than the 10 s limit"},
@@ -1438,9 +1439,8 @@ static void test_frame_time_bound(void **state) {
   (void)state;
   static const char ten[] = HIER "MOTION\nFrames: 2\nFrame Time: 10\n" L19 L20;
   tn_clip *c = NULL;
-  assert_int_equal(tn_bvh_read_mem(ten, strlen(ten), "ten.bvh", NULL, &c, NULL,
-                                   NULL),
-                   0);
+  assert_int_equal(
+      tn_bvh_read_mem(ten, strlen(ten), "ten.bvh", NULL, &c, NULL, NULL), 0);
   assert_true(c->frame_time_s == 10.0);
   c->frame_time_s = 10.5;
   char *buf = NULL;
@@ -1514,9 +1514,9 @@ static void test_other_formats_by_content(void **state) {
   assert_string_equal(d.msgs[0].text,
                       "not a BVH file (looks like C3D; supported: BVH)");
   tn_diag_free(&d);
-  assert_int_equal(tn_bvh_read_mem(amc, strlen(amc), "x.amc", NULL, &c, NULL,
-                                   &d),
-                   TN_ENOTSUP);
+  assert_int_equal(
+      tn_bvh_read_mem(amc, strlen(amc), "x.amc", NULL, &c, NULL, &d),
+      TN_ENOTSUP);
   assert_string_equal(d.msgs[0].text,
                       "not a BVH file (looks like AMC; supported: BVH)");
   tn_diag_free(&d);
@@ -1600,7 +1600,8 @@ static void test_read_file_bounds(void **state) {
     assert_null(c);
     assert_int_equal(d.n, 1);
     assert_string_equal(d.msgs[0].path, devs[i]);
-    assert_non_null(strstr(d.msgs[0].text, "is a character device, not a file"));
+    assert_non_null(
+        strstr(d.msgs[0].text, "is a character device, not a file"));
     tn_diag_free(&d);
   }
   char *dir = tn_test_tmpdir();

@@ -350,8 +350,8 @@ static void test_frame_limits(void **state) {
       {"speed 1e-9", 1e10 + 1}, /* 1 s / 1e-9 at 0.1 s */
       {"shift 1e9", 1e10 + 11}, /* (1e9 + 1) s at 0.1 s */
       {"warp", 1e7 + 1},        /* source 1 s shown at 1e6 s */
-      {"align", 1e7 + 1},
-      {"resample 1e7", 1e7 + 1},
+      {"align", 1e7 + 1},       /* the same warp as event pairs */
+      {"resample 1e7", 1e7 + 1}, /* 1 s at 1e-7 s */
   };
   for (int i = 0; i < 5; i++) {
     tn_clip_limit_init(&l, 1000000);
@@ -362,8 +362,7 @@ static void test_frame_limits(void **state) {
             : i == 3 ? tn_edit_align_events_limited(c, src, dst, 1, &l, &o)
                      : tn_edit_resample_limited(c, 1e7, &l, &o);
     if (r != TN_ELIMIT || l.frames != cases[i].frames)
-      fail_msg("%s: %s, %.17g frames", cases[i].what, tn_err_name(r),
-               l.frames);
+      fail_msg("%s: %s, %.17g frames", cases[i].what, tn_err_name(r), l.frames);
     assert_null(o);
     /* align sorts a copy of its keys; nothing else allocates */
     assert_true(tn_alloc_count() - before <= (i == 3 ? 2u : 1u));
@@ -392,11 +391,16 @@ static void test_frame_limits(void **state) {
 
 int main(void) {
   const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_speed),      cmocka_unit_test(test_shift),
-      cmocka_unit_test(test_trim),       cmocka_unit_test(test_warp_eval),
-      cmocka_unit_test(test_warp_clip),  cmocka_unit_test(test_resample),
-      cmocka_unit_test(test_scale_angles), cmocka_unit_test(test_offset),
-      cmocka_unit_test(test_layer),      cmocka_unit_test(test_root_path),
+      cmocka_unit_test(test_speed),
+      cmocka_unit_test(test_shift),
+      cmocka_unit_test(test_trim),
+      cmocka_unit_test(test_warp_eval),
+      cmocka_unit_test(test_warp_clip),
+      cmocka_unit_test(test_resample),
+      cmocka_unit_test(test_scale_angles),
+      cmocka_unit_test(test_offset),
+      cmocka_unit_test(test_layer),
+      cmocka_unit_test(test_root_path),
       cmocka_unit_test(test_alloc_failures),
       cmocka_unit_test(test_frame_limits),
   };
