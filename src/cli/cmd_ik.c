@@ -15,6 +15,8 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 static void usage(FILE *f) {
   fprintf(f,
@@ -44,6 +46,19 @@ static int read_targets(const char *path, target **out, tn_diag *d) {
   FILE *f = !strcmp(path, "-") ? stdin : fopen(path, "r");
   if (!f) {
     tn_diag_error(d, path, 0, 0, "cannot open: %s", strerror(errno));
+    return -1;
+  }
+  /* /dev/zero reads as endless blank lines: devices are refused, as the BVH
+   * reader refuses them (a terminal on stdin is fine). */
+  struct stat st;
+  if (fstat(fileno(f), &st) == 0 &&
+      (S_ISDIR(st.st_mode) || S_ISBLK(st.st_mode) ||
+       (S_ISCHR(st.st_mode) && !(f == stdin && isatty(fileno(f)))))) {
+    tn_diag_error(d, path, 0, 0,
+                  "is a device or a folder, not a file: targets must come "
+                  "from a regular file, a pipe or '-'");
+    if (f != stdin)
+      fclose(f);
     return -1;
   }
   target *t = NULL;

@@ -148,6 +148,14 @@ static void test_bad_inputs(void **state) {
     free(err);
   }
   char *err = NULL;
+  /* /dev/zero would read as endless blank lines: refused unread (the
+   * 120 s harness timeout would catch a loop). */
+  assert_int_equal(tn_test_tendon(NULL, &err, "ik", "--rig", f->rig, "--chain",
+                                  "l_hand", "--targets", "/dev/zero", NULL),
+                   1);
+  assert_non_null(strstr(err, "tendon: /dev/zero: error: is a device or a "
+                              "folder, not a file"));
+  free(err);
   assert_int_equal(tn_test_tendon(NULL, &err, "ik", "--rig", f->rig, "--chain", "nose",
                                   "--targets", f->targets, NULL), 1);
   assert_non_null(strstr(err, "has no IK group 'nose' (it has: l_hand)"));
