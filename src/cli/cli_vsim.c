@@ -78,6 +78,12 @@ static int vl_read(tn_link *l, uint8_t *buf, size_t len, tn_ns deadline,
     size_t k = tn_emu_read(p->emu, buf + got, len - got, now);
     got += k;
     last = now;
+    if (k == 0) { /* next_ready said a byte was here; never spin on it */
+      vs->last_read = got ? (int)got : TN_EIO;
+      return got ? (int)got
+                 : tn_link_fail(l, TN_EIO, 0, "read %s: emulator queue "
+                                "inconsistent", tn_link_uri_text(l));
+    }
     if (got == len) {
       vs->last_read = (int)got;
       return (int)got;
