@@ -64,7 +64,7 @@ static int os_fail(tn_link *l, unsigned flags, int e, const char *what) {
 int tn_fd_write(tn_link *l, int fd, unsigned flags, const uint8_t *buf,
                 size_t len, size_t *sent, tn_ns deadline) {
   size_t done = 0;
-  int hangups = 0;
+  int hangups = 0, late = 0;
   *sent = 0;
   while (done < len) {
     ssize_t r = (flags & TN_FD_SOCKET)
@@ -78,9 +78,12 @@ int tn_fd_write(tn_link *l, int fd, unsigned flags, const uint8_t *buf,
     }
     if (r < 0 && errno != EINTR && errno != EAGAIN && errno != EWOULDBLOCK)
       return os_fail(l, flags, errno, "write");
-    /* No progress (EINTR, EAGAIN, or a write of 0): the deadline decides,
-     * not whether poll calls the fd writable. */
-    int ev = tn_clock_now() >= deadline ? 0 : tn_fd_wait(fd, POLLOUT, deadline);
+    /* No progress (EINTR, EAGAIN, or a write of 0). Past the deadline one
+     * zero-time look is allowed (room may just have appeared); a second
+     * pass without progress is the end, whatever poll says. */
+    int ev = tn_clock_now() >= deadline && late++
+                 ? 0
+                 : tn_fd_wait(fd, POLLOUT, deadline);
     if (ev < 0)
       return os_fail(l, flags, -ev, "poll");
     if (ev == 0)
@@ -103,14 +106,19 @@ int tn_fd_read(tn_link *l, int fd, unsigned flags, uint8_t *buf, size_t len,
                tn_ns deadline, tn_ns interbyte_ns) {
   size_t got = 0;
   tn_ns last = 0;
-  int hangups = 0;
+  int hangups = 0, late = 0;
   for (;;) {
-    ssize_t r = read(fd, buf + got, len - got);
+    size_t want = len - got;
+    ssize_t r = read(fd, buf + got, want);
     if (r > 0) {
       got += (size_t)r;
       last = tn_clock_now();
       hangups = 0;
-      if (got == len || last >= deadline)
+      /* Past the deadline, take what is already buffered (a read that
+       * fills its request may have more behind it) but stop at the first
+       * short read: a peer that floods faster than we read cannot keep a
+       * read going. */
+      if (got == len || (last >= deadline && (size_t)r < want))
         return (int)got;
       continue;
     }
@@ -128,7 +136,9 @@ int tn_fd_read(tn_link *l, int fd, unsigned flags, uint8_t *buf, size_t len,
     tn_ns until = deadline;
     if (got && interbyte_ns > 0 && last + interbyte_ns < until)
       until = last + interbyte_ns;
-    int ev = tn_clock_now() >= until ? 0 : tn_fd_wait(fd, POLLIN, until);
+    /* As in write: one zero-time look past the deadline, then the end. */
+    int ev =
+        tn_clock_now() >= until && late++ ? 0 : tn_fd_wait(fd, POLLIN, until);
     if (ev < 0)
       return os_fail(l, flags, -ev, "poll");
     if (ev == 0) {

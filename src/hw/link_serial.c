@@ -233,15 +233,19 @@ static void serial_close(tn_link *l) {
   if (p->fd < 0)
     return;
   /* The last command (a stop, torque off) should still reach the wire, but
-   * close() itself must not wait on a port that cannot send. */
+   * close() itself must not wait on a port that cannot send. Discard only
+   * what is still stuck after the allowance: TCOFLUSH is not harmless when
+   * nothing is queued, because on a pty it empties the other side's unread
+   * input, which is where every byte already written is. */
   int q = 0;
   if (ioctl(p->fd, TIOCOUTQ, &q) == 0 && q > 0) {
     tn_ns budget = 20 * TN_NS_PER_MS + 2 * (tn_ns)q * tn_link_byte_time_ns(l);
     if (budget > CLOSE_DRAIN_MAX_NS)
       budget = CLOSE_DRAIN_MAX_NS;
-    (void)tn_serial_drain_wait(l, fd_outq, p, tn_clock_now() + budget);
+    if (tn_serial_drain_wait(l, fd_outq, p, tn_clock_now() + budget) ==
+        TN_ETIMEOUT)
+      tcflush(p->fd, TCOFLUSH);
   }
-  tcflush(p->fd, TCOFLUSH);
   /* Clear the exclusive flag: it lives on the tty, not on our descriptor,
    * and would outlast us while anyone else holds the port open. */
   ioctl(p->fd, TIOCNXCL);

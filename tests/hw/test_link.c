@@ -1206,6 +1206,35 @@ static void test_drain_deadline(void **state) {
   tn_hwtest_pty_close(p);
 }
 
+/* What was written before close reaches the other end: close bounds its
+ * wait for pending output, but must not discard what already left (on a
+ * pty, a TCOFLUSH at close would empty the master's unread input: the last
+ * command of every `hw move`). */
+static void test_close_keeps_written_bytes(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
+  assert_non_null(p);
+  /* The kernel moves pty bytes to the reader's side a moment after the
+   * write, so a discard at close loses them only when it comes first:
+   * many write-and-close rounds make that race show. */
+  for (int round = 0; round < 200; round++) {
+    tn_link *l = open_ok(p->uri);
+    uint8_t cmd[] = {0x87, 0x00, 0x12, 0x00, 0x84, 0x00, 0x48, 0x33};
+    cmd[1] = (uint8_t)round;
+    assert_int_equal(
+        tn_link_write(l, cmd, sizeof cmd, tn_clock_now() + TN_NS_PER_S), 0);
+    tn_link_close(l);
+    uint8_t got[sizeof cmd];
+    size_t n = tn_hwtest_master_read(p, got, sizeof got, 1000);
+    if (n != sizeof cmd)
+      fprintf(stderr, "round %d: %zu of %zu bytes arrived\n", round, n,
+              sizeof cmd);
+    assert_int_equal(n, sizeof cmd);
+    assert_memory_equal(got, cmd, sizeof cmd);
+  }
+  tn_hwtest_pty_close(p);
+}
+
 static void test_null_never_blocks(void **state) {
   (void)state;
   tn_link *l = open_ok("null:?baud=1000000");
@@ -1248,6 +1277,7 @@ int main(void) {
       cmocka_unit_test(test_tcp_write_peer_never_reads),
       cmocka_unit_test(test_pty_write_master_never_reads),
       cmocka_unit_test(test_drain_deadline),
+      cmocka_unit_test(test_close_keeps_written_bytes),
       cmocka_unit_test(test_null_never_blocks),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
