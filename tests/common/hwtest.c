@@ -147,24 +147,33 @@ static void *responder(void *arg) {
       continue;
     size_t first_new = p->n_pending;
     p->n_pending += (size_t)r;
-    /* Logged after the device has acted on them (below), so a test that
-     * waits for n bytes also sees their effect on the device's state; the
-     * mutex in log_bytes orders the two threads. */
+    /* Logged after the device has acted on them and before its replies
+     * go out (below): a test that waits for n bytes also sees their
+     * effect on the device's state, and a host that has a reply finds its
+     * request in the log. The mutex in log_bytes orders the threads. */
     uint8_t fresh[sizeof p->pending];
     memcpy(fresh, p->pending + first_new, (size_t)r);
     pthread_mutex_lock(&p->mu);
     int64_t delay = p->reply_delay_ns;
     pthread_mutex_unlock(&p->mu);
     int64_t arrived = mono_ns();
+    uint8_t out[8192];
+    size_t out_n = 0;
     for (;;) {
       uint8_t tx[1024];
       size_t tx_len = 0;
       size_t used =
           p->fn(p->user, p->pending, p->n_pending, tx, sizeof tx, &tx_len);
-      if (tx_len && delay > 0)
+      if (tx_len && delay > 0) {
         queue_at(p, tx, tx_len, arrived + delay);
-      else if (tx_len)
-        write_all(p->master, tx, tx_len);
+      } else if (tx_len) {
+        if (out_n + tx_len > sizeof out) {
+          write_all(p->master, out, out_n);
+          out_n = 0;
+        }
+        memcpy(out + out_n, tx, tx_len);
+        out_n += tx_len;
+      }
       if (used == 0 || used > p->n_pending)
         break;
       memmove(p->pending, p->pending + used, p->n_pending - used);
@@ -175,6 +184,8 @@ static void *responder(void *arg) {
     if (p->n_pending == sizeof p->pending)
       p->n_pending = 0;
     log_bytes(p, fresh, (size_t)r);
+    if (out_n)
+      write_all(p->master, out, out_n);
   }
   return NULL;
 }
