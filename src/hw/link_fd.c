@@ -73,7 +73,7 @@ int tn_fd_write(tn_link *l, int fd, unsigned flags, const uint8_t *buf,
     if (r > 0) {
       done += (size_t)r;
       *sent = done;
-      hangups = 0;
+      hangups = late = 0;
       continue;
     }
     if (r < 0 && errno != EINTR && errno != EAGAIN && errno != EWOULDBLOCK)
@@ -113,7 +113,7 @@ int tn_fd_read(tn_link *l, int fd, unsigned flags, uint8_t *buf, size_t len,
     if (r > 0) {
       got += (size_t)r;
       last = tn_clock_now();
-      hangups = 0;
+      hangups = late = 0;
       /* Past the deadline, take what is already buffered (a read that
        * fills its request may have more behind it) but stop at the first
        * short read: a peer that floods faster than we read cannot keep a
@@ -136,7 +136,8 @@ int tn_fd_read(tn_link *l, int fd, unsigned flags, uint8_t *buf, size_t len,
     tn_ns until = deadline;
     if (got && interbyte_ns > 0 && last + interbyte_ns < until)
       until = last + interbyte_ns;
-    /* As in write: one zero-time look past the deadline, then the end. */
+    /* As in write: one zero-time look past the deadline (or the gap), then
+     * the end; a byte that arrives restores the look. */
     int ev =
         tn_clock_now() >= until && late++ ? 0 : tn_fd_wait(fd, POLLIN, until);
     if (ev < 0)
