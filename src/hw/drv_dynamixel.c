@@ -270,6 +270,8 @@ static int reboot_if_latched(tn_dev *d, uint8_t id) {
                        "dynamixel: id %u: hardware error "
                        "0x%02X persists after reboot (was 0x%02X)",
                        id, s->pk.params[0], bits);
+  /* The Alert seen before the reboot is history now. */
+  (void)tn_dev_faults_take(d, NULL);
   return 0;
 }
 

@@ -70,7 +70,10 @@ static void reply(bus *b, uint8_t id, uint8_t err, const uint8_t *data,
   uint8_t rid = f == F_WRONG_ID ? (uint8_t)(id + 1) : id;
   if (f == F_RESULT)
     err = TN_DXL2_RESULT_DATA_LIMIT;
-  if (f == F_ALERT)
+  /* A latched hardware error raises the Alert flag of every status packet
+   * (e-Manual), as F_ALERT does on its own. */
+  if (f == F_ALERT || (b->proto == 2 && id < 8 &&
+                       b->table[id][TN_DXL_X_HARDWARE_ERROR_STATUS]))
     err |= TN_DXL2_ERR_ALERT;
   if (b->proto == 2) {
     p[0] = err;
@@ -367,14 +370,14 @@ static void test_p2_ping_status(void **state) {
   int pn = tn_dxl2_read_encode(poll, sizeof poll, 2, TN_DXL_X_TORQUE_ENABLE, 7);
   assert_int_equal(tn_hwtest_received(f.p, got, sizeof got), pn);
   assert_memory_equal(got, poll, (size_t)pn);
-  assert_int_equal(s.error_bits, 0x24);
+  assert_int_equal(s.error_bits, 0xA4); /* and the Alert flag */
   assert_int_equal(s.moving, -1); /* not part of the cheap poll */
   assert_int_equal(s.torque, 0);
   char text[128];
   tn_dev_error_bits_describe(f.d, s.error_bits, text, sizeof text);
-  assert_string_equal(text, "overheating, overload");
+  assert_string_equal(text, "overheating, overload, alert");
   int fch = -2;
-  assert_int_equal(tn_dev_faults_take(f.d, &fch), 0x24);
+  assert_int_equal(tn_dev_faults_take(f.d, &fch), 0xA4);
   assert_int_equal(fch, 1);
   assert_int_equal(tn_dev_read_status(f.d, 0, &s), 0);
   assert_int_equal(s.error_bits, 0);
@@ -384,10 +387,10 @@ static void test_p2_ping_status(void **state) {
   /* The device as a whole: every servo's bits ORed. */
   B.table[3][TN_DXL_X_HARDWARE_ERROR_STATUS] = TN_DXL_HWERR_INPUT_VOLTAGE;
   assert_int_equal(tn_dev_read_status(f.d, -1, &s), 0);
-  assert_int_equal(s.error_bits, 0x25);
+  assert_int_equal(s.error_bits, 0xA5);
   tn_dev_stats st;
   tn_dev_stats_get(f.d, &st);
-  assert_int_equal(st.last_error_bits, 0x25);
+  assert_int_equal(st.last_error_bits, 0xA5);
   unsigned caps = tn_dev_caps(f.d);
   assert_true(caps & TN_DEV_CAP_WATCHDOG);
   assert_true(caps & TN_DEV_CAP_ACCEL);
@@ -562,6 +565,9 @@ static void test_p2_reboot_on_error(void **state) {
   tn_dev_status s;
   assert_int_equal(tn_dev_read_status(f.d, -1, &s), 0);
   assert_int_equal(s.error_bits, 0);
+  /* The Alert the latched error raised before the reboot is no fault of
+   * the show to come. */
+  assert_int_equal(tn_dev_faults_take(f.d, NULL), 0);
   hwfx_close(&f);
   /* Without the option nothing is rebooted. */
   pre_open = latch_error_on_2;
