@@ -373,8 +373,10 @@ static int cmd_ping(int argc, char **argv) {
     fprintf(stderr, "tendon: %d device(s) answered on IDs %d-%d\n", found, lo,
             hi);
   if (ids && !found)
-    fprintf(stderr, "tendon: nothing answered on %s (wrong port or baud, no "
-            "power, or no return line?)\n", where);
+    fprintf(stderr,
+            "tendon: nothing answered on %s (wrong port or baud, no "
+            "power, or no return line?)\n",
+            where);
   status = found ? TN_EXIT_OK : TN_EXIT_FAIL;
   goto out;
 usage_out:
@@ -503,9 +505,10 @@ static int cmd_move(int argc, char **argv) {
     } else {
       double a = fabs(rad - jt->min_rad), b = fabs(rad - jt->max_rad);
       dist = a > b ? a : b;
-      fprintf(stderr, "tendon: %s: cannot read the present position (%s); "
-              "timing the move over the farther joint limit\n", joint,
-              why_buf);
+      fprintf(stderr,
+              "tendon: %s: cannot read the present position (%s); "
+              "timing the move over the farther joint limit\n",
+              joint, why_buf);
     }
     if (speed > 0)
       move_ns = (tn_ns)llround(dist / speed * (double)TN_NS_PER_S);
@@ -513,13 +516,15 @@ static int cmd_move(int argc, char **argv) {
   } else if (why && bus && rc == 0) {
     /* A bus servo knows its own position: its speed limit holds even
      * when the host could not read it. */
-    fprintf(stderr, "tendon: %s: the start position is unknown (%s); the "
-            "servo limits its own speed to %g deg/s\n", joint, why_buf,
-            speed * RAD2DEG);
+    fprintf(stderr,
+            "tendon: %s: the start position is unknown (%s); the "
+            "servo limits its own speed to %g deg/s\n",
+            joint, why_buf, speed * RAD2DEG);
   } else if (why) {
-    fprintf(stderr, "tendon: %s: the start position is unknown (%s); the "
-            "servo will move at its own speed to the first target\n", joint,
-            why_buf);
+    fprintf(stderr,
+            "tendon: %s: the start position is unknown (%s); the "
+            "servo will move at its own speed to the first target\n",
+            joint, why_buf);
   }
   if (rc == TN_ENOTSUP && !why)
     fprintf(stderr, "tendon: %s cannot limit speed on the device; the joint "

@@ -19,14 +19,16 @@ int tn_bus_reply_read_n(tn_dev *d, tn_bus_rx *rx, tn_ns deadline,
   }
   if (r == TN_ETIMEOUT) {
     tn_ns cap_t = tn_dev_deadline_get(d);
-    return tn_dev_fail(d, r, "%s: id %u: no %s within %.1f ms%s", drv, id,
-                       what, (double)(deadline - t0) / 1e6,
+    return tn_dev_fail(d, r, "%s: id %u: no %s within %.1f ms%s", drv, id, what,
+                       (double)(deadline - t0) / 1e6,
                        cap_t && deadline >= cap_t ? " (the tick's deadline)"
                                                   : "");
   }
   if (r == TN_ESHORT && expect && got >= expect)
-    return tn_dev_fail(d, TN_ECRC, "%s: id %u: %s of %zu bytes with a "
-                       "damaged length field", drv, id, what, got);
+    return tn_dev_fail(d, TN_ECRC,
+                       "%s: id %u: %s of %zu bytes with a "
+                       "damaged length field",
+                       drv, id, what, got);
   return tn_dev_fail(d, r, "%s: id %u: %s", drv, id, tn_strerror(r));
 }
 

@@ -268,10 +268,9 @@ int tn_dev_open_with(const tn_dev_ops *ops, const tn_hw_device_config *cfg,
   d->n_ch = n_channels;
   d->caps = ops->caps;
   long v;
-  if ((rc = tn_dev_option_int(d, "timeout_ms", 1, 60000,
-                              ops->timeout_ms > 0 ? ops->timeout_ms
-                                                  : DEFAULT_MARGIN_MS,
-                              &v)) < 0)
+  if ((rc = tn_dev_option_int(
+           d, "timeout_ms", 1, 60000,
+           ops->timeout_ms > 0 ? ops->timeout_ms : DEFAULT_MARGIN_MS, &v)) < 0)
     goto fail_dev;
   d->timeout_ns = v * TN_NS_PER_MS;
   tn_ns bt = tn_link_byte_time_ns(link);
@@ -496,20 +495,21 @@ void tn_dev_set_deadline(tn_dev *d, tn_ns deadline) {
 }
 tn_ns tn_dev_deadline_get(const tn_dev *d) { return d->deadline_cap; }
 
-/* ---- deadlines ---------------------------------------------------------------- */
+/* ---- deadlines ----------------------------------------------------------- */
 
 void tn_dev_return_delay_set(tn_dev *d, tn_ns delay_ns) {
   d->return_delay_ns = delay_ns > 0 ? delay_ns : 0;
 }
-tn_ns tn_dev_return_delay_ns(const tn_dev *d) { return d->return_delay_ns; }
+tn_ns tn_dev_return_delay_ns(const tn_dev *d) {
+  return d->return_delay_ns;
+}
 
 tn_ns tn_dev_deadline_capped(const tn_dev *d, tn_ns deadline) {
   return d->deadline_cap && deadline > d->deadline_cap ? d->deadline_cap
                                                        : deadline;
 }
 
-tn_ns tn_dev_reply_deadline(const tn_dev *d, size_t tx_bytes,
-                            size_t rx_bytes) {
+tn_ns tn_dev_reply_deadline(const tn_dev *d, size_t tx_bytes, size_t rx_bytes) {
   tn_ns bt = tn_link_byte_time_ns(d->link);
   tn_ns t = tn_dev_now(d) + bt * (tn_ns)(tx_bytes + rx_bytes) +
             d->return_delay_ns + tn_link_latency_ns(d->link) + d->timeout_ns;
@@ -527,14 +527,15 @@ static tn_ns write_deadline(const tn_dev *d, size_t tx_bytes) {
 
 static int no_reply(tn_dev *d, tn_ns waited) {
   if (d->deadline_cap && tn_dev_now(d) >= d->deadline_cap)
-    return tn_dev_fail(d, TN_ETIMEOUT, "%s: no reply before the tick's "
-                       "deadline (%.1f ms)", tn_link_uri_text(d->link),
-                       (double)waited / 1e6);
+    return tn_dev_fail(d, TN_ETIMEOUT,
+                       "%s: no reply before the tick's "
+                       "deadline (%.1f ms)",
+                       tn_link_uri_text(d->link), (double)waited / 1e6);
   return tn_dev_fail(d, TN_ETIMEOUT, "%s: no reply within %.1f ms",
                      tn_link_uri_text(d->link), (double)waited / 1e6);
 }
 
-/* ---- presence check ---------------------------------------------------------- */
+/* ---- presence check ------------------------------------------------------ */
 
 static const char *check_hint(int rc) {
   switch (rc) {
@@ -591,9 +592,10 @@ int tn_dev_check(tn_dev *d, char *msg, size_t n) {
   char at[TN_LINK_URI_MAX + 48];
   where(d, at, sizeof at);
   if (!d->ops->ping || !(d->caps & TN_DEV_CAP_PING)) {
-    snprintf(msg, n, "%sthe %s driver as configured cannot ask the device "
-             "whether it is there (a write-only protocol); not checked", name,
-             d->ops->name);
+    snprintf(msg, n,
+             "%sthe %s driver as configured cannot ask the device "
+             "whether it is there (a write-only protocol); not checked",
+             name, d->ops->name);
     return TN_ENOTSUP;
   }
   tn_dev_info info;
@@ -617,8 +619,8 @@ int tn_dev_check(tn_dev *d, char *msg, size_t n) {
     if (!first) {
       first = rc;
       first_id = d->ch[i].id;
-      snprintf(why, sizeof why, "%s", d->errmsg[0] ? d->errmsg
-                                                   : tn_strerror(rc));
+      snprintf(why, sizeof why, "%s",
+               d->errmsg[0] ? d->errmsg : tn_strerror(rc));
     }
     missing++;
     if (w < sizeof ids) {
@@ -637,11 +639,11 @@ int tn_dev_check(tn_dev *d, char *msg, size_t n) {
     snprintf(msg, n, "%sid %d did not answer a ping %s: %s (%s)", name,
              first_id, at, why, check_hint(first));
   else if (missing == d->n_ch)
-    snprintf(msg, n, "%snone of ids %s answered a ping %s: %s (%s)", name,
-             ids, at, why, check_hint(first));
+    snprintf(msg, n, "%snone of ids %s answered a ping %s: %s (%s)", name, ids,
+             at, why, check_hint(first));
   else
-    snprintf(msg, n, "%sids %s of %d did not answer a ping %s: %s (%s)",
-             name, ids, d->n_ch, at, why, check_hint(first));
+    snprintf(msg, n, "%sids %s of %d did not answer a ping %s: %s (%s)", name,
+             ids, d->n_ch, at, why, check_hint(first));
   return first;
 }
 

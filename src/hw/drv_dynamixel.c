@@ -63,10 +63,10 @@
 enum read_mode { READ_SYNC, READ_BULK, READ_SINGLE };
 
 typedef struct dxl {
-  int proto; /* 1 or 2 */
-  int mx;    /* Protocol 1.0 series: 1 MX, 0 AX */
-  int read;  /* enum read_mode */
-  size_t tx_pending; /* bytes of the request the next reply answers */
+  int proto;              /* 1 or 2 */
+  int mx;                 /* Protocol 1.0 series: 1 MX, 0 AX */
+  int read;               /* enum read_mode */
+  size_t tx_pending;      /* bytes of the request the next reply answers */
   uint8_t torque_on[256]; /* per channel index: the host switched it on */
   tn_bus_rx rx;
   uint8_t tx[TX_CAP];
@@ -167,9 +167,10 @@ static int status(tn_dev *d, uint8_t id, int n_params) {
   /* Another servo's reply after bytes that were no frame: this servo's
    * reply was there, damaged (its header), and the next one's came. */
   if (rc == TN_EBADID && skipped)
-    return tn_dev_fail(d, TN_ECRC, "dynamixel: id %u: damaged status packet "
-                       "(%zu bytes that were no frame, then id %u's)", id,
-                       skipped, s->pk.id);
+    return tn_dev_fail(d, TN_ECRC,
+                       "dynamixel: id %u: damaged status packet "
+                       "(%zu bytes that were no frame, then id %u's)",
+                       id, skipped, s->pk.id);
   if (rc == TN_EBADID)
     return tn_dev_fail(d, rc, "dynamixel: status from id %u, expected %u",
                        s->pk.id, id);
@@ -302,9 +303,9 @@ static int dxl_open(tn_dev *d) {
     return rc;
   /* Written as 2 us units, so the servo's delay is the option rounded
    * down to even. */
-  tn_dev_return_delay_set(d, (delay_us >= 0 ? delay_us / 2 * 2
-                                            : FACTORY_RETURN_DELAY_US) *
-                                 TN_NS_PER_US);
+  tn_dev_return_delay_set(
+      d, (delay_us >= 0 ? delay_us / 2 * 2 : FACTORY_RETURN_DELAY_US) *
+             TN_NS_PER_US);
   if ((rc = tn_dev_option_int(d, "reboot_on_error", 0, 1, 0, &reboot)) < 0)
     return rc;
   if (reboot && s->proto != 2)

@@ -39,7 +39,7 @@
 typedef struct ft {
   tn_ft_family fam;
   int sync_read;
-  size_t tx_pending; /* bytes of the request the next reply answers */
+  size_t tx_pending;      /* bytes of the request the next reply answers */
   uint8_t torque_on[256]; /* per channel index: the host switched it on */
   tn_bus_rx rx;
   uint8_t tx[TX_CAP];
@@ -110,9 +110,10 @@ static int reply(tn_dev *d, uint8_t id, int n_params) {
   /* Another servo's reply after bytes that were no frame: this servo's
    * reply was there, damaged (its header), and the next one's came. */
   if (rc == TN_EBADID && skipped)
-    return tn_dev_fail(d, TN_ECRC, "feetech: id %u: damaged reply (%zu bytes "
-                       "that were no frame, then id %u's)", id, skipped,
-                       s->pk.id);
+    return tn_dev_fail(d, TN_ECRC,
+                       "feetech: id %u: damaged reply (%zu bytes "
+                       "that were no frame, then id %u's)",
+                       id, skipped, s->pk.id);
   if (rc == TN_EBADID)
     return tn_dev_fail(d, rc, "feetech: reply from id %u, expected %u",
                        s->pk.id, id);

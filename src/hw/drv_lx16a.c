@@ -77,9 +77,10 @@ static int query(tn_dev *d, uint8_t id, uint8_t cmd, int n_params) {
   tn_link_flush(l);
   tn_bus_rx_reset(&s->rx);
   if (rc == TN_EBADID && skipped)
-    return tn_dev_fail(d, TN_ECRC, "lx16a: id %u: damaged reply (%zu bytes "
-                       "that were no frame, then id %u's)", id, skipped,
-                       s->pk.id);
+    return tn_dev_fail(d, TN_ECRC,
+                       "lx16a: id %u: damaged reply (%zu bytes "
+                       "that were no frame, then id %u's)",
+                       id, skipped, s->pk.id);
   if (rc == TN_EBADID)
     return tn_dev_fail(d, rc, "lx16a: reply from id %u, expected %u", s->pk.id,
                        id);
@@ -101,8 +102,8 @@ static int lx_open(tn_dev *d) {
     return rc;
   /* lx16a.md states no turnaround; the rig may say what its servos take. */
   long delay_us;
-  if ((rc = tn_dev_option_int(d, "return_delay_us", 0, 100000, 0,
-                              &delay_us)) < 0)
+  if ((rc = tn_dev_option_int(d, "return_delay_us", 0, 100000, 0, &delay_us)) <
+      0)
     return rc;
   tn_dev_return_delay_set(d, delay_us * TN_NS_PER_US);
   tn_bus_rx_init(&s->rx, tn_lx_frame_find, valid);

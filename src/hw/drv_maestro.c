@@ -212,8 +212,8 @@ static int build_targets(const maestro_priv *p, int batch, const int *ids,
 
 static int usb_ctl(tn_dev *d, const tn_link_setup *s, uint8_t *data) {
   /* A control transfer has no byte time: the margin (and the cap). */
-  int rc = tn_link_control(tn_dev_link(d), s, data,
-                           tn_dev_reply_deadline(d, 0, 0));
+  int rc =
+      tn_link_control(tn_dev_link(d), s, data, tn_dev_reply_deadline(d, 0, 0));
   if (rc < 0)
     return tn_dev_fail(d, rc, "%s", tn_link_last_err(tn_dev_link(d))->msg);
   tn_dev_count_frame(d);
@@ -556,13 +556,16 @@ static int maestro_read_status(tn_dev *d, int ch, tn_dev_status *out) {
   if (p->mini)
     tn_dev_count_frame(d);
   if ((rc = tn_maestro_decode_errors(rx, 2, &bits)) < 0)
-    return tn_dev_fail(d, rc, "maestro: error register 0x%02x%02x has bits "
-                       "no Maestro sets", rx[1], rx[0]);
+    return tn_dev_fail(d, rc,
+                       "maestro: error register 0x%02x%02x has bits "
+                       "no Maestro sets",
+                       rx[1], rx[0]);
   uint16_t pos;
   if ((rc = tn_maestro_decode_position(rx + 2, 2, &pos)) < 0)
-    return tn_dev_fail(d, rc, "maestro: channel %d reported position %u, "
-                       "above the 14-bit range", id,
-                       (unsigned)(rx[2] | rx[3] << 8));
+    return tn_dev_fail(d, rc,
+                       "maestro: channel %d reported position %u, "
+                       "above the 14-bit range",
+                       id, (unsigned)(rx[2] | rx[3] << 8));
   int moving = -1;
   if (p->mini && (rc = tn_maestro_decode_moving(rx + 4, 1, &moving)) < 0)
     return tn_dev_fail(d, rc, "maestro: moving state 0x%02x", rx[4]);
@@ -669,9 +672,9 @@ static int maestro_wire(const tn_dev *d, int n, unsigned flags,
   if (flags & TN_DEV_WIRE_STATUS) {
     if (p->usb) {
       out->tx_bytes = 8; /* the setup packet */
-      out->rx_bytes = p->micro ? TN_MAESTRO_MICRO_HEADER +
-                                     6 * TN_MAESTRO_SERVO_RECORD
-                               : TN_MAESTRO_MINI_HEADER;
+      out->rx_bytes =
+          p->micro ? TN_MAESTRO_MICRO_HEADER + 6 * TN_MAESTRO_SERVO_RECORD
+                   : TN_MAESTRO_MINI_HEADER;
       out->frames = 1;
       out->replies = 1;
       return 0;
@@ -679,8 +682,8 @@ static int maestro_wire(const tn_dev *d, int n, unsigned flags,
     /* Get Errors, Get Position, (Mini) Get Moving State in one write. */
     int pololu = p->f.protocol == TN_MAESTRO_POLOLU, crc = p->f.crc;
     int per = pololu ? 3 : 1;
-    out->tx_bytes = (size_t)((per + crc) + (per + 1 + crc) +
-                             (p->mini ? per + crc : 0));
+    out->tx_bytes =
+        (size_t)((per + crc) + (per + 1 + crc) + (p->mini ? per + crc : 0));
     out->rx_bytes = p->mini ? 5 : 4;
     out->frames = p->mini ? 3 : 2;
     out->replies = 1;
@@ -738,7 +741,9 @@ const tn_dev_ops tn_drv_maestro = {
     /* The Command Port ignores the baud; the TTL port's factory mode
      * detects it, and 115200 is the fastest common rate under its 200k
      * limit. */
-    .line_default = {.baud = 115200, .data_bits = 8, .stop_bits = 1,
+    .line_default = {.baud = 115200,
+                     .data_bits = 8,
+                     .stop_bits = 1,
                      .parity = TN_PARITY_NONE},
     /* The margin beyond wire time (device.c says why 3); replies come at
      * once (maestro.md section 8), so there is no return delay. */

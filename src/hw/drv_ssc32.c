@@ -20,11 +20,11 @@
 #define QUERY_DELAY_NS (5 * TN_NS_PER_MS)
 
 typedef struct ssc32_priv {
-  int speed[TN_SSC32_CHANNELS];       /* S field, us/s; 0 = none */
-  int last_pw[TN_SSC32_CHANNELS];     /* last pulse sent; 0 = none yet */
+  int speed[TN_SSC32_CHANNELS];         /* S field, us/s; 0 = none */
+  int last_pw[TN_SSC32_CHANNELS];       /* last pulse sent; 0 = none yet */
   uint8_t pulses_on[TN_SSC32_CHANNELS]; /* the host's last word: a pulse */
-  int poll_next;                      /* channel index polled next */
-  int spaced;                         /* the guide's "#5 P1600" layout */
+  int poll_next;                        /* channel index polled next */
+  int spaced;                           /* the guide's "#5 P1600" layout */
 } ssc32_priv;
 
 static const char *const options[] = {"spaced", NULL};
@@ -136,8 +136,8 @@ static int ssc32_set_torque(tn_dev *d, int ch, int on) {
   if (k == 0)
     return 0;
   char line[TN_SSC32_MAX_LINE];
-  int rc = send_line(d, line, tn_ssc32_group(m, k, 0, p->spaced, line,
-                                             sizeof line));
+  int rc =
+      send_line(d, line, tn_ssc32_group(m, k, 0, p->spaced, line, sizeof line));
   for (int i = 0; rc == 0 && i < k; i++)
     p->pulses_on[m[i].ch] = (uint8_t)(on != 0);
   return rc;

@@ -242,10 +242,16 @@ static size_t lx_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
    * the presence check's ping. */
   int v = rx[4] == 28 ? f->pos : rx[4] == 27 ? 7400 : rx[2];
   int nv = rx[4] == 14 ? 1 : 2;
-  if ((rx[4] == 14 || rx[4] == 27 || (rx[4] == 28 && !f->silent)) &&
-      !f->mute && cap >= 8) {
-    uint8_t r[8] = {0x55, 0x55, rx[2], (uint8_t)(3 + nv), rx[4],
-                    (uint8_t)(v & 0xFF), (uint8_t)((v >> 8) & 0xFF), 0};
+  if ((rx[4] == 14 || rx[4] == 27 || (rx[4] == 28 && !f->silent)) && !f->mute &&
+      cap >= 8) {
+    uint8_t r[8] = {0x55,
+                    0x55,
+                    rx[2],
+                    (uint8_t)(3 + nv),
+                    rx[4],
+                    (uint8_t)(v & 0xFF),
+                    (uint8_t)((v >> 8) & 0xFF),
+                    0};
     unsigned sum = 0;
     for (int i = 2; i < 5 + nv; i++)
       sum += r[i];
@@ -449,9 +455,8 @@ static size_t ssc32_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
 
 /* A one-joint rig on driver at uri (channel line as the rig writes it);
  * the path is written into path. */
-static void one_joint_rig(const char *dir, const char *driver,
-                          const char *uri, const char *channel, char *path,
-                          size_t n) {
+static void one_joint_rig(const char *dir, const char *driver, const char *uri,
+                          const char *channel, char *path, size_t n) {
   char yaml[2048];
   snprintf(path, n, "%s/%s.yaml", dir, driver);
   snprintf(yaml, sizeof yaml,
@@ -493,8 +498,10 @@ static void test_ping_nothing_answers(void **state) {
                           "maestro", NULL);
   assert_int_equal(rc, 1);
   char want[512];
-  snprintf(want, sizeof want, "the maestro did not answer on %s at 115200 "
-           "baud", p->uri);
+  snprintf(want, sizeof want,
+           "the maestro did not answer on %s at 115200 "
+           "baud",
+           p->uri);
   if (!strstr(err, want))
     fail_msg("'%s' lacks '%s'", err, want);
   assert_non_null(strstr(err, "(wrong port or baud, no power, or no return "
@@ -512,8 +519,10 @@ static void test_ping_nothing_answers(void **state) {
   rc = tn_test_tendon(&out, &err, "hw", "ping", p->uri, "--driver", "lx16a",
                       "--ids", "1-2", NULL);
   assert_int_equal(rc, 1);
-  snprintf(want, sizeof want, "nothing answered on %s at 115200 baud (wrong "
-           "port or baud", p->uri);
+  snprintf(want, sizeof want,
+           "nothing answered on %s at 115200 baud (wrong "
+           "port or baud",
+           p->uri);
   assert_non_null(strstr(err, want));
   free(out);
   free(err);
@@ -539,8 +548,10 @@ static void test_move_checks_presence(void **state) {
                           "elbow", "--deg", "30", NULL);
   assert_int_equal(rc, 1);
   char want[512];
-  snprintf(want, sizeof want, "arm: the maestro did not answer on %s at "
-           "115200 baud", p->uri);
+  snprintf(want, sizeof want,
+           "arm: the maestro did not answer on %s at "
+           "115200 baud",
+           p->uri);
   if (!strstr(err, want))
     fail_msg("'%s' lacks '%s'", err, want);
   assert_null(strstr(out, "elbow ->"));
@@ -618,8 +629,10 @@ static void test_move_ssc32_and_missing_servo(void **state) {
                       "elbow", "--deg", "20", NULL);
   assert_int_equal(rc, 1);
   char w2[512];
-  snprintf(w2, sizeof w2, "arm: id 2 did not answer a ping on %s at 115200 "
-           "baud", p->uri);
+  snprintf(w2, sizeof w2,
+           "arm: id 2 did not answer a ping on %s at 115200 "
+           "baud",
+           p->uri);
   if (!strstr(err, w2))
     fail_msg("'%s' lacks '%s'", err, w2);
   free(out);

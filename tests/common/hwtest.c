@@ -70,8 +70,7 @@ static int64_t mono_ns(void) {
   return (int64_t)t.tv_sec * 1000000000 + t.tv_nsec;
 }
 
-static int queue_at(tn_hwtest_pty *p, const uint8_t *b, size_t n,
-                    int64_t due) {
+static int queue_at(tn_hwtest_pty *p, const uint8_t *b, size_t n, int64_t due) {
   while (n) {
     size_t k = n < sizeof p->later[0].b ? n : sizeof p->later[0].b;
     if (p->n_later == sizeof p->later / sizeof p->later[0])

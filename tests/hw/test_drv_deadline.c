@@ -29,8 +29,10 @@ static const tn_dev_channel ONE[1] = {{1, 2048, 651.9, 0, 4095}};
 /* Open driver on "null:?baud=1000000" (10 us a byte) with options. */
 static tn_dev *open_null(const char *driver, const tn_hw_option *o, int n_o,
                          tn_hw_device_config *cfg) {
-  *cfg = (tn_hw_device_config){.name = "d", .driver = driver,
-                               .uri = "null:?baud=1000000", .options = o,
+  *cfg = (tn_hw_device_config){.name = "d",
+                               .driver = driver,
+                               .uri = "null:?baud=1000000",
+                               .options = o,
                                .n_options = n_o};
   tn_dev *d = NULL;
   char msg[256] = "";
@@ -102,8 +104,8 @@ static void test_deadline_arithmetic(void **state) {
 
 typedef struct slow_bus {
   tn_hwtest_pty *p;
-  int n_servos;       /* ids 1..n */
-  int64_t late_ns;    /* each servo's reply comes this long after the last */
+  int n_servos;    /* ids 1..n */
+  int64_t late_ns; /* each servo's reply comes this long after the last */
 } slow_bus;
 
 static size_t slow_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
@@ -128,11 +130,9 @@ static size_t slow_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
     /* Each listed servo answers late_ns after the one before it. */
     for (size_t i = 4; i < pk.n_params; i++) {
       tn_dxl_put_u32(p + 1, 2048);
-      int k =
-          tn_dxl2_encode(out, sizeof out, pk.params[i], TN_DXL_INST_STATUS, p,
-                         5);
-      tn_hwtest_send_later(b->p, out, (size_t)k,
-                           (int64_t)(i - 3) * b->late_ns);
+      int k = tn_dxl2_encode(out, sizeof out, pk.params[i], TN_DXL_INST_STATUS,
+                             p, 5);
+      tn_hwtest_send_later(b->p, out, (size_t)k, (int64_t)(i - 3) * b->late_ns);
     }
   }
   return off + fl;
@@ -150,8 +150,10 @@ static tn_dev *open_bus(slow_bus *b, int n, const char *timeout_ms,
     opt[no++] = (tn_hw_option){"timeout_ms", timeout_ms};
   for (int i = 0; i < n; i++)
     ch[i] = (tn_dev_channel){i + 1, 2048, 651.9, 0, 4095};
-  *cfg = (tn_hw_device_config){.name = "bus", .driver = "dynamixel",
-                               .uri = b->p->uri, .options = opt,
+  *cfg = (tn_hw_device_config){.name = "bus",
+                               .driver = "dynamixel",
+                               .uri = b->p->uri,
+                               .options = opt,
                                .n_options = no};
   tn_dev *d = NULL;
   char msg[256];
@@ -268,8 +270,11 @@ static void test_every_driver_stops_at_the_cap(void **state) {
     assert_int_equal(tn_hwtest_responder_start(p, mute, NULL), 0);
     /* A margin of a second: only the cap can end these calls early. */
     tn_hw_option o[] = {{"timeout_ms", "1000"}};
-    tn_hw_device_config cfg = {.name = "d", .driver = drv[i].driver,
-                               .uri = p->uri, .options = o, .n_options = 1};
+    tn_hw_device_config cfg = {.name = "d",
+                               .driver = drv[i].driver,
+                               .uri = p->uri,
+                               .options = o,
+                               .n_options = 1};
     tn_dev *d = NULL;
     char msg[256];
     int rc = tn_dev_open(&cfg, &drv[i].ch, 1, &d, msg, sizeof msg);

@@ -72,8 +72,8 @@ static void reply(bus *b, uint8_t id, uint8_t err, const uint8_t *data,
     err = TN_DXL2_RESULT_DATA_LIMIT;
   /* A latched hardware error raises the Alert flag of every status packet
    * (e-Manual), as F_ALERT does on its own. */
-  if (f == F_ALERT || (b->proto == 2 && id < 8 &&
-                       b->table[id][TN_DXL_X_HARDWARE_ERROR_STATUS]))
+  if (f == F_ALERT ||
+      (b->proto == 2 && id < 8 && b->table[id][TN_DXL_X_HARDWARE_ERROR_STATUS]))
     err |= TN_DXL2_ERR_ALERT;
   if (b->proto == 2) {
     p[0] = err;
@@ -371,7 +371,7 @@ static void test_p2_ping_status(void **state) {
   assert_int_equal(tn_hwtest_received(f.p, got, sizeof got), pn);
   assert_memory_equal(got, poll, (size_t)pn);
   assert_int_equal(s.error_bits, 0xA4); /* and the Alert flag */
-  assert_int_equal(s.moving, -1); /* not part of the cheap poll */
+  assert_int_equal(s.moving, -1);       /* not part of the cheap poll */
   assert_int_equal(s.torque, 0);
   char text[128];
   tn_dev_error_bits_describe(f.d, s.error_bits, text, sizeof text);
@@ -763,16 +763,14 @@ static void test_p1_status_and_faults(void **state) {
   tn_dev_error_bits_describe(f.d, s.error_bits, text, sizeof text);
   assert_string_equal(text, "overheating");
   int fch = -2;
-  assert_int_equal(tn_dev_faults_take(f.d, &fch),
-                   TN_DXL1_ERR_OVERHEATING << 8);
+  assert_int_equal(tn_dev_faults_take(f.d, &fch), TN_DXL1_ERR_OVERHEATING << 8);
   assert_int_equal(fch, 1);
   /* A position read from an erring servo: the data is good (the error
    * byte is the servo's state, on every status packet), the state is a
    * device fault of that channel. */
   double r[2];
   assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), 0);
-  assert_int_equal(tn_dev_faults_take(f.d, &fch),
-                   TN_DXL1_ERR_OVERHEATING << 8);
+  assert_int_equal(tn_dev_faults_take(f.d, &fch), TN_DXL1_ERR_OVERHEATING << 8);
   assert_int_equal(fch, 1);
   atomic_store(&B.fault, F_BAD_CRC);
   assert_int_equal(tn_dev_read_positions(f.d, NULL, r, 2), TN_ECRC);

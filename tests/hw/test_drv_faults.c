@@ -36,8 +36,8 @@ typedef struct canned {
                  'm' maestro, 's' ssc32 */
   uint8_t reply[64];
   size_t n;
-  atomic_int flip;  /* byte index to corrupt, -1: none */
-  uint8_t mask;     /* XORed into it */
+  atomic_int flip;    /* byte index to corrupt, -1: none */
+  uint8_t mask;       /* XORed into it */
   uint8_t reply2[64]; /* a second reply after the first (Sync Read) */
   size_t n2;
 } canned;
@@ -76,8 +76,8 @@ static size_t request_len(const canned *c, const uint8_t *rx, size_t n,
   return 0;
 }
 
-static size_t canned_side(void *user, const uint8_t *rx, size_t n,
-                          uint8_t *tx, size_t cap, size_t *tx_len) {
+static size_t canned_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
+                          size_t cap, size_t *tx_len) {
   canned *c = user;
   size_t skip;
   size_t len = request_len(c, rx, n, &skip);
@@ -112,8 +112,10 @@ static void rig_up(rig1 *r, canned *c, const char *driver,
   int no = 1;
   if (extra)
     r->o[no++] = *extra;
-  r->cfg = (tn_hw_device_config){.name = "d", .driver = driver,
-                                 .uri = r->p->uri, .options = r->o,
+  r->cfg = (tn_hw_device_config){.name = "d",
+                                 .driver = driver,
+                                 .uri = r->p->uri,
+                                 .options = r->o,
                                  .n_options = no};
   char msg[256];
   int rc = tn_dev_open(&r->cfg, ch, n_ch, &r->d, msg, sizeof msg);
@@ -161,9 +163,9 @@ static void every_byte(const char *name, canned *c, const char *driver,
     atomic_store(&c->flip, (int)i);
     int k = counted_kind(r.d, &rc);
     if (k != kind)
-      fail_msg("%s: byte %zu of %zu corrupted: counted %s, want %s (%s)",
-               name, i, c->n, tn_dev_err_kind_name(k),
-               tn_dev_err_kind_name(kind), tn_dev_errmsg(r.d));
+      fail_msg("%s: byte %zu of %zu corrupted: counted %s, want %s (%s)", name,
+               i, c->n, tn_dev_err_kind_name(k), tn_dev_err_kind_name(kind),
+               tn_dev_errmsg(r.d));
     assert_int_equal(tn_dev_err_kind_of(rc), kind);
   }
   rig_down(&r);
@@ -186,11 +188,9 @@ static void test_checksum_protocols_count_crc(void **state) {
   for (int m = 0; m < 2; m++) {
     memset(&c, 0, sizeof c);
     c.proto = '2';
-    c.n = (size_t)hex("FF FF FD 00 01 08 00 55 00 A6 00 00 00 8C C0",
-                      c.reply);
+    c.n = (size_t)hex("FF FF FD 00 01 08 00 55 00 A6 00 00 00 8C C0", c.reply);
     c.mask = m ? 0x5A : 0x01;
-    every_byte("dynamixel 2.0", &c, "dynamixel", NULL, BUS1,
-               TN_DEV_ERR_CRC);
+    every_byte("dynamixel 2.0", &c, "dynamixel", NULL, BUS1, TN_DEV_ERR_CRC);
   }
   /* P10: id 1's 2-byte read reply, answering a single Read (1.0). */
   memset(&c, 0, sizeof c);
@@ -364,8 +364,8 @@ static size_t xbus_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
   switch (pk.inst) {
   case TN_DXL_INST_PING:
     if (pk.id >= 1 && pk.id <= 3)
-      xstatus(b, pk.id, (const uint8_t[]){0x06, 0x04, 38}, two ? 3 : 0, tx,
-              cap, tx_len);
+      xstatus(b, pk.id, (const uint8_t[]){0x06, 0x04, 38}, two ? 3 : 0, tx, cap,
+              tx_len);
     break;
   case TN_DXL_INST_READ: {
     unsigned a = two ? tn_dxl_get_u16(q) : q[0];
@@ -408,8 +408,11 @@ static tn_dev *xbus_open(xbus *b, int proto, tn_hwtest_pty **pp,
   assert_int_equal(tn_hwtest_responder_start(p, xbus_side, b), 0);
   o[0] = (tn_hw_option){"timeout_ms", "40"};
   o[1] = (tn_hw_option){"protocol", proto == 2 ? "2" : "1"};
-  *cfg = (tn_hw_device_config){.name = "arm", .driver = "dynamixel",
-                               .uri = p->uri, .options = o, .n_options = 2};
+  *cfg = (tn_hw_device_config){.name = "arm",
+                               .driver = "dynamixel",
+                               .uri = p->uri,
+                               .options = o,
+                               .n_options = 2};
   tn_dev *d = NULL;
   char msg[256];
   if (tn_dev_open(cfg, X3, 3, &d, msg, sizeof msg))
@@ -549,9 +552,9 @@ static size_t ftbus_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
   const uint8_t *q = pk.params;
   if (pk.inst == TN_FT_INST_READ && pk.id >= 1 && pk.id <= 3 &&
       q[0] + q[1] <= 80)
-    *tx_len = (size_t)tn_ft_encode(tx, cap, pk.id,
-                                   b->table[pk.id][TN_FT_STS_STATUS],
-                                   b->table[pk.id] + q[0], q[1]);
+    *tx_len =
+        (size_t)tn_ft_encode(tx, cap, pk.id, b->table[pk.id][TN_FT_STS_STATUS],
+                             b->table[pk.id] + q[0], q[1]);
   if (pk.inst == TN_FT_INST_SYNC_READ)
     for (size_t i = 2; i < pk.n_params; i++)
       if (q[i] >= 1 && q[i] <= 3 && q[0] + q[1] <= 80 && *tx_len < cap - 16)
@@ -572,8 +575,11 @@ static void test_feetech_faults(void **state) {
   tn_hwtest_pty *p = tn_hwtest_pty_open(1000000);
   assert_int_equal(tn_hwtest_responder_start(p, ftbus_side, &b), 0);
   tn_hw_option o[] = {{"timeout_ms", "40"}};
-  tn_hw_device_config cfg = {.name = "arm", .driver = "feetech",
-                             .uri = p->uri, .options = o, .n_options = 1};
+  tn_hw_device_config cfg = {.name = "arm",
+                             .driver = "feetech",
+                             .uri = p->uri,
+                             .options = o,
+                             .n_options = 1};
   tn_dev *d = NULL;
   char msg[256];
   assert_int_equal(tn_dev_open(&cfg, X3, 3, &d, msg, sizeof msg), 0);
@@ -630,8 +636,11 @@ static void test_lx16a_unloaded_is_a_fault(void **state) {
   tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
   assert_int_equal(tn_hwtest_responder_start(p, lxbus_side, &b), 0);
   tn_hw_option o[] = {{"timeout_ms", "40"}};
-  tn_hw_device_config cfg = {.name = "head", .driver = "lx16a",
-                             .uri = p->uri, .options = o, .n_options = 1};
+  tn_hw_device_config cfg = {.name = "head",
+                             .driver = "lx16a",
+                             .uri = p->uri,
+                             .options = o,
+                             .n_options = 1};
   const tn_dev_channel ch[2] = {{1, 500, 238.7, 0, 1000},
                                 {2, 500, 238.7, 0, 1000}};
   tn_dev *d = NULL;
@@ -670,8 +679,8 @@ typedef struct mfake {
   atomic_int errors;
 } mfake;
 
-static size_t maestro_side(void *user, const uint8_t *rx, size_t n,
-                           uint8_t *tx, size_t cap, size_t *tx_len) {
+static size_t maestro_side(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
+                           size_t cap, size_t *tx_len) {
   mfake *m = user;
   (void)cap;
   size_t len = rx[0] == 0x84 ? 4 : rx[0] == 0x90 ? 2 : 1;
@@ -700,8 +709,11 @@ static void test_maestro_errors_and_pulses_lost(void **state) {
   tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
   assert_int_equal(tn_hwtest_responder_start(p, maestro_side, &m), 0);
   tn_hw_option o[] = {{"timeout_ms", "40"}};
-  tn_hw_device_config cfg = {.name = "face", .driver = "maestro",
-                             .uri = p->uri, .options = o, .n_options = 1};
+  tn_hw_device_config cfg = {.name = "face",
+                             .driver = "maestro",
+                             .uri = p->uri,
+                             .options = o,
+                             .n_options = 1};
   const tn_dev_channel ch[2] = {{0, 6000, 1000, 4000, 8000},
                                 {1, 6000, 1000, 4000, 8000}};
   tn_dev *d = NULL;

@@ -35,13 +35,18 @@ static void test_nothing_answers(void **state) {
     tn_dev_channel ch;
     unsigned baud;
   } drv[] = {
-      {"dynamixel", "id 3 did not answer a ping", {3, 2048, 651.9, 0, 4095},
+      {"dynamixel",
+       "id 3 did not answer a ping",
+       {3, 2048, 651.9, 0, 4095},
        57600},
-      {"feetech", "id 3 did not answer a ping", {3, 2048, 651.9, 0, 4095},
+      {"feetech",
+       "id 3 did not answer a ping",
+       {3, 2048, 651.9, 0, 4095},
        1000000},
-      {"lx16a", "id 3 did not answer a ping", {3, 500, 238.7, 0, 1000},
-       115200},
-      {"maestro", "the maestro did not answer", {0, 6000, 1000, 4000, 8000},
+      {"lx16a", "id 3 did not answer a ping", {3, 500, 238.7, 0, 1000}, 115200},
+      {"maestro",
+       "the maestro did not answer",
+       {0, 6000, 1000, 4000, 8000},
        115200},
       {"ssc32", "the ssc32 did not answer", {0, 1500, 500, 900, 2100}, 9600},
   };
@@ -49,8 +54,8 @@ static void test_nothing_answers(void **state) {
     tn_hwtest_pty *p = tn_hwtest_pty_open(drv[i].baud);
     assert_non_null(p);
     assert_int_equal(tn_hwtest_responder_start(p, mute, NULL), 0);
-    tn_hw_device_config cfg = {.name = "neck", .driver = drv[i].driver,
-                               .uri = p->uri};
+    tn_hw_device_config cfg = {
+        .name = "neck", .driver = drv[i].driver, .uri = p->uri};
     tn_dev *d = NULL;
     char msg[512];
     assert_int_equal(tn_dev_open(&cfg, &drv[i].ch, 1, &d, msg, sizeof msg), 0);
@@ -79,8 +84,11 @@ static void test_write_only_is_not_checked(void **state) {
   tn_hwtest_pty *p = tn_hwtest_pty_open(115200);
   assert_int_equal(tn_hwtest_responder_start(p, mute, NULL), 0);
   tn_hw_option o[] = {{"protocol", "minissc"}};
-  tn_hw_device_config cfg = {.name = "eyes", .driver = "maestro",
-                             .uri = p->uri, .options = o, .n_options = 1};
+  tn_hw_device_config cfg = {.name = "eyes",
+                             .driver = "maestro",
+                             .uri = p->uri,
+                             .options = o,
+                             .n_options = 1};
   const tn_dev_channel ch = {0, 6000, 1000, 4000, 8000};
   tn_dev *d = NULL;
   char msg[512];
@@ -131,8 +139,8 @@ static size_t ft_side(bus *b, const uint8_t *rx, size_t n, uint8_t *tx,
     if (pk.inst == TN_FT_INST_PING)
       *tx_len = (size_t)tn_ft_encode(tx, cap, pk.id, 0, NULL, 0);
     else if (pk.inst == TN_FT_INST_READ && pk.params[0] + pk.params[1] <= 8)
-      *tx_len = (size_t)tn_ft_encode(tx, cap, pk.id, 0,
-                                     table + pk.params[0], pk.params[1]);
+      *tx_len = (size_t)tn_ft_encode(tx, cap, pk.id, 0, table + pk.params[0],
+                                     pk.params[1]);
   }
   return off + fl;
 }
@@ -180,8 +188,11 @@ static tn_dev *open_bus(const char *driver, bus *b, tn_hwtest_pty **pp,
   o[0] = (tn_hw_option){"timeout_ms", "40"};
   for (int i = 0; i < 6; i++)
     ch[i] = (tn_dev_channel){i + 1, 500, 200, 0, 1000};
-  *cfg = (tn_hw_device_config){.name = "legs", .driver = driver,
-                               .uri = p->uri, .options = o, .n_options = 1};
+  *cfg = (tn_hw_device_config){.name = "legs",
+                               .driver = driver,
+                               .uri = p->uri,
+                               .options = o,
+                               .n_options = 1};
   tn_dev *d = NULL;
   char msg[256];
   int rc = tn_dev_open(cfg, ch, 6, &d, msg, sizeof msg);
@@ -205,8 +216,10 @@ static void one_missing(const char *driver, int proto) {
   if (rc != TN_ETIMEOUT)
     fail_msg("%s: %s (%s)", driver, tn_strerror(rc), msg);
   char want[256];
-  snprintf(want, sizeof want, "legs: id 4 did not answer a ping on %s at "
-           "1000000 baud", p->uri);
+  snprintf(want, sizeof want,
+           "legs: id 4 did not answer a ping on %s at "
+           "1000000 baud",
+           p->uri);
   if (!strstr(msg, want))
     fail_msg("%s: '%s' lacks '%s'", driver, msg, want);
   for (int id = 1; id <= 6; id++) {
