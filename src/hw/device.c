@@ -568,6 +568,19 @@ static void where(const tn_dev *d, char *buf, size_t n) {
     snprintf(buf, n, "on %s", tn_link_uri_text(d->link));
 }
 
+/* The device's last message without the "<uri>: " it may begin with (the
+ * check's message names the port already). */
+static const char *reason(const tn_dev *d, int rc) {
+  const char *m = d->errmsg;
+  const char *uri = tn_link_uri_text(d->link);
+  size_t k = strlen(uri);
+  if (!m[0])
+    return tn_strerror(rc);
+  if (!strncmp(m, uri, k) && m[k] == ':' && m[k + 1] == ' ')
+    return m + k + 2;
+  return m;
+}
+
 /* A failure of ping rc stops the check at once when no other id could
  * answer either: the port itself failed. */
 static int port_failed(int rc) {
@@ -603,8 +616,7 @@ int tn_dev_check(tn_dev *d, char *msg, size_t n) {
     int rc = tn_dev_ping(d, -1, &info);
     if (rc < 0)
       snprintf(msg, n, "%sthe %s did not answer %s: %s (%s)", name,
-               d->ops->name, at, d->errmsg[0] ? d->errmsg : tn_strerror(rc),
-               check_hint(rc));
+               d->ops->name, at, reason(d, rc), check_hint(rc));
     return rc;
   }
   /* Every id is asked even after one failed, so the message names all the
@@ -619,8 +631,7 @@ int tn_dev_check(tn_dev *d, char *msg, size_t n) {
     if (!first) {
       first = rc;
       first_id = d->ch[i].id;
-      snprintf(why, sizeof why, "%s",
-               d->errmsg[0] ? d->errmsg : tn_strerror(rc));
+      snprintf(why, sizeof why, "%s", reason(d, rc));
     }
     missing++;
     if (w < sizeof ids) {
