@@ -41,6 +41,9 @@ struct tn_dev {
   tn_ns deadline_cap; /* 0: none */
   tn_ns return_delay_ns;
   size_t last_tx_len; /* bytes of the last frame tn_dev_xfer sent */
+  tn_ns wire_free_at; /* when the bytes written so far have left the wire
+                         (the OS takes them at once; the UART sends them at
+                         the line rate) */
   uint32_t pending_faults;
   int pending_ch;
   char errmsg[192];
@@ -509,10 +512,20 @@ tn_ns tn_dev_deadline_capped(const tn_dev *d, tn_ns deadline) {
                                                        : deadline;
 }
 
-tn_ns tn_dev_reply_deadline(const tn_dev *d, size_t tx_bytes, size_t rx_bytes) {
-  tn_ns bt = tn_link_byte_time_ns(d->link);
-  tn_ns t = tn_dev_now(d) + bt * (tn_ns)(tx_bytes + rx_bytes) +
-            d->return_delay_ns + tn_link_latency_ns(d->link) + d->timeout_ns;
+tn_ns tn_dev_reply_deadline(const tn_dev *d, size_t tx_bytes,
+                            size_t rx_bytes) {
+  tn_ns bt = tn_link_byte_time_ns(d->link), now = tn_dev_now(d);
+  /* The request leaves the wire behind whatever was written before it and
+   * is still being sent (a batch of targets just handed to the OS): the
+   * reply cannot start earlier. */
+  tn_ns out = bt * (tn_ns)tx_bytes, queued = d->wire_free_at - now;
+  /* More than a serial driver's output buffer (4 KiB) cannot be queued:
+   * such a value comes from another clock (the link's was set after a
+   * write) and means nothing. */
+  if (queued > out && queued <= bt * 4096)
+    out = queued;
+  tn_ns t = now + out + bt * (tn_ns)rx_bytes + d->return_delay_ns +
+            tn_link_latency_ns(d->link) + d->timeout_ns;
   return tn_dev_deadline_capped(d, t);
 }
 
@@ -588,6 +601,20 @@ static int port_failed(int rc) {
          rc == TN_EACCESS || rc == TN_ENOMEM || rc == TN_EINVAL;
 }
 
+/* One lost or damaged reply does not make a device missing: a ping is
+ * asked up to CHECK_TRIES times before the id is called absent (unless the
+ * port itself failed). */
+#define CHECK_TRIES 3
+static int ping_retried(tn_dev *d, int id, tn_dev_info *info) {
+  int rc = TN_ETIMEOUT;
+  for (int a = 0; a < CHECK_TRIES; a++) {
+    rc = tn_dev_ping(d, id, info);
+    if (rc >= 0 || port_failed(rc))
+      break;
+  }
+  return rc;
+}
+
 int tn_dev_check(tn_dev *d, char *msg, size_t n) {
   char tmp[8];
   if (!msg || !n) {
@@ -613,7 +640,7 @@ int tn_dev_check(tn_dev *d, char *msg, size_t n) {
   }
   tn_dev_info info;
   if (!(d->caps & TN_DEV_CAP_BUS_IDS)) {
-    int rc = tn_dev_ping(d, -1, &info);
+    int rc = ping_retried(d, -1, &info);
     if (rc < 0)
       snprintf(msg, n, "%sthe %s did not answer %s: %s (%s)", name,
                d->ops->name, at, reason(d, rc), check_hint(rc));
@@ -625,7 +652,7 @@ int tn_dev_check(tn_dev *d, char *msg, size_t n) {
   char why[192] = "", ids[96] = "";
   size_t w = 0;
   for (int i = 0; i < d->n_ch; i++) {
-    int rc = tn_dev_ping(d, d->ch[i].id, &info);
+    int rc = ping_retried(d, d->ch[i].id, &info);
     if (rc >= 0)
       continue;
     if (!first) {
@@ -670,6 +697,11 @@ int tn_dev_xfer(tn_dev *d, const uint8_t *tx, size_t tx_len, uint8_t *rx,
     return tn_dev_fail(d, rc, "%s", tn_link_last_err(d->link)->msg);
   d->stats.frames_tx++;
   d->last_tx_len = tx_len;
+  {
+    tn_ns now = tn_dev_now(d), bt = tn_link_byte_time_ns(d->link);
+    d->wire_free_at =
+        (d->wire_free_at > now ? d->wire_free_at : now) + bt * (tn_ns)tx_len;
+  }
   if (!reply_len)
     return 0;
   /* The command is still on the wire when write returns (the OS buffers

@@ -557,11 +557,13 @@ static void test_move_checks_presence(void **state) {
   assert_null(strstr(out, "elbow ->"));
   free(out);
   free(err);
-  /* Only the check's Get Errors went out: no speed, no target. */
+  /* Only the check's Get Errors went out (asked three times before the
+   * board is called missing): no speed, no target. */
   uint8_t got[64];
-  assert_int_equal(tn_hwtest_wait_received(p, 1, 2000), 1);
-  assert_int_equal(tn_hwtest_received(p, got, sizeof got), 1);
-  assert_int_equal(got[0], 0xA1);
+  assert_int_equal(tn_hwtest_wait_received(p, 3, 2000), 3);
+  assert_int_equal(tn_hwtest_received(p, got, sizeof got), 3);
+  for (int i = 0; i < 3; i++)
+    assert_int_equal(got[i], 0xA1);
   tn_hwtest_received_clear(p);
   rc = tn_test_tendon(&out, &err, "hw", "move", "--rig", path, "--joint",
                       "elbow", "--deg", "30", "--no-check", NULL);

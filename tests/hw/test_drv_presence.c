@@ -267,7 +267,8 @@ static void one_missing(const char *driver, int proto) {
   assert_non_null(strstr(msg, "garbled: wrong baud"));
   tn_dev_stats st;
   tn_dev_stats_get(d, &st);
-  assert_int_equal(st.err[TN_DEV_ERR_CRC], 6);
+  /* each id asked three times before it is called missing */
+  assert_int_equal(st.err[TN_DEV_ERR_CRC], 6 * 3);
   tn_dev_close(d);
   tn_hwtest_pty_close(p);
 }
