@@ -6,21 +6,7 @@
 
 #include <math.h>
 #include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
-
-/* The device's return delay as the rig configured it, ns (0 when absent:
- * a device left at a factory delay must be budgeted through turnaround). */
-static tn_ns return_delay_ns(const tn_dev *d) {
-  const char *v = tn_hw_config_option(tn_dev_config(d), "return_delay_us");
-  if (!v)
-    return 0;
-  char *end;
-  long us = strtol(v, &end, 10);
-  if (end == v || *end || us < 0 || us > 1000000)
-    return 0;
-  return (tn_ns)us * TN_NS_PER_US;
-}
 
 int tn_budget_check(const tn_dev *d, int n, int readback, double rate_hz,
                     tn_ns turnaround_ns, double max_load,
@@ -41,8 +27,13 @@ int tn_budget_check(const tn_dev *d, int n, int readback, double rate_hz,
   out->byte_ns = tn_link_byte_time_ns(tn_dev_link_const(d));
   out->period_ns = (tn_ns)llround(1e9 / rate_hz);
   out->wire_ns = tn_dev_wire_time_ns(d, &out->wire);
-  out->reply_ns =
-      (tn_ns)out->wire.replies * (return_delay_ns(d) + turnaround_ns);
+  /* Each reply waits for the device's own turnaround (its return delay,
+   * which the driver knows from the rig or the protocol's default), the
+   * transport's latency (a USB-serial adapter's latency timer) and the
+   * caller's host turnaround. */
+  out->reply_ns = (tn_ns)out->wire.replies *
+                  (tn_dev_return_delay_ns(d) +
+                   tn_link_latency_ns(tn_dev_link_const(d)) + turnaround_ns);
   out->tick_ns = out->wire_ns + out->reply_ns;
   const tn_line_settings *line = tn_link_line(tn_dev_link_const(d));
   if (out->byte_ns <= 0) {
@@ -63,7 +54,8 @@ int tn_budget_check(const tn_dev *d, int n, int readback, double rate_hz,
       out->text, sizeof out->text,
       "device '%s' (%s at %lu baud): %d channel%s%s need %zu bytes out and "
       "%zu back in %d frame%s with %d repl%s per tick = %.3f ms on the wire"
-      " + %.3f ms turnaround = %.3f ms, against a tick of %.3f ms at %g Hz "
+      " + %.3f ms of replies' turnaround = %.3f ms, against a tick of %.3f "
+      "ms at %g Hz "
       "(%.0f %% load)",
       name, drv, (unsigned long)(line ? line->baud : 0), n, n == 1 ? "" : "s",
       readback ? " with read-back" : "", out->wire.tx_bytes,

@@ -1,9 +1,10 @@
 /* The bus budget: before playback, whether each device's link can carry one
  * batch of targets (and, with read-back, one read of the positions) every
  * tick. Bytes come from the driver's wire slot, their time from the link's
- * byte time at its baud, plus per reply the device's return delay (its
- * "return_delay_us" option when the rig sets one) and a caller-given host
- * turnaround (USB-serial latency). The result says, in a sentence a user can
+ * byte time at its baud, plus per reply the device's return delay
+ * (tn_dev_return_delay_ns: the rig's "return_delay_us" or the protocol's
+ * factory default), the link's latency (tn_link_latency_ns: a USB-serial
+ * adapter's latency timer) and a caller-given host turnaround. The result says, in a sentence a user can
  * act on, why a rate is impossible and what rate the bus can carry.
  *
  * What it deliberately does not do: talk to the device (wire() never does)
@@ -21,7 +22,7 @@ typedef struct tn_budget_report {
   tn_dev_wire wire;     /* bytes and frames per tick */
   tn_ns byte_ns;        /* one byte on the wire, 0 without a line rate */
   tn_ns wire_ns;        /* (tx + rx bytes) * byte_ns */
-  tn_ns reply_ns;       /* replies * (return delay + turnaround) */
+  tn_ns reply_ns;       /* replies * (return delay + latency + turnaround) */
   tn_ns tick_ns;        /* wire_ns + reply_ns: bus time per tick */
   tn_ns period_ns;      /* the requested tick period */
   double load;          /* tick_ns / period_ns (0 unchecked) */

@@ -740,26 +740,31 @@ static void crc_run(tn_stream_fault_policy pol, int max_errors, int burst,
    * 100 Hz CI once skipped a retry and faulted with max_errors 1). */
   rig_open(&r, NULL, 1.5, 21);
   crcfault cf = {0, 0, burst, code};
-  tn_link_set_fault(tn_dev_link(r.dev), crc_hook, &cf);
   tn_stream_config c;
   tn_stream_device dv;
   base_config(&r, &c, &dv, 50);
   dv.readback_every = 1;
-  /* Only the read-backs' reads meet the injected failures. */
+  /* Only the read-backs' reads meet the injected failures: no health
+   * polls, and the hook goes on after the presence check and the start
+   * reads. */
   dv.status_every = -1;
-  dv.no_check = 1;
   c.safety.on_fault = pol;
   c.safety.max_errors = max_errors;
   c.safety.soft_start_s = 0;
   tn_stream *s;
   assert_int_equal(tn_stream_new(&s, &c, NULL, 0), 0);
+  assert_int_equal(tn_stream_prepare(s), 0);
+  tn_link_set_fault(tn_dev_link(r.dev), crc_hook, &cf);
   tn_stream_result res;
   int got_rc = tn_stream_run(s, &res);
   tn_stream_device_stats ds;
   assert_int_equal(tn_stream_device_stats_get(s, 0, &ds), 0);
-  if (got_rc != expect_rc)
-    fprintf(stderr, "crc_run(%d, %d, %d, %d): %s; %llu failed ticks\n", pol,
-            max_errors, burst, code, res.msg,
+  if (got_rc != expect_rc || cf.injected == 0)
+    fprintf(stderr,
+            "crc_run(%d, %d, %d, %d): rc %d %s; reads %d, skipped %llu; "
+            "%llu failed ticks\n",
+            pol, max_errors, burst, code, got_rc, res.msg, cf.reads,
+            (unsigned long long)ds.readbacks_skipped,
             (unsigned long long)ds.ticks_failed);
   assert_int_equal(got_rc, expect_rc);
   assert_true(cf.injected >= 1);
@@ -800,8 +805,10 @@ static void crc_run(tn_stream_fault_policy pol, int max_errors, int burst,
   } else {
     assert_int_equal(res.end, TN_STREAM_END_FAULT);
     assert_int_equal(ds.fault_code, code);
-    /* max_errors 1: the first tick whose retry also failed. */
-    assert_int_equal(ds.retries, 1);
+    /* max_errors 1: the first tick whose retry also failed faults (the
+     * stop's confirming read-backs may retry more afterwards). */
+    assert_true(ds.retries >= 1);
+    assert_int_equal(ds.faulted, 1);
   }
   for (int j = 0; j < NCH; j++)
     check_commands(&r, j, 0.02);
@@ -902,12 +909,16 @@ static void test_budget_refusal(void **state) {
   assert_int_equal(tn_budget_check(d, 30, 1, 1000, 0, 0, &b), 0);
   assert_int_equal(b.wire.tx_bytes, 164 + 44);
   assert_int_equal(b.wire.rx_bytes, 450);
-  /* 658 bytes of 10 bits at 57600 baud: 114.24 ms per tick. */
+  /* 658 bytes of 10 bits at 57600 baud: 114.24 ms per tick on the wire,
+   * and 30 replies each after the X series' factory Return Delay Time of
+   * 500 us (the rig sets none): 15 ms more, 129.24 ms; 90 % of a second
+   * over that is 6.96 Hz. */
   assert_true(b.checked);
   assert_false(b.fits);
   assert_true(llabs(b.wire_ns - (tn_ns)(658 * 1e10 / 57600)) < 700 * 1000);
+  assert_int_equal(b.reply_ns, 30 * 500 * TN_NS_PER_US);
   assert_near(b.max_rate_hz, 0.9 * 1e9 / (double)b.tick_ns, 1e-9);
-  assert_true(b.max_rate_hz > 7 && b.max_rate_hz < 8);
+  assert_true(b.max_rate_hz > 6.9 && b.max_rate_hz < 7.0);
 
   tn_traj *t;
   assert_int_equal(tn_traj_new(&t, 30, 10, 0.001, NULL), 0);
@@ -932,7 +943,7 @@ static void test_budget_refusal(void **state) {
   assert_non_null(strstr(msg, "30 channels with read-back"));
   assert_non_null(strstr(msg, "208 bytes out and 450 back"));
   assert_non_null(strstr(msg, "at 1000 Hz"));
-  assert_non_null(strstr(msg, "the bus cannot carry it: at most 7."));
+  assert_non_null(strstr(msg, "the bus cannot carry it: at most 7.0 Hz"));
   /* Lowering instead: the device runs at what the bus carries. */
   c.budget = TN_STREAM_BUDGET_LOWER;
   assert_int_equal(tn_stream_new(&s, &c, msg, sizeof msg), 0);
