@@ -97,6 +97,9 @@ typedef struct dev_state {
   tn_ns rb_ns;      /* the same for one read-back */
   long stop_ticks, stop_bound, confirm_ticks, confirm_max;
   int cmd_settled;
+  uint8_t *confirmed; /* n: read back at its stop target */
+  int conf_next;    /* the next channel the confirmation reads */
+  int rd_k, rd_m;   /* the channels [rd_k, rd_k + rd_m) a read covers */
   int last_write_ok;
   tn_ns last_write_t; /* the last tick a write got out */
   int expect_holding; /* outputs are on: a limp status is a fault */
@@ -320,6 +323,7 @@ void tn_stream_free(tn_stream *s) {
       tn_free(d->ang_lo);
       tn_free(d->ang_hi);
       tn_free(d->unit_rad);
+      tn_free(d->confirmed);
       tn_free(d->win);
     }
   tn_free(s->ds);
@@ -485,9 +489,16 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
   for (int j = 0; j < s->nj && !rc; j++) {
     tn_stream_joint *jt = &s->joints[j];
     const char *nm = jt->name ? jt->name : "?";
+    char why[160];
+    const tn_stream_device *jd =
+        jt->device >= 0 && jt->device < s->nd ? &s->devices[jt->device] : NULL;
+    double jrate = jd && jd->rate_hz > 0 ? jd->rate_hz : cfg->rate_hz;
     if (tn_safety_limits_check(&jt->lim))
       rc = fail(errmsg, errlen, "joint '%s': limits need min <= max and "
                                 "velocity and acceleration > 0", nm);
+    else if (tn_safety_limits_streamable(&jt->lim, jrate, NULL, why,
+                                         sizeof why))
+      rc = fail(errmsg, errlen, "joint '%s': %s", nm, why);
     else if (!(jt->rest_rad >= jt->lim.min_rad &&
                jt->rest_rad <= jt->lim.max_rad))
       rc = fail(errmsg, errlen, "joint '%s': rest outside its limits", nm);
@@ -540,6 +551,7 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
     d->ang_lo = alloc_n(n, sizeof(double), &bad);
     d->ang_hi = alloc_n(n, sizeof(double), &bad);
     d->unit_rad = alloc_n(n, sizeof(double), &bad);
+    d->confirmed = alloc_n(n, 1, &bad);
     if (bad) {
       rc = TN_ENOMEM;
       break;
@@ -725,6 +737,8 @@ static void device_begin_stop(tn_stream *s, dev_state *d) {
   d->mode = DM_STOP;
   d->stop_ticks = d->confirm_ticks = 0;
   d->cmd_settled = 0;
+  d->conf_next = 0;
+  memset(d->confirmed, 0, (size_t)d->n);
 }
 
 static void enter_stop(tn_stream *s, tn_ns t, tn_stream_end why) {
@@ -753,6 +767,8 @@ static void hurry_stop(tn_stream *s) {
     for (int i = 0; i < d->n; i++)
       s->stop_target[d->jidx[i]] = stop_target_of(s, d->jidx[i], 1);
     d->cmd_settled = 0;
+    d->conf_next = 0;
+    memset(d->confirmed, 0, (size_t)d->n);
   }
 }
 
@@ -869,12 +885,13 @@ static int plausible(const tn_stream *s, const dev_state *d, int i, double v,
  * one that is not counts its lies and fails with TN_ERANGE, so it is
  * retried like a lost reply. */
 static int read_checked(tn_stream *s, dev_state *d) {
-  int rc = tn_dev_read_positions(d->dev, d->ch, d->pos, d->n);
+  int k0 = d->rd_k, m = d->rd_m;
+  int rc = tn_dev_read_positions(d->dev, d->ch + k0, d->pos + k0, m);
   if (rc < 0)
     return rc;
   tn_ns now = clk_now(s);
   int lies = 0;
-  for (int i = 0; i < d->n; i++)
+  for (int i = k0; i < k0 + m; i++)
     if (!isnan(d->pos[i]) && !plausible(s, d, i, d->pos[i], now))
       lies++;
   if (!lies)
@@ -942,16 +959,19 @@ static void arm_device_watchdog(tn_stream *s, dev_state *d, int rearm) {
 }
 
 /* A read-back the joint could have produced: inside the channel's range
- * and the joint's limits (each with its margin), and, when there is an
+ * (a few device units of margin) and, at start (t == 0), inside the
+ * joint's limits with the read-back margin; later, when there is an
  * earlier believed value, no farther from it than the joint's speed allows
- * (with the same margin). */
+ * (with the same margin). A servo on its way back from outside its limits
+ * (where it was found, or pushed) is believed while it moves plausibly. */
 static int plausible(const tn_stream *s, const dev_state *d, int i, double v,
                      tn_ns t) {
   const tn_stream_joint *jt = &s->joints[d->jidx[i]];
   double m = s->cfg.safety.readback_margin_rad;
   double u = 3 * d->unit_rad[i];
-  if (!isfinite(v) || v < d->ang_lo[i] - u || v > d->ang_hi[i] + u ||
-      v < jt->lim.min_rad - m || v > jt->lim.max_rad + m)
+  if (!isfinite(v) || v < d->ang_lo[i] - u || v > d->ang_hi[i] + u)
+    return 0;
+  if (t == 0 && (v < jt->lim.min_rad - m || v > jt->lim.max_rad + m))
     return 0;
   if (isfinite(d->rb_last[i])) {
     double dt = (double)(t - d->rb_last_t[i]) * 1e-9;
@@ -975,8 +995,11 @@ static int count_tick(tn_stream *s, dev_state *d, int failed) {
   }
   d->st.ticks_failed++;
   d->consec++;
+  /* The window's share never faults on fewer failures than max_errors: at
+   * 10 Hz, 5 % of a second's ticks is half a tick. */
   return d->consec >= s->cfg.safety.max_errors ||
-         (double)d->win_fail > s->cfg.safety.error_rate * d->win_n;
+         ((double)d->win_fail > s->cfg.safety.error_rate * d->win_n &&
+          d->win_fail >= s->cfg.safety.max_errors);
 }
 
 static void describe_bits(const dev_state *d, uint32_t bits, char *buf,
@@ -1005,12 +1028,7 @@ static void where(const tn_stream *s, const dev_state *d, int ch, char *buf,
 static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
   tn_ns cap = t + (d->period_ns < TICK_CAP_NS ? d->period_ns : TICK_CAP_NS);
   int stopping = d->mode == DM_STOP;
-  /* Once the stop's commands have settled nothing moves: the read-back
-   * that confirms the arrival may take longer than a tick (a Maestro
-   * answers one channel per request), up to TICK_CAP_NS; the deadlines it
-   * passes are missed ticks of a holding device. */
-  if (stopping && d->cmd_settled)
-    cap = t + TICK_CAP_NS;
+
   int counting = !stopping && (s->ph == PH_PLAY || s->ph == PH_HOLD_END);
   for (int i = 0; i < d->n; i++) {
     int j = d->jidx[i];
@@ -1045,13 +1063,28 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     d->expect_holding = 1;
   }
   int gone = rc == TN_EGONE || rc == TN_ECLOSED;
-  /* Read back when asked, and while a stop waits for its confirmation. */
+  /* Read back when asked (every channel), and while a stop waits for its
+   * confirmation (as many channels as the tick has room for, in turn: a
+   * Maestro answers one channel per request). */
+  int confirming = stopping && d->cmd_settled;
   int rb_due = !failed && d->can_read &&
                ((d->readback_every > 0 &&
                  d->st.ticks % (uint64_t)d->readback_every == 0) ||
-                (stopping && d->cmd_settled));
+                confirming);
   int rb_ok = 0;
-  if (rb_due && clk_now(s) + d->rb_ns > cap) {
+  d->rd_k = 0;
+  d->rd_m = d->n;
+  if (rb_due && confirming) {
+    tn_ns per = d->rb_ns / d->n > 0 ? d->rb_ns / d->n : 1;
+    tn_ns room = cap - clk_now(s) - TN_NS_PER_MS;
+    long m = room > 0 ? (long)(room / per) : 0;
+    d->rd_k = d->conf_next;
+    d->rd_m = (int)(m < d->n - d->rd_k ? m : d->n - d->rd_k);
+    if (d->rd_m < 1) {
+      d->st.readbacks_skipped++;
+      rb_due = 0;
+    }
+  } else if (rb_due && clk_now(s) + d->rb_ns > cap) {
     d->st.readbacks_skipped++;
     rb_due = 0;
   }
@@ -1063,7 +1096,7 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
       code = rc;
     } else {
       tn_ns now = clk_now(s);
-      for (int i = 0; i < d->n; i++) {
+      for (int i = d->rd_k; i < d->rd_k + d->rd_m; i++) {
         int j = d->jidx[i];
         double v = d->pos[i];
         if (isnan(v))
@@ -1098,7 +1131,10 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
         uint32_t mask = ops->fault_mask ? ops->fault_mask : UINT32_MAX;
         if (st.error_bits & mask)
           tn_dev_report_error_bits(d->dev, pch, st.error_bits);
-        if (st.torque == 0 && d->expect_holding && !d->in_fault) {
+        /* A limp servo whose device names why (overload, overheating) is
+         * reported below by those bits; a limp one without a reason here. */
+        if (st.torque == 0 && d->expect_holding && !d->in_fault &&
+            !(st.error_bits & mask & ~TN_DEV_FAULT_TORQUE_OFF)) {
           char w[96];
           where(s, d, pch, w, sizeof w);
           tn_dev_set_deadline(d->dev, 0);
@@ -1197,18 +1233,20 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     }
     return;
   }
-  int there = rb_ok;
-  for (int i = 0; i < d->n && there; i++) {
-    int j = d->jidx[i];
-    there = isfinite(s->rb[j]) &&
-            fabs(s->rb[j] - s->stop_target[j]) <= REACH_TOL_RAD;
-  }
-  if (rb_ok)
-    for (int i = 0; i < d->n; i++) {
+  if (rb_ok) {
+    for (int i = d->rd_k; i < d->rd_k + d->rd_m; i++) {
       int j = d->jidx[i];
-      if (isfinite(s->rb[j]))
-        s->jst[j].stop_error_rad = fabs(s->rb[j] - s->stop_target[j]);
+      double e = isfinite(s->rb[j]) ? fabs(s->rb[j] - s->stop_target[j])
+                                    : (double)NAN;
+      if (isfinite(e))
+        s->jst[j].stop_error_rad = e;
+      d->confirmed[i] = e <= REACH_TOL_RAD;
     }
+    d->conf_next = (d->rd_k + d->rd_m) % d->n;
+  }
+  int there = 1;
+  for (int i = 0; i < d->n && there; i++)
+    there = d->confirmed[i];
   if (there) {
     d->st.reach = TN_STREAM_REACH_CONFIRMED;
     d->mode = DM_IDLE;

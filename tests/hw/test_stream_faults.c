@@ -917,9 +917,15 @@ static void test_slow_device_capped(void **state) {
   rig_open(&r);
   rig_run(&r);
   fake *f = &r.f[0];
-  /* Writes go out every 20 ms however slow the replies are. */
-  for (int w = 1; w < f->nw; w++)
+  /* Writes go out every 20 ms however slow the replies are (until the
+   * stop has settled: then nothing moves, and the read-back that confirms
+   * the arrival may take up to 100 ms). */
+  tn_ns moving_until =
+      f->first_write_t + (tn_ns)((r.res.duration_s - r.res.stop_s) * 1e9);
+  int checked = 0;
+  for (int w = 1; w < f->nw && f->wt[w] <= moving_until; w++, checked++)
     assert_true(f->wt[w] - f->wt[w - 1] <= 20 * TN_NS_PER_MS + 1);
+  assert_true(checked > 40);
   assert_true(r.res.late_max_ns <= 2 * TN_NS_PER_MS);
   rig_free(&r);
 }
@@ -947,22 +953,44 @@ static void test_drop_5_percent_plays(void **state) {
   rig_free(&r);
 }
 
-/* 30 % lost: never three ticks in a row, perhaps, but far more than 5 %
- * of a second's ticks fail: a fault by the window rule. */
+/* 30 % lost: with the retry 9 % of the ticks fail, seldom three in a row,
+ * but far more than 5 % of a second's ticks: a fault by the window rule
+ * (this seed's run never has three failures in a row first). */
 static void test_error_window(void **state) {
   (void)state;
   rig r;
   rig_init(&r, 1, CAPS_BUS, 0, 10.0);
   r.sd[0].readback_every = 1;
   r.f[0].drop_p = 0.3;
-  r.c.safety.max_errors = 1000;
+  r.c.safety.max_errors = 3;
   rig_open(&r);
   rig_run(&r);
   assert_int_equal(r.res.end, TN_STREAM_END_FAULT);
   tn_stream_device_stats ds;
   tn_stream_device_stats_get(r.s, 0, &ds);
-  fprintf(stderr, "window fault: %s\n", ds.fault_msg);
   assert_non_null(strstr(ds.fault_msg, "of the last 50 ticks failed"));
+  rig_free(&r);
+}
+
+/* At 10 Hz 5 % of a second is half a tick: the window rule never faults
+ * on fewer failures than max_errors, so one lost read-back (its retry lost
+ * too) is counted and the show goes on. */
+static void test_error_window_low_rate(void **state) {
+  (void)state;
+  rig r;
+  rig_init(&r, 1, CAPS_BUS, 0, 3.0);
+  r.c.rate_hz = 10;
+  r.sd[0].readback_every = 1;
+  r.sd[0].status_every = -1;
+  r.f[0].silent_from = r.clk.t + (tn_ns)(1.95 * 1e9);
+  r.f[0].silent_to = r.f[0].silent_from + 60 * TN_NS_PER_MS;
+  rig_open(&r);
+  rig_run(&r);
+  tn_stream_device_stats ds;
+  tn_stream_device_stats_get(r.s, 0, &ds);
+  assert_int_equal(ds.ticks_failed, 1);
+  assert_int_equal(ds.faulted, 0);
+  assert_int_equal(r.rc, 0);
   rig_free(&r);
 }
 
@@ -1070,6 +1098,7 @@ int main(void) {
       cmocka_unit_test(test_slow_device_capped),
       cmocka_unit_test(test_drop_5_percent_plays),
       cmocka_unit_test(test_error_window),
+      cmocka_unit_test(test_error_window_low_rate),
       cmocka_unit_test(test_missing_device),
       cmocka_unit_test(test_gone),
       cmocka_unit_test(test_deterministic),
