@@ -35,6 +35,22 @@ static const tn_rig_channel *channel_of(const tn_rig *r, int dev, long ch) {
   return NULL;
 }
 
+/* Where a switched-off figure's shaft can be: inside its joint's limits
+ * (the mechanism's), encoded with the channel's calibration and kept inside
+ * the channel's device range. The emulators draw power-on poses there. */
+static void joint_range(const tn_rig *r, const tn_rig_channel *c, double *lo,
+                        double *hi) {
+  const tn_rig_joint *j = &r->joints[c->joint];
+  double a = c->zero + c->units_per_rad * j->min_rad;
+  double b = c->zero + c->units_per_rad * j->max_rad;
+  *lo = fmax(ceil(fmin(a, b)), ceil(c->min));
+  *hi = fmin(floor(fmax(a, b)), floor(c->max));
+  if (*lo > *hi) {
+    *lo = ceil(c->min);
+    *hi = floor(c->max);
+  }
+}
+
 /* "lo:hi" entries for channels 0..n-1 (PWM boards, by channel number;
  * empty for unused channels). */
 static void pwm_pose_range(const tn_rig *r, int i, long n, char *out,
@@ -43,11 +59,14 @@ static void pwm_pose_range(const tn_rig *r, int i, long n, char *out,
   out[0] = '\0';
   for (long ch = 0; ch < n && len + 40 < cap; ch++) {
     const tn_rig_channel *c = channel_of(r, i, ch);
-    if (c)
+    double lo, hi;
+    if (c) {
+      joint_range(r, c, &lo, &hi);
       len += (size_t)snprintf(out + len, cap - len, "%s%.0f:%.0f",
-                              ch ? "," : "", ceil(c->min), floor(c->max));
-    else if (ch)
+                              ch ? "," : "", lo, hi);
+    } else if (ch) {
       out[len++] = ',', out[len] = '\0';
+    }
   }
 }
 
@@ -90,9 +109,11 @@ int tn_cli_emu_config_from_rig(const tn_rig *r, int i, int start_at_rest,
       len += (size_t)snprintf(out->ids + len, sizeof out->ids - len, "%s%ld",
                               len ? "," : "", ch->channel);
       /* Bus servos: one entry per id, in the order of ids. */
+      double plo, phi;
+      joint_range(r, ch, &plo, &phi);
       plen += (size_t)snprintf(out->pose_range + plen,
                                sizeof out->pose_range - plen, "%s%.0f:%.0f",
-                               plen ? "," : "", ceil(ch->min), floor(ch->max));
+                               plen ? "," : "", plo, phi);
     }
     lo = fmin(lo, ch->min);
     hi = fmax(hi, ch->max);

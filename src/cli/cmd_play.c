@@ -42,7 +42,7 @@
 #define MAX_OVERRIDES 64
 #define MAX_FAULTS 32
 #define MAX_OPTS 80
-#define SIM_PTY_LATENCY_MS 5
+#define SIM_PTY_MARGIN_MS "10"
 
 /* The first signal decides the exit status; each one counts towards the
  * streamer's stop level (1 stop, 2 hurry). */
@@ -909,7 +909,6 @@ int tn_cmd_play(int argc, char **argv) {
   int npd = 0;
   tn_sim *sim = NULL;
   tn_cli_vsim *vs = NULL;
-  static char sim_uri[TN_RIG_MAX_DEVICES][TN_LINK_URI_MAX + 32];
   tn_stream_joint *joints = NULL;
   tn_stream_device *sdev = NULL;
   tn_stream *s = NULL;
@@ -1100,14 +1099,18 @@ int tn_cmd_play(int argc, char **argv) {
         pd[map[k]].sim_index = k;
         if (!sim)
           continue;
+        play_dev *p = &pd[map[k]];
+        p->cfg.uri = tn_sim_uri(sim, k);
         /* An emulator behind a pty answers from a thread of this process,
-         * which a loaded host schedules a few milliseconds late, as a
-         * USB-serial adapter's latency timer would: the reply deadlines
-         * allow for it the same way. */
-        snprintf(sim_uri[k], sizeof sim_uri[k], "%s%slatency_ms=%d",
-                 tn_sim_uri(sim, k), strchr(tn_sim_uri(sim, k), '?') ? "&" : "?",
-                 SIM_PTY_LATENCY_MS);
-        pd[map[k]].cfg.uri = sim_uri[k];
+         * which a loaded host may schedule milliseconds late, where the
+         * real device answers in its own hardware time: the reply margin
+         * (the driver's timeout_ms) allows for it, unless the rig sets
+         * one. The bus budget is not changed: it counts expected times. */
+        if (!tn_hw_config_option(&p->cfg, "timeout_ms") &&
+            p->cfg.n_options < MAX_OPTS) {
+          p->opts[p->cfg.n_options++] =
+              (tn_hw_option){"timeout_ms", SIM_PTY_MARGIN_MS};
+        }
       }
     }
   }
