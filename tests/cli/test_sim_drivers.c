@@ -60,7 +60,11 @@ static void up(rigdev *r, const char *driver, long baud,
     tn_emu_add_fault(r->emu, &f);
   }
   assert_int_equal(tn_sim_endpoint_open_pty(&r->ep, r->emu, NULL, NULL), 0);
-  snprintf(r->uri, sizeof r->uri, "serial:%s?baud=%ld",
+  /* The emulator thread behind the pty answers when the host schedules
+   * it, milliseconds late on a loaded machine, as a USB adapter's latency
+   * timer would delay a reply: the link says so (latency_ms), so the
+   * drivers' wire-derived deadlines allow for it. */
+  snprintf(r->uri, sizeof r->uri, "serial:%s?baud=%ld&latency_ms=10",
            tn_sim_endpoint_path(r->ep), baud);
   r->cfg = (tn_hw_device_config){.name = "dev", .driver = driver,
                                  .uri = r->uri, .options = drv_opts,
@@ -185,7 +189,7 @@ static void test_dynamixel(void **state) {
   for (int k = 0; k < 2; k++) {
     assert_int_equal(tn_emu_new(&r.emu, &ec, now_ns()), 0);
     assert_int_equal(tn_sim_endpoint_open_pty(&r.ep, r.emu, NULL, NULL), 0);
-    snprintf(r.uri, sizeof r.uri, "serial:%s?baud=1000000",
+    snprintf(r.uri, sizeof r.uri, "serial:%s?baud=1000000&latency_ms=10",
              tn_sim_endpoint_path(r.ep));
     r.cfg = (tn_hw_device_config){.name = "dev", .driver = "dynamixel",
                                   .uri = r.uri, .options = dop,
@@ -294,11 +298,14 @@ static void test_lx16a(void **state) {
 static void test_feetech_speed(void **state) {
   (void)state;
   const double v = 3400, tau_s = 0.008, step_s = 0.001, sched_s = 0.010;
-  tn_hw_option eo[] = {{"ids", "1"}, {"tau_ms", "8"}, {"max_acc", "0"}};
+  /* The shaft is placed at 2048: the emulator otherwise powers up at a
+   * seeded pose, as a real servo is wherever it was left. */
+  tn_hw_option eo[] = {
+      {"ids", "1"}, {"tau_ms", "8"}, {"max_acc", "0"}, {"initial", "2048"}};
   double upr = 4096 / (2 * M_PI);
   tn_dev_channel ch[] = {{1, 2048, upr, 0, 4095}};
   rigdev r;
-  up(&r, "feetech", 1000000, eo, 3, NULL, 0, ch, 1, NULL);
+  up(&r, "feetech", 1000000, eo, 4, NULL, 0, ch, 1, NULL);
   assert_int_equal(tn_dev_set_torque(r.dev, -1, 1), 0);
   /* 2048 -> 3748: 1700 steps, 0.5 s at V */
   const double dist = 1700;
