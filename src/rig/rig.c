@@ -1575,8 +1575,10 @@ static void read_root(loader *L, struct fy_node *root) {
   v = tn_rig_yaml_get(y, root, "rate_hz", &kn);
   double hz;
   if (kn && !tn_rig_yaml_num(y, v, kn, "rate_hz", &hz)) {
-    if (!(hz > 0 && hz <= 1000))
-      tn_rig_yaml_error(y, v, kn, "'rate_hz' must lie within (0, 1000], not %g",
+    /* Below 1 Hz a stop would wait most of a second for its first command;
+     * the streamer refuses such a rate, so the file does too. */
+    if (!(hz >= 1 && hz <= 1000))
+      tn_rig_yaml_error(y, v, kn, "'rate_hz' must lie within [1, 1000], not %g",
                         hz);
     else
       r->rate_hz = hz;

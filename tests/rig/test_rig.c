@@ -440,7 +440,8 @@ static const err_case cases[] = {
      5, 19, "must be a finite number"},
     {"overflow", "name: t\nrate_hz: 1e999\n", 2, 10, "must be a finite number"},
     /* ranges */
-    {"rate_hz range", "name: t\nrate_hz: 0\n", 2, 10, "(0, 1000]"},
+    {"rate_hz range", "name: t\nrate_hz: 0\n", 2, 10, "[1, 1000]"},
+    {"rate_hz below 1 Hz", "name: t\nrate_hz: 0.5\n", 2, 10, "[1, 1000]"},
     {"min > max",
      "name: t\njoints:\n  - name: a\n    axis: y\n    limits: "
      "{min: 20, max: -20}\n",
