@@ -957,6 +957,19 @@ int tn_cmd_play(int argc, char **argv) {
   /* The report counts what will be played. */
   ro.report_from_s = o.from;
   ro.report_to_s = o.to > 0 ? o.to : -1;
+  {
+    /* The retargeter samples the clip at the rate: say so before it
+     * allocates the frames (as tendon retarget does). */
+    double rate = ro.rate_hz > 0 ? ro.rate_hz : rt->rate_hz;
+    tn_clip_limit lim;
+    tn_clip_limit_init(&lim, tn_cli_max_frames(&o.bopts));
+    if (tn_clip_limit_check(&lim, floor(clip_dur * rate + 1e-6) + 1) != 0) {
+      char what[96];
+      snprintf(what, sizeof what, "%s at %g Hz", o.in, rate);
+      tn_cli_frames_fail(what, &lim);
+      goto done;
+    }
+  }
   tn_cli_ik_result ik;
   int err = tn_cli_retarget(c, &srcmap, rig, &ro, !o.no_ik, &t, &rep, &ik);
   if (err) {

@@ -26,6 +26,11 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/wait.h>
+#include <sys/stat.h>
+#include <sys/sysmacros.h>
+#include <sys/socket.h>
+#include <netinet/in.h>
+#include <arpa/inet.h>
 #include <termios.h>
 #include <time.h>
 #include <unistd.h>
@@ -1357,6 +1362,139 @@ static void test_play_outputs_first(void **state) {
   free(tmp);
 }
 
+/* ---- item 12: every write is checked -------------------------------------------- */
+
+/* The summary on a full stdout, and the log on a full device: exit 1 with
+ * the exact write error, and the device node (one the test made: the
+ * /dev/full driver, c 1 7) is still there afterwards. */
+static void test_play_write_errors(void **state) {
+  (void)state;
+  char rig_path[4096];
+  rig_path_of(rig_path, sizeof rig_path, "bust");
+  char *tmp = tn_test_tmpdir();
+  char errp[4096];
+  snprintf(errp, sizeof errp, "%s/err.txt", tmp);
+  pid_t pid = fork();
+  assert_true(pid >= 0);
+  if (pid == 0) {
+    int full = open("/dev/full", O_WRONLY);
+    int e = open(errp, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    dup2(full, 1);
+    dup2(e, 2);
+    execl(tn_test_tendon_bin(), "tendon", "play", TN_DEMO_CLIP, "--rig",
+          rig_path, "--sim", "--fast", "--json", "--to", "1", (char *)NULL);
+    _exit(127);
+  }
+  int st = 0;
+  waitpid(pid, &st, 0);
+  assert_true(WIFEXITED(st));
+  assert_int_equal(WEXITSTATUS(st), 1);
+  char *err = tn_test_read_file(errp, NULL);
+  assert_non_null(err);
+  assert_non_null(
+      strstr(err, "tendon: stdout: write error: No space left on device"));
+  free(err);
+  char node[4096];
+  snprintf(node, sizeof node, "%s/full", tmp);
+  if (mknod(node, S_IFCHR | 0666, makedev(1, 7)) != 0) {
+    fprintf(stderr, "SKIP part of %s: mknod not permitted (%s)\n", __func__,
+            strerror(errno));
+  } else {
+    char *out = NULL;
+    err = NULL;
+    int rc = tn_test_tendon(&out, &err, "play", TN_DEMO_CLIP, "--rig",
+                            rig_path, "--sim", "--fast", "--to", "1", "--log",
+                            node, NULL);
+    assert_int_equal(rc, 1);
+    char want[4200];
+    snprintf(want, sizeof want, "tendon: %s: write error: No space left on "
+             "device", node);
+    assert_non_null(strstr(err, want));
+    struct stat sb;
+    assert_int_equal(lstat(node, &sb), 0);
+    assert_true(S_ISCHR(sb.st_mode));
+    assert_int_equal(major(sb.st_rdev), 1);
+    assert_int_equal(minor(sb.st_rdev), 7);
+    free(out);
+    free(err);
+  }
+  tn_test_rmdir(tmp);
+  free(tmp);
+}
+
+/* ---- item 7: a hostile peer cannot hold the show -------------------------------- */
+
+/* A TCP "serial bridge" that floods bytes forever from the moment it is
+ * connected (the defect: tcp_flush looped for 40 s). The presence check
+ * reads garbage and is bounded: the start is refused within seconds, and
+ * nothing but the check went to the bridge. */
+typedef struct flooder {
+  int lfd;
+  volatile int stop;
+  size_t received;
+  pthread_t th;
+} flooder;
+
+static void *flood_main(void *arg) {
+  flooder *f = arg;
+  int c = accept(f->lfd, NULL, NULL);
+  if (c < 0)
+    return NULL;
+  fcntl(c, F_SETFL, O_NONBLOCK);
+  uint8_t junk[4096];
+  memset(junk, 0x5A, sizeof junk);
+  while (!f->stop) {
+    uint8_t in[512];
+    ssize_t k = recv(c, in, sizeof in, 0);
+    if (k > 0)
+      f->received += (size_t)k;
+    if (send(c, junk, sizeof junk, MSG_NOSIGNAL) < 0 && errno != EAGAIN)
+      break;
+  }
+  close(c);
+  return NULL;
+}
+
+static void test_play_flooding_peer(void **state) {
+  (void)state;
+  flooder f = {.lfd = socket(AF_INET, SOCK_STREAM, 0)};
+  assert_true(f.lfd >= 0);
+  struct sockaddr_in sa = {.sin_family = AF_INET,
+                           .sin_addr.s_addr = htonl(INADDR_LOOPBACK)};
+  assert_int_equal(bind(f.lfd, (struct sockaddr *)&sa, sizeof sa), 0);
+  socklen_t sl = sizeof sa;
+  assert_int_equal(getsockname(f.lfd, (struct sockaddr *)&sa, &sl), 0);
+  assert_int_equal(listen(f.lfd, 1), 0);
+  assert_int_equal(pthread_create(&f.th, NULL, flood_main, &f), 0);
+  char rig_path[4096], dev[128];
+  rig_path_of(rig_path, sizeof rig_path, "humanoid");
+  snprintf(dev, sizeof dev, "bus=tcp:127.0.0.1:%d?baud=1000000",
+           ntohs(sa.sin_port));
+  struct timespec a, b;
+  clock_gettime(CLOCK_MONOTONIC, &a);
+  char *out = NULL, *err = NULL;
+  int rc = tn_test_tendon(&out, &err, "play", TN_DEMO_CLIP, "--rig", rig_path,
+                          "--device", dev, "--no-rt", NULL);
+  clock_gettime(CLOCK_MONOTONIC, &b);
+  f.stop = 1;
+  pthread_join(f.th, NULL);
+  close(f.lfd);
+  if (rc != 1)
+    fprintf(stderr, "exit %d\n%s\n%s\n", rc, out, err);
+  assert_int_equal(rc, 1);
+  assert_non_null(strstr(err, "device 'bus'"));
+  assert_non_null(strstr(err, "nothing was moved"));
+  double took = (double)(b.tv_sec - a.tv_sec) + (double)(b.tv_nsec - a.tv_nsec) * 1e-9;
+  assert_true(took < 10); /* 20 ids x 3 pings, each bounded */
+  /* Only the check went out (pings of 10 bytes, up to three per id, and
+   * the driver's set-up): no stream of targets (114 bytes a tick). */
+  if (f.received > 1000)
+    fprintf(stderr, "flood: %zu bytes received\n%s\n", f.received, err);
+  assert_true(f.received <= 1000);
+  free(out);
+  free(err);
+}
+
 /* ---- playback controls ------------------------------------------------------------------ */
 
 /* One dry run of the head (40 Hz) on clip seconds 1..3 with extra options,
@@ -1540,6 +1678,8 @@ int main(void) {
       cmocka_unit_test(test_play_drop_5_percent),
       cmocka_unit_test(test_play_nothing_answers),
       cmocka_unit_test(test_play_truthful_summary),
+      cmocka_unit_test(test_play_write_errors),
+      cmocka_unit_test(test_play_flooding_peer),
       cmocka_unit_test(test_play_speed_loop_window),
       cmocka_unit_test(test_play_sigpipe),
       cmocka_unit_test(test_play_shared_clips),
