@@ -881,6 +881,188 @@ static void test_host_watchdog(void **state) {
   rig_close(&r);
 }
 
+/* ---- a Dynamixel bus that lies --------------------------------------------- */
+
+/* A fake Protocol 2.0 bus written here from the e-Manual's packet layout
+ * (not the emulator, not the driver's codec): it answers pings, Reads and
+ * Sync Reads with valid CRCs, records every Sync Write of Goal Position,
+ * and reports Present Position values it is told to (the defect: 50000,
+ * far outside 0..4095, drove 17 of 20 humanoid joints to their limits in
+ * the first tick). */
+#define LIAR_N 6
+typedef struct liar {
+  pthread_mutex_t mu;
+  int32_t present[LIAR_N]; /* what Present Position reads */
+  int n_goal;
+  int32_t goal[2000][LIAR_N];
+  int torque;
+} liar;
+
+static uint16_t crc16_8005(const uint8_t *p, size_t n) {
+  uint16_t crc = 0;
+  for (size_t i = 0; i < n; i++) {
+    crc ^= (uint16_t)(p[i] << 8);
+    for (int b = 0; b < 8; b++)
+      crc = (crc & 0x8000) ? (uint16_t)((crc << 1) ^ 0x8005)
+                           : (uint16_t)(crc << 1);
+  }
+  return crc;
+}
+
+/* A status packet from id with params (no stuffing needed: the values used
+ * here hold no FF FF FD). */
+static size_t status_packet(uint8_t *tx, uint8_t id, const uint8_t *prm,
+                            size_t np) {
+  size_t len = np + 4;
+  uint8_t *t = tx;
+  *t++ = 0xFF, *t++ = 0xFF, *t++ = 0xFD, *t++ = 0x00, *t++ = id;
+  *t++ = (uint8_t)len, *t++ = (uint8_t)(len >> 8), *t++ = 0x55, *t++ = 0;
+  memcpy(t, prm, np);
+  t += np;
+  uint16_t c = crc16_8005(tx, (size_t)(t - tx));
+  *t++ = (uint8_t)c, *t++ = (uint8_t)(c >> 8);
+  return (size_t)(t - tx);
+}
+
+static void put32(uint8_t *p, int32_t v) {
+  for (int i = 0; i < 4; i++)
+    p[i] = (uint8_t)((uint32_t)v >> (8 * i));
+}
+
+static size_t liar_fn(void *user, const uint8_t *rx, size_t n, uint8_t *tx,
+                      size_t cap, size_t *tx_len) {
+  liar *L = user;
+  if (n >= 1 && rx[0] != 0xFF)
+    return 1; /* resynchronise on the header */
+  if (n < 10)
+    return 0;
+  if (rx[1] != 0xFF || rx[2] != 0xFD)
+    return 1;
+  size_t len = (size_t)rx[5] | (size_t)rx[6] << 8, total = 7 + len;
+  if (n < total)
+    return 0;
+  uint8_t id = rx[4], inst = rx[7];
+  const uint8_t *prm = rx + 8;
+  size_t np = len - 3;
+  pthread_mutex_lock(&L->mu);
+  size_t w = 0;
+  if (inst == 0x01 && id >= 1 && id <= LIAR_N) { /* ping */
+    uint8_t m[3] = {0x06, 0x04, 0x2A}; /* XM430-W350 (1030), fw 42 */
+    w = status_packet(tx, id, m, 3);
+  } else if (inst == 0x02 && id >= 1 && id <= LIAR_N && np == 4) { /* read */
+    unsigned addr = prm[0] | prm[1] << 8, cnt = prm[2] | prm[3] << 8;
+    uint8_t d[64] = {0};
+    if (addr <= 64 && addr + cnt > 64)
+      d[64 - addr] = (uint8_t)L->torque; /* Torque Enable */
+    if (addr == 132 && cnt == 4)
+      put32(d, L->present[id - 1]);
+    if (cnt <= sizeof d)
+      w = status_packet(tx, id, d, cnt);
+  } else if (inst == 0x82 && id == 0xFE && np >= 4) { /* sync read */
+    unsigned addr = prm[0] | prm[1] << 8, cnt = prm[2] | prm[3] << 8;
+    for (size_t k = 4; k < np && w + 20 < cap; k++) {
+      uint8_t sid = prm[k], d[4] = {0};
+      if (sid >= 1 && sid <= LIAR_N && addr == 132 && cnt == 4)
+        put32(d, L->present[sid - 1]);
+      w += status_packet(tx + w, sid, d, 4);
+    }
+  } else if (inst == 0x83 && id == 0xFE && np >= 4) { /* sync write */
+    unsigned addr = prm[0] | prm[1] << 8, cnt = prm[2] | prm[3] << 8;
+    if (addr == 116 && cnt == 4 && L->n_goal < 2000) {
+      for (size_t k = 4; k + 5 <= np; k += 5) {
+        int sid = prm[k];
+        int32_t v = (int32_t)((uint32_t)prm[k + 1] | (uint32_t)prm[k + 2] << 8 |
+                              (uint32_t)prm[k + 3] << 16 |
+                              (uint32_t)prm[k + 4] << 24);
+        if (sid >= 1 && sid <= LIAR_N)
+          L->goal[L->n_goal][sid - 1] = v;
+      }
+      L->n_goal++;
+    } else if (addr == 64 && cnt == 1 && np >= 6) {
+      L->torque = prm[5];
+    }
+  }
+  pthread_mutex_unlock(&L->mu);
+  *tx_len = w;
+  return total;
+}
+
+static void test_lying_dynamixel_bus(void **state) {
+  (void)state;
+  tn_hwtest_pty *p = tn_hwtest_pty_open(1000000);
+  assert_non_null(p);
+  static liar L;
+  memset(&L, 0, sizeof L);
+  pthread_mutex_init(&L.mu, NULL);
+  for (int i = 0; i < LIAR_N; i++)
+    L.present[i] = 50000; /* a valid reply, an impossible position */
+  assert_int_equal(tn_hwtest_responder_start(p, liar_fn, &L), 0);
+  tn_dev_channel ch[LIAR_N];
+  tn_stream_joint j[LIAR_N];
+  const double upr = 4096 / (2 * M_PI);
+  static const char *const names[LIAR_N] = {"a", "b", "c", "d", "e", "f"};
+  for (int i = 0; i < LIAR_N; i++) {
+    ch[i] = (tn_dev_channel){i + 1, 2048, upr, 0, 4095};
+    j[i] = (tn_stream_joint){.name = names[i],
+                             .lim = {-60 * DEG, 60 * DEG, 120 * DEG,
+                                     1000 * DEG},
+                             .rest_rad = 0,
+                             .park_rad = (i - 2) * 5 * DEG,
+                             .traj_index = i % NCH,
+                             .device = 0,
+                             .channel = i};
+  }
+  /* timeout_ms: the pty's responder thread on a loaded host */
+  tn_hw_option o[] = {{"timeout_ms", "20"}};
+  tn_hw_device_config cfg = {.name = "legs", .driver = "dynamixel",
+                             .uri = p->uri, .options = o, .n_options = 1};
+  tn_dev *d;
+  char msg[256];
+  assert_int_equal(tn_dev_open(&cfg, ch, LIAR_N, &d, msg, sizeof msg), 0);
+  tn_traj *t = wild_traj(0.6, 0.02, 99);
+  tn_stream_device dv = {.dev = d};
+  tn_stream_config c;
+  tn_stream_config_init(&c);
+  c.traj = t;
+  c.joints = j;
+  c.n_joints = LIAR_N;
+  c.devices = &dv;
+  c.n_devices = 1;
+  c.rate_hz = 50;
+  c.safety.soft_start_s = 0.2;
+  c.safety.park_s = 0.2;
+  c.safety.watchdog_ms = 0;
+  tn_stream *s;
+  assert_int_equal(tn_stream_new(&s, &c, msg, sizeof msg), 0);
+  tn_stream_result res;
+  tn_stream_run(s, &res);
+  /* Nothing believed the lie: every joint started from its park pose. */
+  assert_int_equal(res.n_start_failed, LIAR_N);
+  assert_int_equal(res.n_start_readback, 0);
+  pthread_mutex_lock(&L.mu);
+  assert_true(L.n_goal > 20);
+  for (int i = 0; i < LIAR_N; i++) {
+    long park;
+    tn_dev_channel_encode(&ch[i], j[i].park_rad, &park);
+    /* The first goal on the wire is the park pose, exactly. */
+    assert_int_equal(L.goal[0][i], park);
+    /* Every goal within the joint's range and one tick's step of the one
+     * before (plus a device unit of rounding). */
+    double step = j[i].lim.vel_rad_s * 0.02 * upr + 1;
+    for (int g = 1; g < L.n_goal; g++) {
+      assert_true(abs(L.goal[g][i] - L.goal[g - 1][i]) <= step);
+      assert_true(L.goal[g][i] >= 2048 - 60 * DEG * upr - 1 &&
+                  L.goal[g][i] <= 2048 + 60 * DEG * upr + 1);
+    }
+  }
+  pthread_mutex_unlock(&L.mu);
+  tn_stream_free(s);
+  tn_dev_close(d);
+  tn_hwtest_responder_stop(p);
+  tn_hwtest_pty_close(p);
+  tn_traj_free(t);
+}
+
 /* ---- the bus budget -------------------------------------------------------- */
 
 static void test_budget_refusal(void **state) {
@@ -1029,6 +1211,7 @@ int main(void) {
       cmocka_unit_test(test_lost_link),
       cmocka_unit_test(test_crc_errors_policy),
       cmocka_unit_test(test_host_watchdog),
+      cmocka_unit_test(test_lying_dynamixel_bus),
       cmocka_unit_test(test_budget_refusal),
       cmocka_unit_test(test_config_errors),
       cmocka_unit_test(test_alloc_failures),
