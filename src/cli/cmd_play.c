@@ -863,10 +863,12 @@ static void print_start_notes(const tn_stream *s, const tn_stream_joint *j,
   }
 }
 
-static void print_rt_note(const tn_stream_result *res, int fast, int no_rt) {
+static void print_rt_note(const tn_stream *s, int fast, int no_rt) {
   if (fast || no_rt)
     return;
-  if (res->rt_active && !res->rt_msg[0]) {
+  const char *why = "";
+  int active = tn_stream_realtime(s, &why);
+  if (active && !why[0]) {
     fprintf(stderr, "tendon: real-time scheduling: SCHED_FIFO, memory "
                     "locked\n");
     return;
@@ -877,8 +879,8 @@ static void print_rt_note(const tn_stream_result *res, int fast, int no_rt) {
           "'@USER - rtprio 50' and '@USER - memlock unlimited') or `sudo "
           "setcap cap_sys_nice,cap_ipc_lock+ep $(command -v tendon)`; "
           "--no-rt silences this\n",
-          res->rt_active ? "partly in effect" : "not in effect",
-          res->rt_msg[0] ? res->rt_msg : "refused");
+          active ? "partly in effect" : "not in effect",
+          why[0] ? why : "refused");
 }
 
 int tn_cmd_play(int argc, char **argv) {
@@ -1270,9 +1272,9 @@ int tn_cmd_play(int argc, char **argv) {
             tn_stream_errmsg(s)[0] ? tn_stream_errmsg(s) : tn_strerror(err));
     goto done;
   }
+  print_rt_note(s, o.fast, o.no_rt);
   tn_stream_wait(s, &res);
   played = 1;
-  print_rt_note(&res, o.fast, o.no_rt);
   const char *result = "?";
   int code = exit_of(&res, &result);
   summary_in S = {&o, rig, sim != NULL || vs != NULL, code, result, from, to,

@@ -1732,6 +1732,12 @@ int tn_stream_start(tn_stream *s) {
 
 const char *tn_stream_errmsg(const tn_stream *s) { return s ? s->errmsg : ""; }
 
+int tn_stream_realtime(const tn_stream *s, const char **why) {
+  if (why)
+    *why = s ? s->res.rt_msg : "";
+  return s ? s->res.rt_active : 0;
+}
+
 void tn_stream_request_stop(tn_stream *s) {
   if (s && s->stop_req < 100)
     s->stop_req++;

@@ -322,6 +322,10 @@ int tn_stream_prepare(tn_stream *s);
 int tn_stream_start(tn_stream *s);
 /* Why tn_stream_start failed ("" when it did not). */
 const char *tn_stream_errmsg(const tn_stream *s);
+/* After tn_stream_start: 1 when the thread runs SCHED_FIFO; *why (may be
+ * NULL) gets what was refused ("" when nothing: SCHED_FIFO and locked
+ * memory both in effect). Static storage of the stream. */
+int tn_stream_realtime(const tn_stream *s, const char **why);
 /* Ask the thread to stop (stop behaviour follows); a second call hurries
  * the stop. Any thread. */
 void tn_stream_request_stop(tn_stream *s);
