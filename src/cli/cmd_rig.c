@@ -121,6 +121,8 @@ static void show_json(FILE *f, const tn_rig *r) {
     num(f, j->vel_rad_s * RAD2DEG);
     fputs(", \"acc_deg_s2\": ", f);
     num(f, j->acc_rad_s2 * RAD2DEG);
+    fputs(", \"track_deg\": ", f);
+    num(f, j->track_rad * RAD2DEG);
     fputs("}, \"rest_deg\": ", f);
     num(f, j->rest_rad * RAD2DEG);
     fputc('}', f);
@@ -213,6 +215,10 @@ static void show_json(FILE *f, const tn_rig *r) {
     num(f, c->min);
     fputs(", \"max\": ", f);
     num(f, c->max);
+    fputs(", \"park\": ", f);
+    num(f, c->park);
+    fputs(", \"park_deg\": ", f);
+    num(f, c->park_rad * RAD2DEG);
     fputc('}', f);
   }
   fputs(r->n_channels ? "\n  ],\n" : "],\n", f);
@@ -220,19 +226,32 @@ static void show_json(FILE *f, const tn_rig *r) {
   num(f, r->safety.soft_start_s);
   fprintf(f,
           ", \"stop\": \"%s\", \"watchdog_ms\": %d, \"on_fault\": \"%s\", "
-          "\"max_errors\": %d}\n}\n",
+          "\"max_errors\": %d, \"error_rate\": ",
           tn_rig_stop_name(r->safety.stop), r->safety.watchdog_ms,
           tn_rig_fault_name(r->safety.on_fault), r->safety.max_errors);
+  num(f, r->safety.error_rate);
+  fputs(", \"error_window_s\": ", f);
+  num(f, r->safety.error_window_s);
+  fputs(", \"tracking_deg\": ", f);
+  num(f, r->safety.tracking_rad * RAD2DEG);
+  fputs(", \"tracking_s\": ", f);
+  num(f, r->safety.tracking_s);
+  fputs(", \"park_s\": ", f);
+  num(f, r->safety.park_s);
+  fputs("}\n}\n", f);
 }
 
 static void show_text(FILE *f, const tn_rig *r) {
   fprintf(f, "rig %s: %s\n", r->name, r->description);
   fprintf(f,
-          "rate %g Hz; safety: soft start %g s, stop %s, watchdog %d ms, "
-          "on fault %s after %d errors\n",
-          r->rate_hz, r->safety.soft_start_s, tn_rig_stop_name(r->safety.stop),
-          r->safety.watchdog_ms, tn_rig_fault_name(r->safety.on_fault),
-          r->safety.max_errors);
+          "rate %g Hz; safety: soft start %g s (park %g s), stop %s, watchdog "
+          "%d ms, on fault %s after %d failed ticks in a row or %g %% over "
+          "%g s, tracking %g deg for %g s\n",
+          r->rate_hz, r->safety.soft_start_s, r->safety.park_s,
+          tn_rig_stop_name(r->safety.stop), r->safety.watchdog_ms,
+          tn_rig_fault_name(r->safety.on_fault), r->safety.max_errors,
+          r->safety.error_rate * 100, r->safety.error_window_s,
+          r->safety.tracking_rad * RAD2DEG, r->safety.tracking_s);
   fprintf(f, "\njoints (%d):\n", r->n_joints);
   for (int i = 0; i < r->n_joints; i++) {
     const tn_rig_joint *j = &r->joints[i];
@@ -242,10 +261,13 @@ static void show_text(FILE *f, const tn_rig *r) {
     if (j->type == TN_RIG_FIXED)
       fprintf(f, " fixed\n");
     else
-      fprintf(f, " axis [%g %g %g] %g..%g deg rest %g, %g deg/s %g deg/s^2\n",
+      fprintf(f,
+              " axis [%g %g %g] %g..%g deg rest %g, %g deg/s %g deg/s^2, "
+              "track %g deg\n",
               j->axis.x, j->axis.y, j->axis.z, j->min_rad * RAD2DEG,
               j->max_rad * RAD2DEG, j->rest_rad * RAD2DEG,
-              j->vel_rad_s * RAD2DEG, j->acc_rad_s2 * RAD2DEG);
+              j->vel_rad_s * RAD2DEG, j->acc_rad_s2 * RAD2DEG,
+              j->track_rad * RAD2DEG);
   }
   fprintf(f, "\nretarget (%d joints, %d IK groups, source map %s):\n",
           r->n_maps, r->n_ik, r->source_map ? r->source_map : "detected");
@@ -272,9 +294,12 @@ static void show_text(FILE *f, const tn_rig *r) {
   fprintf(f, "\nchannels (%d):\n", r->n_channels);
   for (int i = 0; i < r->n_channels; i++) {
     const tn_rig_channel *c = &r->channels[i];
-    fprintf(f, "  %-16s %s ch %ld zero %g, %g units/deg, range %g..%g\n",
+    fprintf(f,
+            "  %-16s %s ch %ld zero %g, %g units/deg, range %g..%g, park %g "
+            "(%g deg)\n",
             r->joints[c->joint].name, r->devices[c->device].name, c->channel,
-            c->zero, c->units_per_rad / RAD2DEG, c->min, c->max);
+            c->zero, c->units_per_rad / RAD2DEG, c->min, c->max, c->park,
+            c->park_rad * RAD2DEG);
   }
 }
 

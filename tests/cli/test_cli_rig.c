@@ -145,12 +145,12 @@ static void test_show_json(void **state) {
                        "\"revolute\", \"offset_m\": [0, 0.08, 0], \"axis\": "
                        "[0, 1, 0], \"limits\": {\"min_deg\": -60, "
                        "\"max_deg\": 60, \"vel_deg_s\": 120, \"acc_deg_s2\": "
-                       "600}, \"rest_deg\": 0}"));
+                       "600, \"track_deg\": 20}, \"rest_deg\": 0}"));
   /* neck_roll: axis z, -25..25 */
   assert_true(has(out, "\"name\": \"neck_roll\", \"parent\": \"neck_tilt\""));
   assert_true(has(out, "\"axis\": [0, 0, 1], \"limits\": {\"min_deg\": -25, "
                        "\"max_deg\": 25, \"vel_deg_s\": 200, \"acc_deg_s2\": "
-                       "1500}"));
+                       "1500, \"track_deg\": 20}"));
   assert_true(has(out, "{\"name\": \"base\", \"parent\": null, \"type\": "
                        "\"fixed\""));
   assert_true(has(out, "{\"joint\": \"neck_pan\", \"bones\": [\"head\"], "
@@ -164,13 +164,18 @@ static void test_show_json(void **state) {
                        "{\"model\": \"mini12\", \"protocol\": \"compact\"}}"));
   assert_true(has(out, "{\"joint\": \"waist\", \"device\": \"maestro\", "
                        "\"channel\": 0, \"zero\": 6000, \"units_per_deg\": 30, "
-                       "\"min\": 3968, \"max\": 8000}"));
+                       "\"min\": 3968, \"max\": 8000, \"park\": 6000, "
+                       "\"park_deg\": 0}"));
+  /* park: the file sets none, so the rest angle (0) encoded: the zero */
   assert_true(has(out, "{\"joint\": \"r_elbow\", \"device\": \"maestro\", "
                        "\"channel\": 10, \"zero\": 4200, \"units_per_deg\": "
-                       "-38, \"min\": 3968, \"max\": 8000}"));
+                       "-38, \"min\": 3968, \"max\": 8000, \"park\": 4200, "
+                       "\"park_deg\": 0}"));
   assert_true(has(out, "\"safety\": {\"soft_start_s\": 3, \"stop\": "
                        "\"ramp_to_rest\", \"watchdog_ms\": 200, \"on_fault\": "
-                       "\"stop\", \"max_errors\": 3}"));
+                       "\"stop\", \"max_errors\": 3, \"error_rate\": 0.05, "
+                       "\"error_window_s\": 1, \"tracking_deg\": 20, "
+                       "\"tracking_s\": 0.25, \"park_s\": 0.5}"));
   /* Balanced braces and brackets: a cheap well-formedness check. */
   int br = 0, sq = 0;
   for (const char *c = out; *c; c++) {
