@@ -600,6 +600,39 @@ static void test_implausible_readback_rejected(void **state) {
   rig_free(&r);
 }
 
+/* Reads that lie only at start (four calls), then tell the truth: the
+ * joints start from their park pose and the show plays to the end; with
+ * read-back asked the result is incomplete (the start could not be
+ * established), without it a success. */
+static double lie_at_start(fake *f, int ch, int call, double truth) {
+  (void)f;
+  return call < 4 ? 40.0 + ch : truth;
+}
+
+static void test_start_unestablished(void **state) {
+  (void)state;
+  for (int asked = 0; asked < 2; asked++) {
+    rig r;
+    rig_init(&r, 1, CAPS_BUS, 0, 1.0);
+    r.f[0].lie = lie_at_start;
+    r.sd[0].readback_every = asked;
+    rig_open(&r);
+    rig_run(&r);
+    assert_int_equal(r.res.end, TN_STREAM_END_DONE);
+    assert_int_equal(r.res.n_start_failed, NJ);
+    if (asked) {
+      assert_false(r.res.complete);
+      assert_int_equal(r.rc, TN_ESAFETY);
+      assert_non_null(strstr(r.res.msg, "could not be read back"));
+    } else {
+      assert_true(r.res.complete);
+      assert_int_equal(r.rc, 0);
+    }
+    check_steps(&r.f[0], 0.02);
+    rig_free(&r);
+  }
+}
+
 /* ---- item 2: servos without feedback ---------------------------------------- */
 
 /* A PWM board: the first command of every joint is its park pose, sent
@@ -1084,6 +1117,7 @@ int main(void) {
       cmocka_unit_test(test_corrupt_start_read),
       cmocka_unit_test(test_noisy_start_read),
       cmocka_unit_test(test_implausible_readback_rejected),
+      cmocka_unit_test(test_start_unestablished),
       cmocka_unit_test(test_unknown_start_parks),
       cmocka_unit_test(test_output_off_is_unknown),
       cmocka_unit_test(test_faulted_device_gets_stop),
