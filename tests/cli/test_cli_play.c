@@ -309,6 +309,49 @@ static int run_with_signal(char *const argv[], int sig, double at,
   return WEXITSTATUS(st);
 }
 
+/* Start argv with its stdout into a pipe (*out_fd, the read end) and its
+ * stderr to /dev/null. */
+static pid_t start_piped(char *const argv[], int *out_fd) {
+  int fds[2];
+  assert_int_equal(pipe(fds), 0);
+  pid_t pid = fork();
+  assert_true(pid >= 0);
+  if (pid == 0) {
+    dup2(fds[1], 1);
+    int devnull = open("/dev/null", O_WRONLY);
+    dup2(devnull, 2);
+    close(fds[0]);
+    close(fds[1]);
+    execv(argv[0], argv);
+    _exit(127);
+  }
+  close(fds[1]);
+  *out_fd = fds[0];
+  return pid;
+}
+
+/* Everything fd gives until its end, as a malloc'ed string; fd is closed. */
+static char *read_all(int fd) {
+  size_t cap = 1 << 16, n = 0;
+  char *buf = malloc(cap);
+  ssize_t k;
+  while ((k = read(fd, buf + n, cap - n - 1)) > 0) {
+    n += (size_t)k;
+    if (n + 4096 > cap)
+      buf = realloc(buf, cap *= 2);
+  }
+  buf[n] = '\0';
+  close(fd);
+  return buf;
+}
+
+/* The exit status of pid (128 + the signal when one killed it). */
+static int wait_status(pid_t pid) {
+  int st = 0;
+  assert_true(waitpid(pid, &st, 0) == pid);
+  return WIFSIGNALED(st) ? 128 + WTERMSIG(st) : WEXITSTATUS(st);
+}
+
 static pid_t spawn(char *const argv[], const char *out_path) {
   pid_t pid = fork();
   assert_true(pid >= 0);
@@ -731,20 +774,8 @@ static void test_play_second_signal(void **state) {
                   rig_path, "--skeletons", (char *)skeletons(), "--sim",
                   "--json", "--loop", "0", "--log", log_path, "--watchdog",
                   "1000", NULL};
-  int fds[2];
-  assert_int_equal(pipe(fds), 0);
-  pid_t pid = fork();
-  assert_true(pid >= 0);
-  if (pid == 0) {
-    dup2(fds[1], 1);
-    int devnull = open("/dev/null", O_WRONLY);
-    dup2(devnull, 2);
-    close(fds[0]);
-    close(fds[1]);
-    execv(argv[0], argv);
-    _exit(127);
-  }
-  close(fds[1]);
+  int out_fd;
+  pid_t pid = start_piped(argv, &out_fd);
   /* 5 s in (the soft start has ended, the waving arm is up), SIGINT; the
    * ramp to rest takes the arm down over a second or so; 30 ms later,
    * SIGTERM. */
@@ -754,17 +785,8 @@ static void test_play_second_signal(void **state) {
   struct timespec ts2 = {0, 30 * 1000 * 1000};
   nanosleep(&ts2, NULL);
   kill(pid, SIGTERM);
-  size_t cap = 1 << 16, n = 0;
-  char *buf = malloc(cap);
-  ssize_t k;
-  while ((k = read(fds[0], buf + n, cap - n - 1)) > 0)
-    n += (size_t)k;
-  buf[n] = '\0';
-  close(fds[0]);
-  int st = 0;
-  waitpid(pid, &st, 0);
-  assert_true(WIFEXITED(st));
-  assert_int_equal(WEXITSTATUS(st), 130);
+  char *buf = read_all(out_fd);
+  assert_int_equal(wait_status(pid), 130);
   assert_non_null(strstr(buf, "\"stop_hurried\": true"));
   assert_non_null(strstr(buf, "\"stop_settled\": true"));
   char *text = tn_test_read_file(log_path, NULL);
@@ -884,44 +906,24 @@ static void test_play_stall(void **state) {
   char *pargv[] = {(char *)tn_test_tendon_bin(), "play", TN_DEMO_CLIP,
                    "--rig", rig_path, "--skeletons", (char *)skeletons(),
                    "--device", dev, "--json", NULL};
-  int fds[2];
-  assert_int_equal(pipe(fds), 0);
-  pid_t play = fork();
-  assert_true(play >= 0);
-  if (play == 0) {
-    dup2(fds[1], 1);
-    int devnull = open("/dev/null", O_WRONLY);
-    dup2(devnull, 2);
-    close(fds[0]);
-    close(fds[1]);
-    execv(pargv[0], pargv);
-    _exit(127);
-  }
-  close(fds[1]);
+  int out_fd;
+  pid_t play = start_piped(pargv, &out_fd);
   struct timespec ts = {5, 0};
   nanosleep(&ts, NULL);
   kill(play, SIGSTOP);
   struct timespec ts2 = {1, 500 * 1000 * 1000};
   nanosleep(&ts2, NULL);
   kill(play, SIGCONT);
-  size_t cap = 1 << 16, n = 0;
-  char *buf = malloc(cap);
-  ssize_t k;
-  while ((k = read(fds[0], buf + n, cap - n - 1)) > 0)
-    n += (size_t)k;
-  buf[n] = '\0';
-  close(fds[0]);
-  int st = 0;
-  waitpid(play, &st, 0);
-  assert_true(WIFEXITED(st));
-  if (WEXITSTATUS(st) != 1)
-    fprintf(stderr, "play: %d\n%s\n", WEXITSTATUS(st), buf);
-  assert_int_equal(WEXITSTATUS(st), 1);
+  char *buf = read_all(out_fd);
+  int status = wait_status(play);
+  if (status != 1)
+    fprintf(stderr, "play: %d\n%s\n", status, buf);
+  assert_int_equal(status, 1);
   assert_non_null(strstr(buf, "\"end\": \"watchdog\""));
   assert_non_null(strstr(buf, "\"stop_settled\": true"));
   assert_true(json_top(buf, "stall_max_s") >= 1.4);
   kill(sim, SIGINT);
-  waitpid(sim, &st, 0);
+  wait_status(sim);
   /* tendon sim's recording: time,<joint>,... in degrees. */
   char *text = tn_test_read_file(rec_path, NULL);
   assert_non_null(text);
