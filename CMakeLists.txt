@@ -196,6 +196,12 @@ if(TN_TESTS)
   if(TARGET test_vsim)
     target_sources(test_vsim PRIVATE ${CMAKE_SOURCE_DIR}/src/cli/cli_vsim.c)
   endif()
+  # The fault matrix builds its emulators from the rigs as `play --sim
+  # --fast` does: the virtual-time bridge and the rig-to-emulator config.
+  if(TARGET test_fault_matrix)
+    target_sources(test_fault_matrix PRIVATE
+        ${CMAKE_SOURCE_DIR}/src/cli/cli_vsim.c ${CMAKE_SOURCE_DIR}/src/cli/cli_sim.c)
+  endif()
 endif()
 
 # --- tests against a real Linux kernel in a qemu guest (USB) ---------------
