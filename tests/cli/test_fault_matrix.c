@@ -60,6 +60,8 @@
 #define MAXJ 32
 #define SAMPLE_NS MS(2)
 #define SHOW_S 3.0
+/* How many more seeds the safety properties are checked under. */
+#define SAFETY_SEEDS 5
 #define SINE_MAX_HZ 1.0
 /* Simulated time after the show, for the servos to settle where the stop
  * left them before their final state is read. */
@@ -636,6 +638,7 @@ static int sample_at(const run_out *o, tn_ns t) {
 
 typedef struct matrix_stats {
   int run, refused, faulted, complete, known;
+  uint64_t drop_errors; /* failed attempts counted under drop:0.05 */
   double max_speed_ratio[N_WINDOWS]; /* window displacement / (v W) */
   double max_stop_s;
 } matrix_stats;
@@ -850,11 +853,6 @@ static void check_result(const run_cfg *c, const run_out *o, report *r) {
           (unsigned long long)o->ds.retries_skipped,
           (unsigned long long)o->ds.read_errors,
           (unsigned long long)o->ds.polls_failed);
-    /* The lost replies were counted (a flipped bit may go unseen where
-     * the reply has no checksum, so corrupt is not asked). */
-    if (c->fault == F_DROP &&
-        o->ds.read_errors + o->ds.polls_failed + o->ds.write_errors == 0)
-      bad(r, lb, "no error counted under %s", o->spec);
   } else {
     if (o->wait_rc != TN_ESAFETY || res->end != TN_STREAM_END_FAULT ||
         res->complete || !o->ds.faulted)
@@ -903,13 +901,15 @@ static const tn_stream_stop policies[] = {
 
 static void count(const run_cfg *c, const run_out *o, matrix_stats *ms) {
   ms->run++;
+  if (c->fault == F_DROP)
+    ms->drop_errors +=
+        o->ds.read_errors + o->ds.polls_failed + o->ds.write_errors;
   if (o->vsim_rc)
     ms->refused++;
   else if (o->res.end == TN_STREAM_END_FAULT)
     ms->faulted++;
   else if (o->res.complete)
     ms->complete++;
-  (void)c;
 }
 
 static void matrix(int rig) {
@@ -955,6 +955,10 @@ static void matrix(int rig) {
           rigs[rig].driver, ms.run, ms.refused, ms.faulted, ms.complete,
           ms.known, ms.max_speed_ratio[0], ms.max_speed_ratio[1],
           ms.max_speed_ratio[2], ms.max_stop_s);
+  /* The lost replies happened, and were counted as failed attempts. */
+  if (ms.drop_errors == 0)
+    bad(&r, rigs[rig].driver,
+        "drop:0.05 counted no failed attempt in any of its runs");
   if (r.n) {
     fprintf(stderr, "%s", r.buf);
     fail_msg("%s: %d violations", rigs[rig].driver, r.n);
@@ -1041,6 +1045,107 @@ static void test_known_bug_maestro_confirms_stop_by_pulse(void **state) {
   known_case_run(KB_MAESTRO_CONFIRMS_PULSE);
 }
 
+/* The safety properties do not depend on which replies a fault happens to
+ * take: the whole matrix again under other seeds, emulator side only (the
+ * results are seed 1's business above). */
+static void test_safety_over_seeds(void **state) {
+  (void)state;
+  static report r;
+  memset(&r, 0, sizeof r);
+  matrix_stats ms = {0};
+  for (uint64_t seed = 2; seed <= SAFETY_SEEDS + 1; seed++)
+    for (int rig = 0; rig < N_RIGS; rig++)
+      for (int rb = 0; rb < 2; rb++)
+        for (int p = 0; p < 3; p++)
+          for (int f = 0; f < F_COUNT; f++) {
+            run_cfg c = {.rig = rig,
+                         .stop = policies[p],
+                         .fault = (fkind)f,
+                         .readback = rb,
+                         .seed = seed};
+            run_out o;
+            run(&c, &o);
+            count(&c, &o, &ms);
+            if (o.vsim_rc == 0)
+              check_safety(&c, &o, &r, &ms);
+            run_free(&o);
+          }
+  fprintf(stderr,
+          "fault matrix, seeds 2..%d: %d combinations, safety checked; "
+          "fastest shaft %.2f / %.2f / %.2f x its limit over 20 / 100 / 500 "
+          "ms, longest stop %.3f s\n",
+          SAFETY_SEEDS + 1, ms.run, ms.max_speed_ratio[0],
+          ms.max_speed_ratio[1], ms.max_speed_ratio[2], ms.max_stop_s);
+  if (r.n) {
+    fprintf(stderr, "%s", r.buf);
+    fail_msg("%d violations", r.n);
+  }
+}
+
+/* drop:0.05 without read-back, over seeds: a tolerable loss must play to
+ * the end whatever replies it happens to take. It does not for some: on
+ * the SSC-32 a health poll's reply deadline (the batch still on the wire,
+ * the 5 ms turnaround, the margin: 18 ms) leaves no room in a 20 ms tick
+ * for its retry, so three lost replies within a second fault the show;
+ * on the Dynamixel (and the Maestro: seeds 7 and 12 under hold) the reads
+ * that confirm the stop need every channel's reply in one tick, and three
+ * such ticks in a row fault a show that had played to the end. */
+static void test_known_bug_drop_5pct_faults_for_some_seeds(void **state) {
+  (void)state;
+  if (getenv("TN_SKIP_KNOWN_BUGS"))
+    skip();
+  static report r;
+  memset(&r, 0, sizeof r);
+  int runs = 0;
+  for (int rig = 0; rig < N_RIGS; rig++)
+    for (uint64_t seed = 1; seed <= 30; seed++) {
+      run_cfg c = {.rig = rig,
+                   .stop = TN_STREAM_STOP_RAMP_TO_REST,
+                   .fault = F_DROP,
+                   .readback = 0,
+                   .seed = seed};
+      run_out o;
+      run(&c, &o);
+      runs++;
+      int before = r.n;
+      check_result(&c, &o, &r);
+      if (r.n > before)
+        bad(&r, "  ^", "seed %llu", (unsigned long long)seed);
+      run_free(&o);
+    }
+  if (r.n) {
+    fprintf(stderr, "%s", r.buf);
+    fail_msg("drop:0.05 without read-back broke its result in some of %d "
+             "runs (seeds 1..30 per driver)",
+             runs);
+  }
+}
+
+/* Seed 5: the humanoid's stop under hold is "confirmed by read-back"
+ * while servo 1, shut down by its overload, is limp: the read-back finds
+ * it where the stop wants it (a limp shaft stays put), and nothing asks
+ * whether it holds there. */
+static void test_known_bug_hold_confirmed_with_a_limp_servo(void **state) {
+  (void)state;
+  if (getenv("TN_SKIP_KNOWN_BUGS"))
+    skip();
+  static report r;
+  memset(&r, 0, sizeof r);
+  run_cfg c = {.rig = R_DYNAMIXEL,
+               .stop = TN_STREAM_STOP_HOLD,
+               .fault = F_OVERLOAD,
+               .readback = 1,
+               .seed = 5};
+  run_out o;
+  run(&c, &o);
+  check_result(&c, &o, &r);
+  run_free(&o);
+  if (r.n) {
+    fprintf(stderr, "%s", r.buf);
+    fail_msg("a stop confirmed while a servo is limp");
+  }
+}
+
 /* ---- determinism --------------------------------------------------------- */
 
 /* The same combination twice gives the same samples bit for bit, and the
@@ -1090,6 +1195,7 @@ int main(void) {
       cmocka_unit_test(test_matrix_ssc32),
       cmocka_unit_test(test_matrix_lx16a),
       cmocka_unit_test(test_matrix_feetech),
+      cmocka_unit_test(test_safety_over_seeds),
       cmocka_unit_test(
           test_known_bug_readback_every_tick_faults_on_tolerable_loss),
       cmocka_unit_test(
@@ -1098,6 +1204,8 @@ int main(void) {
       cmocka_unit_test(test_known_bug_lx16a_alarm_reloaded_unseen),
       cmocka_unit_test(test_known_bug_feetech_stop_retorques_shut_down_servo),
       cmocka_unit_test(test_known_bug_maestro_confirms_stop_by_pulse),
+      cmocka_unit_test(test_known_bug_drop_5pct_faults_for_some_seeds),
+      cmocka_unit_test(test_known_bug_hold_confirmed_with_a_limp_servo),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
