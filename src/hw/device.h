@@ -57,6 +57,14 @@ enum {
                                        bus, each answering ping for itself
                                        (Dynamixel, Feetech, LX-16A); not set:
                                        ids are outputs of one controller */
+  TN_DEV_CAP_UNCHECKED = 1u << 10,  /* replies carry no checksum (Maestro
+                                       and SSC-32 over serial): one flipped
+                                       bit reads as a valid answer, so a
+                                       single error report may be noise */
+  TN_DEV_CAP_READ_IS_OUTPUT = 1u << 11, /* read_positions reports what the
+                                           device drives (a PWM board's
+                                           pulse), not a sensor on the
+                                           shaft */
 };
 
 /* Identity from ping. */

@@ -147,8 +147,14 @@ static int maestro_open(tn_dev *d) {
   /* Mini SSC framing is for write-only wiring (an SSC-era host with no
    * return line): the presence check cannot expect an answer, so no PING
    * capability. The other commands still go in Compact form. */
+  /* Get Position is the pulse the board puts out (after its own speed and
+   * acceleration limits), not where the shaft is. Serial replies carry no
+   * CRC (the optional CRC-7 covers commands only); USB transfers do. */
   unsigned caps = TN_DEV_CAP_READ_POS | TN_DEV_CAP_READ_STATUS |
-                  TN_DEV_CAP_SPEED | TN_DEV_CAP_ACCEL;
+                  TN_DEV_CAP_SPEED | TN_DEV_CAP_ACCEL |
+                  TN_DEV_CAP_READ_IS_OUTPUT;
+  if (!p->usb)
+    caps |= TN_DEV_CAP_UNCHECKED;
   if (p->f.protocol != TN_MAESTRO_MINISSC)
     caps |= TN_DEV_CAP_PING;
   if (p->usb)
@@ -733,7 +739,8 @@ const tn_dev_ops tn_drv_maestro = {
                    "Mini SSC, CRC-7; native USB)",
     .caps = TN_DEV_CAP_READ_POS | TN_DEV_CAP_READ_STATUS | TN_DEV_CAP_SPEED |
             TN_DEV_CAP_ACCEL | TN_DEV_CAP_BATCH | TN_DEV_CAP_WATCHDOG |
-            TN_DEV_CAP_PING,
+            TN_DEV_CAP_PING | TN_DEV_CAP_UNCHECKED |
+            TN_DEV_CAP_READ_IS_OUTPUT,
     .priv_size = sizeof(maestro_priv),
     .max_id = TN_MAESTRO_MAX_CHANNELS - 1,
     .max_batch = TN_MAESTRO_MAX_CHANNELS,

@@ -296,8 +296,10 @@ static int ssc32_wire(const tn_dev *d, int n, unsigned flags,
 const tn_dev_ops tn_drv_ssc32 = {
     .name = "ssc32",
     .description = "Lynxmotion SSC-32 / SSC-32U (ASCII command groups)",
+    /* ASCII replies without a checksum: a pulse of 0 read once may be a
+     * damaged byte. */
     .caps = TN_DEV_CAP_READ_STATUS | TN_DEV_CAP_SPEED | TN_DEV_CAP_BATCH |
-            TN_DEV_CAP_MOVE_TIME | TN_DEV_CAP_PING,
+            TN_DEV_CAP_MOVE_TIME | TN_DEV_CAP_PING | TN_DEV_CAP_UNCHECKED,
     .priv_size = sizeof(ssc32_priv),
     .max_id = TN_SSC32_CHANNELS - 1,
     .max_batch = TN_SSC32_CHANNELS,

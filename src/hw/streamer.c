@@ -32,9 +32,9 @@
  * hold the thread past its tick. */
 #define WAKE_NS (50 * TN_NS_PER_MS)
 #define TICK_CAP_NS (100 * TN_NS_PER_MS)
-/* Start positions: at most this many reads per device to find two alike,
+/* Start positions: at most this many reads per channel to find two alike,
  * each bounded; the presence check's own bound. */
-#define START_READS 4
+#define START_READS 6
 #define START_CAP_NS (300 * TN_NS_PER_MS)
 #define CHECK_CAP_NS (2 * TN_NS_PER_S)
 /* Two start reads agree within this (plus three device units): a limp arm
@@ -98,6 +98,16 @@ typedef struct dev_state {
   long stop_ticks, stop_bound, confirm_ticks, confirm_max;
   int cmd_settled;
   uint8_t *confirmed; /* n: read back at its stop target */
+  uint8_t *quar;    /* n: out of the show (a hardware fault, found limp) */
+  int n_quar;
+  int *wch;         /* the channels a write goes to (not quarantined) */
+  double *wcmd;
+  int wn;
+  int rb_consec, poll_consec; /* read-backs lost in a row; ticks with a
+                                 lost poll and no answer at all in a row */
+  tn_ns rb_lost_t, poll_lost_t; /* the first of each run of losses */
+  uint32_t pend_bits; /* an unchecked device's report, not yet repeated */
+  tn_ns pend_t;
   int conf_next;    /* the next channel the confirmation reads */
   int rd_k, rd_m;   /* the channels [rd_k, rd_k + rd_m) a read covers */
   int last_write_ok;
@@ -324,6 +334,9 @@ void tn_stream_free(tn_stream *s) {
       tn_free(d->ang_hi);
       tn_free(d->unit_rad);
       tn_free(d->confirmed);
+      tn_free(d->quar);
+      tn_free(d->wch);
+      tn_free(d->wcmd);
       tn_free(d->win);
     }
   tn_free(s->ds);
@@ -552,6 +565,9 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
     d->ang_hi = alloc_n(n, sizeof(double), &bad);
     d->unit_rad = alloc_n(n, sizeof(double), &bad);
     d->confirmed = alloc_n(n, 1, &bad);
+    d->quar = alloc_n(n, 1, &bad);
+    d->wch = alloc_n(n, sizeof(int), &bad);
+    d->wcmd = alloc_n(n, sizeof(double), &bad);
     if (bad) {
       rc = TN_ENOMEM;
       break;
@@ -907,7 +923,7 @@ static int attempt(tn_stream *s, dev_state *d, int op, int poll_ch,
                    tn_dev_status *st) {
   switch (op) {
   case OP_WRITE:
-    return tn_dev_write_targets(d->dev, d->ch, d->cmd, d->n, 0);
+    return tn_dev_write_targets(d->dev, d->wch, d->wcmd, d->wn, 0);
   case OP_READ:
     return read_checked(s, d);
   default:
@@ -1022,14 +1038,59 @@ static void where(const tn_stream *s, const dev_state *d, int ch, char *buf,
              jn ? ")" : "");
 }
 
+/* Channel index ch (-1: the device) of d out of the show: a servo that
+ * reported a hardware fault or was found limp gets no further commands and
+ * is left as its device put it (a command could re-energise a servo that
+ * shut itself down, or move a reset one at full speed from where it fell).
+ * Its joints' stop cannot be confirmed. */
+static void quarantine(dev_state *d, int ch) {
+  for (int i = 0; i < d->n; i++)
+    if (d->ch[i] == ch && !d->quar[i]) {
+      d->quar[i] = 1;
+      d->n_quar++;
+    }
+}
+
+static int is_quarantined(const dev_state *d, int ch) {
+  for (int i = 0; i < d->n; i++)
+    if (d->ch[i] == ch)
+      return d->quar[i];
+  return 0;
+}
+
+/* Device-reported trouble (error bits, or a limp servo) on channel ch:
+ * 1 when it makes a fault now. Replies without a checksum (Maestro, SSC-32
+ * over serial) can turn one flipped bit into an error report, so there a
+ * report faults only when it repeats within a second; a real condition
+ * keeps reporting. */
+static int report_counts(tn_stream *s, dev_state *d, int ch, uint32_t bits,
+                         tn_ns t) {
+  (void)s;
+  if (d->in_fault || (ch >= 0 && is_quarantined(d, ch)))
+    return 0;
+  if (!(tn_dev_caps(d->dev) & TN_DEV_CAP_UNCHECKED))
+    return 1;
+  if (d->pend_t && t - d->pend_t <= TN_NS_PER_S && (d->pend_bits & bits))
+    return 1;
+  d->pend_bits = bits;
+  d->pend_t = t;
+  d->st.reports_unconfirmed++;
+  return 0;
+}
+
 /* Device d's part of the tick at nominal time t: commands through the
  * limiter, one write, then in the tick's spare time a read-back and a
- * health poll; what came back decides faults. */
+ * health poll; what came back decides faults. A failed write fails the
+ * tick (max_errors in a row, or the error window, make a fault); lost
+ * replies are retried and counted, and a device that answers none of its
+ * read-backs and polls for tracking_s (at least max_errors in a row) is
+ * faulted: a lossy bus plays on, a silent one does not. */
 static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
   tn_ns cap = t + (d->period_ns < TICK_CAP_NS ? d->period_ns : TICK_CAP_NS);
   int stopping = d->mode == DM_STOP;
-
+  unsigned caps = tn_dev_caps(d->dev);
   int counting = !stopping && (s->ph == PH_PLAY || s->ph == PH_HOLD_END);
+  int nw = 0;
   for (int i = 0; i < d->n; i++) {
     int j = d->jidx[i];
     double tv;
@@ -1045,11 +1106,18 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     }
     d->cmd[i] = s->fol[j].x;
     s->cmd[j] = s->fol[j].x;
+    if (!d->quar[i]) {
+      d->wch[nw] = d->ch[i];
+      d->wcmd[nw] = d->cmd[i];
+      nw++;
+    }
   }
+  d->wn = nw;
   tn_dev_set_deadline(d->dev, cap);
   d->st.ticks++;
-  int failed = 0, code = 0;
-  int rc = transact(s, d, OP_WRITE, -1, NULL);
+  int failed = 0, code = 0, reply_code = 0;
+  int rb_lost = 0, poll_ok = 0, poll_lost = 0;
+  int rc = nw > 0 ? transact(s, d, OP_WRITE, -1, NULL) : 0;
   d->last_write_ok = rc >= 0;
   if (rc < 0) {
     failed = 1;
@@ -1067,7 +1135,7 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
    * confirmation (as many channels as the tick has room for, in turn: a
    * Maestro answers one channel per request). */
   int confirming = stopping && d->cmd_settled;
-  int rb_due = !failed && d->can_read &&
+  int rb_due = !gone && d->can_read &&
                ((d->readback_every > 0 &&
                  d->st.ticks % (uint64_t)d->readback_every == 0) ||
                 confirming);
@@ -1092,8 +1160,9 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     rc = transact(s, d, OP_READ, -1, NULL);
     gone |= rc == TN_EGONE || rc == TN_ECLOSED;
     if (rc < 0) {
-      failed = 1;
-      code = rc;
+      rb_lost = 1;
+      reply_code = rc;
+      d->st.readbacks_failed++;
     } else {
       tn_ns now = clk_now(s);
       for (int i = d->rd_k; i < d->rd_k + d->rd_m; i++) {
@@ -1109,14 +1178,13 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
       rb_ok = 1;
     }
   }
-  /* The health poll, when due and the tick has room for it and a retry. */
-  if (!failed && d->status_every > 0 && d->mode != DM_IDLE &&
+  /* The health poll, when due and the tick has room for it. */
+  if (!gone && d->status_every > 0 && d->mode != DM_IDLE &&
       ++d->status_count >= d->status_every) {
     if (clk_now(s) + d->poll_ns <= cap) {
       d->status_count = 0;
-      int pch = (tn_dev_caps(d->dev) & TN_DEV_CAP_BUS_IDS)
-                    ? d->ch[d->status_rr++ % d->n]
-                    : -1;
+      int pch = (caps & TN_DEV_CAP_BUS_IDS) ? d->ch[d->status_rr++ % d->n]
+                                             : -1;
       tn_dev_status st;
       d->st.polls++;
       rc = transact(s, d, OP_POLL, pch, &st);
@@ -1124,21 +1192,25 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
       if (rc == TN_ENOTSUP) {
         d->status_every = 0;
       } else if (rc < 0) {
-        failed = 1;
-        code = rc;
+        poll_lost = 1;
+        reply_code = rc;
       } else {
+        poll_ok = 1;
         const tn_dev_ops *ops = tn_dev_get_ops(d->dev);
         uint32_t mask = ops->fault_mask ? ops->fault_mask : UINT32_MAX;
         if (st.error_bits & mask)
           tn_dev_report_error_bits(d->dev, pch, st.error_bits);
         /* A limp servo whose device names why (overload, overheating) is
          * reported below by those bits; a limp one without a reason here. */
-        if (st.torque == 0 && d->expect_holding && !d->in_fault &&
-            !(st.error_bits & mask & ~TN_DEV_FAULT_TORQUE_OFF)) {
+        if (st.torque == 0 && d->expect_holding &&
+            !(st.error_bits & mask & ~TN_DEV_FAULT_TORQUE_OFF) &&
+            report_counts(s, d, pch, TN_DEV_FAULT_TORQUE_OFF, t)) {
           char w[96];
           where(s, d, pch, w, sizeof w);
           tn_dev_set_deadline(d->dev, 0);
-          device_fault(s, d, TN_EDEVICE, 0, t,
+          (void)tn_dev_faults_take(d->dev, NULL);
+          quarantine(d, pch);
+          device_fault(s, d, TN_EDEVICE, TN_DEV_FAULT_TORQUE_OFF, t,
                        "%s is limp (torque off): a reset, a brown-out or a "
                        "shutdown", w);
           return;
@@ -1152,16 +1224,43 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
   /* Error bits that any reply carried. */
   int fch;
   uint32_t bits = tn_dev_faults_take(d->dev, &fch);
-  if (bits && !d->in_fault) {
+  if (bits && report_counts(s, d, fch, bits, t)) {
     char w[96], b[160];
     where(s, d, fch, w, sizeof w);
     describe_bits(d, bits, b, sizeof b);
+    quarantine(d, fch);
     device_fault(s, d, TN_EDEVICE, bits, t, "%s reports %s", w, b);
     return;
   }
+  /* Read-backs and polls each keep their own count: a bus whose polls
+   * answer while every read-back lies is as broken as a silent one. */
+  /* Silence is measured from the first of the losses in a row. The reads
+   * that confirm a stop only decide how that stop is reported. */
+  if (rb_ok) {
+    d->rb_consec = 0;
+  } else if (rb_lost && !confirming) {
+    if (!d->rb_consec++)
+      d->rb_lost_t = t;
+  }
+  /* A read-back that lied still answered. */
+  int heard = poll_ok || rb_ok || (rb_lost && reply_code == TN_ERANGE);
+  if (heard) {
+    d->poll_consec = 0;
+  } else if (poll_lost) {
+    if (!d->poll_consec++)
+      d->poll_lost_t = t;
+  }
+  const tn_stream_safety *sf = &s->cfg.safety;
+  int rb_silent = rb_lost && !confirming && d->rb_consec >= sf->max_errors &&
+                  (double)(t - d->rb_lost_t) * 1e-9 >= sf->tracking_s;
+  int poll_silent = poll_lost && !heard && d->poll_consec >= sf->max_errors &&
+                    (double)(t - d->poll_lost_t) * 1e-9 >= sf->tracking_s;
+  int silent = rb_silent || poll_silent;
   int fault = count_tick(s, d, failed);
-  if (!d->in_fault && (gone || fault)) {
-    if (!gone && d->consec < s->cfg.safety.max_errors) {
+  if (!d->in_fault && (gone || fault || silent)) {
+    if (gone) {
+      device_fault(s, d, failed ? code : reply_code, 0, t, NULL);
+    } else if (fault && d->consec < s->cfg.safety.max_errors) {
       char m[160];
       snprintf(m, sizeof m, "%s", tn_dev_errmsg(d->dev));
       device_fault(s, d, code, 0, t,
@@ -1170,8 +1269,19 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
                    d->win_fail, d->win_n, s->cfg.safety.error_rate * 100,
                    s->cfg.safety.error_window_s, tn_strerror(code),
                    m[0] ? ": " : "", m);
-    } else {
+    } else if (fault) {
       device_fault(s, d, code, 0, t, NULL);
+    } else {
+      char m[160];
+      snprintf(m, sizeof m, "%s", tn_dev_errmsg(d->dev));
+      device_fault(s, d, reply_code, 0, t,
+                   "no %s for %.2f s (%d in a row lost); last: %s%s%s",
+                   rb_silent ? "read-back that could be believed"
+                             : "answer to health polls or read-backs",
+                   (double)(t - (rb_silent ? d->rb_lost_t : d->poll_lost_t)) *
+                       1e-9,
+                   rb_silent ? d->rb_consec : d->poll_consec,
+                   tn_strerror(reply_code), m[0] ? ": " : "", m);
     }
     if (d->mode == DM_IDLE)
       return;
@@ -1184,12 +1294,14 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     return;
   }
   /* A joint that cannot follow: stalled, overloaded, limp, or a
-   * calibration that does not match the servo. */
-  if (counting && rb_ok && !d->in_fault) {
+   * calibration that does not match the servo. Not on a board whose
+   * read-back is its own output (its pulse follows its speed limit, not
+   * the shaft). */
+  if (counting && rb_ok && !d->in_fault && !(caps & TN_DEV_CAP_READ_IS_OUTPUT)) {
     for (int i = 0; i < d->n; i++) {
       int j = d->jidx[i];
       double lim = s->track_lim[j];
-      if (!(lim > 0) || !isfinite(s->rb[j]))
+      if (!(lim > 0) || !isfinite(s->rb[j]) || d->quar[i])
         continue;
       double e = fabs(s->cmd[j] - s->rb[j]);
       if (e <= lim) {
@@ -1223,8 +1335,9 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     }
     d->cmd_settled = ok;
     if (ok && !d->can_read) {
-      d->st.reach = d->last_write_ok ? TN_STREAM_REACH_COMMANDED
-                                     : TN_STREAM_REACH_NOT_REACHED;
+      d->st.reach = d->last_write_ok && !d->n_quar
+                        ? TN_STREAM_REACH_COMMANDED
+                        : TN_STREAM_REACH_NOT_REACHED;
       d->mode = DM_IDLE;
     }
     if (!ok && d->stop_ticks > d->stop_bound) {
@@ -1246,9 +1359,15 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
   }
   int there = 1;
   for (int i = 0; i < d->n && there; i++)
-    there = d->confirmed[i];
+    there = d->confirmed[i] || d->quar[i];
   if (there) {
-    d->st.reach = TN_STREAM_REACH_CONFIRMED;
+    /* A servo out of the show (limp, shut down) did not stop where the
+     * stop wanted it, whatever its shaft reads; a board whose read-back is
+     * its own pulse confirms only what it was told. */
+    d->st.reach = d->n_quar ? TN_STREAM_REACH_NOT_REACHED
+                  : (caps & TN_DEV_CAP_READ_IS_OUTPUT)
+                      ? TN_STREAM_REACH_COMMANDED
+                      : TN_STREAM_REACH_CONFIRMED;
     d->mode = DM_IDLE;
   } else if (++d->confirm_ticks > d->confirm_max) {
     d->st.reach = TN_STREAM_REACH_NOT_REACHED;
@@ -1318,19 +1437,9 @@ static void *stream_thread(void *arg) {
   s->play_t0 = s->soft_t0 + (tn_ns)llround(s->soft_s * 1e9);
   s->ph = s->park_s > 0 ? PH_PARK : s->soft_s > 0 ? PH_SOFT : PH_PLAY;
   s->last_tick = s->t0;
-  for (int k = 0; k < s->nd; k++)
+  for (int k = 0; k < s->nd; k++) {
     s->ds[k].next = s->t0;
-  /* Where everything is before the first command, for the first-move
-   * speed: the start read-backs, and what the caller can observe. */
-  for (int j = 0; j < s->nj; j++)
-    s->pos[j] = s->jst[j].start_readback ? s->p0[j] : (double)NAN;
-  if (s->cfg.observe)
-    s->cfg.observe(s->cfg.observe_user, now0, s->pos);
-  for (int j = 0; j < s->nj; j++)
-    if (isfinite(s->pos[j])) {
-      s->fm_pos[j] = s->pos[j];
-      s->fm_t[j] = now0;
-    }
+  }
   if (!any_playing(s)) {
     s->end = TN_STREAM_END_FAULT;
     snprintf(s->res.msg, sizeof s->res.msg, "no device has a joint to play");
@@ -1401,6 +1510,20 @@ static void *stream_thread(void *arg) {
       break;
     s->last_tick = D;
 
+    if (s->res.ticks == 1) {
+      /* Where everything is just before the first command, for the
+       * first-move speed: the start read-backs, and what the caller can
+       * observe. */
+      for (int j = 0; j < s->nj; j++)
+        s->pos[j] = s->jst[j].start_readback ? s->p0[j] : (double)NAN;
+      if (s->cfg.observe)
+        s->cfg.observe(s->cfg.observe_user, now, s->pos);
+      for (int j = 0; j < s->nj; j++)
+        if (isfinite(s->pos[j])) {
+          s->fm_pos[j] = s->pos[j];
+          s->fm_t[j] = now;
+        }
+    }
     for (int j = 0; j < s->nj; j++) {
       s->pos[j] = (double)NAN;
       s->rb[j] = (double)NAN;
@@ -1483,54 +1606,42 @@ static void *stream_thread(void *arg) {
 /* Start positions of device d's joints, read back and checked: a value is
  * believed when it lies inside the channel's range and the joint's limits
  * (each with its margin) and a second read agrees with it; up to
- * START_READS reads look for two alike. Joints left undecided start from
- * their park pose. */
+ * START_READS reads look for two alike (a lost reply or a lie between
+ * them does not matter; two good reads that disagree start over). Each channel is read on its own,
+ * so one lost reply of a bus costs that channel a read, not every
+ * channel's. Joints left undecided start from their park pose. */
 static void read_start(tn_stream *s, dev_state *d, double *got, int *kind) {
-  double prev[TN_TRAJ_MAX_JOINTS];
   for (int i = 0; i < d->n; i++) {
     kind[i] = -1;
-    prev[i] = (double)NAN;
-  }
-  int undecided = d->n;
-  for (int r = 0; r < START_READS && undecided > 0; r++) {
-    tn_dev_set_deadline(d->dev, clk_now(s) + START_CAP_NS);
-    int rc = tn_dev_read_positions(d->dev, d->ch, d->pos, d->n);
-    tn_dev_set_deadline(d->dev, 0);
-    if (rc < 0) {
-      d->st.read_errors++;
-      for (int i = 0; i < d->n; i++)
-        prev[i] = (double)NAN;
-      if (rc == TN_EGONE || rc == TN_ECLOSED)
-        break;
-      continue;
-    }
-    for (int i = 0; i < d->n; i++) {
-      if (kind[i] >= 0)
+    double prev = (double)NAN;
+    for (int r = 0; r < START_READS && kind[i] < 0; r++) {
+      tn_dev_set_deadline(d->dev, clk_now(s) + START_CAP_NS);
+      int rc = tn_dev_read_positions(d->dev, d->ch + i, d->pos + i, 1);
+      tn_dev_set_deadline(d->dev, 0);
+      /* A lost or impossible reply does not spoil the last good one: the
+       * two that agree need not be consecutive. */
+      if (rc < 0) {
+        d->st.read_errors++;
+        if (rc == TN_EGONE || rc == TN_ECLOSED)
+          break;
         continue;
+      }
       double v = d->pos[i];
       if (isnan(v)) {
         kind[i] = TN_STREAM_START_OFF;
-        undecided--;
-        continue;
-      }
-      if (!plausible(s, d, i, v, 0)) {
+      } else if (!plausible(s, d, i, v, 0)) {
         d->st.readback_rejected++;
-        prev[i] = (double)NAN;
-        continue;
-      }
-      if (isfinite(prev[i]) &&
-          fabs(v - prev[i]) <= START_AGREE_RAD + 3 * d->unit_rad[i]) {
+      } else if (isfinite(prev) &&
+                 fabs(v - prev) <= START_AGREE_RAD + 3 * d->unit_rad[i]) {
         kind[i] = TN_STREAM_START_READBACK;
         got[i] = v;
-        undecided--;
       } else {
-        prev[i] = v;
+        prev = v;
       }
     }
-  }
-  for (int i = 0; i < d->n; i++)
     if (kind[i] < 0)
       kind[i] = TN_STREAM_START_FAILED;
+  }
 }
 
 static void start_poses(tn_stream *s) {
@@ -1793,6 +1904,7 @@ int tn_stream_wait(tn_stream *s, tn_stream_result *res) {
               : 0;
     for (int k = 0; k < s->nd; k++) {
       dev_state *d = &s->ds[k];
+      d->st.quarantined = d->n_quar;
       tn_dev_stats_get(d->dev, &d->st.dev);
       tn_link_stats ls;
       tn_link_stats_get(tn_dev_link_const(d->dev), &ls);

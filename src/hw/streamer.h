@@ -23,9 +23,13 @@
  *    once when the tick has time left, read-backs checked for plausibility
  *    against the joint's speed, a health poll (read_status) about ten times
  *    a second, device-reported error bits, a limp servo and a tracking error
- *    beyond its limit turned into faults; a fault is a lost link at once, or
- *    max_errors failed ticks in a row, or more than error_rate of the ticks
- *    in the last error_window_s;
+ *    beyond its limit turned into faults (on a device without reply
+ *    checksums, a report must repeat within a second); a fault is also a
+ *    lost link at once, max_errors failed writes in a row, more than
+ *    error_rate of the ticks in the last error_window_s, or silence: no
+ *    believable read-back, or no answer at all, for tracking_s (lost
+ *    replies are retried and counted, not faults). A servo that reported a
+ *    hardware fault or was found limp gets no further command;
  *  - a host stall re-establishes time instead of catching up: playback
  *    resumes where it paused, every command within one tick's step of the
  *    last one;
@@ -173,8 +177,8 @@ typedef struct tn_stream_config {
                            already past) = one period after start */
   long log_capacity;    /* rows to preallocate for the tick log (0: none);
                            rows beyond it are counted, not kept */
-  /* Optional, called on the streaming thread once before the first tick
-   * and after every tick's writes: fill pos_rad[n_joints] with each joint's
+  /* Optional, called on the streaming thread just before the first tick's
+   * writes and after every tick's writes: fill pos_rad[n_joints] with each joint's
    * actual position (NaN where unknown; read-back values are already
    * there). Must not block for long. A simulator's physical state is the
    * usual source. */
@@ -283,6 +287,12 @@ typedef struct tn_stream_device_stats {
   uint64_t readback_rejected; /* read-backs outside what the joint can do */
   uint64_t readbacks_skipped; /* due, but the tick had no room left (another
                                  device's timeouts used it) */
+  uint64_t readbacks_failed;  /* read-backs lost even after the retry */
+  uint64_t reports_unconfirmed; /* error reports of a device without reply
+                                   checksums that did not repeat within a
+                                   second (taken for noise) */
+  int quarantined;       /* channels taken out of the show after a hardware
+                            fault or found limp (no further commands) */
   uint64_t polls, polls_failed, polls_skipped; /* health polls; skipped: no
                                                   spare time in the tick */
   double tx_bytes_per_s, rx_bytes_per_s; /* link counters over duration */

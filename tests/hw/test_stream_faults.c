@@ -64,6 +64,8 @@ struct fake {
   tn_ns gone_at;                /* the link is gone (USB unplugged) */
   int missing;                  /* never answers a ping */
   double drop_p;                /* each reply lost with this probability */
+  double write_drop_p;          /* each write fails with this probability
+                                   (a bridge whose buffer is full) */
   uint64_t rng;
   double (*lie)(fake *f, int ch, int call, double truth);
   int lie_calls;
@@ -152,6 +154,9 @@ static int fk_write(tn_dev *d, const int *ch, const double *a, int n,
   if (f->gone_at && t >= f->gone_at)
     return TN_EGONE;
   if (in(t, f->deaf_from, f->deaf_to))
+    return lost(d);
+  if (f->write_drop_p > 0 &&
+      (double)(rng_next(&f->rng) >> 11) * 0x1.0p-53 < f->write_drop_p)
     return lost(d);
   int rc = spend(d, f->write_ns);
   if (rc)
@@ -460,8 +465,9 @@ static void rig_free(rig *r) {
   g_rig = NULL;
 }
 
-/* Every command the fake received: inside the limits, each step within one
- * tick's velocity (the rate is the stream's 50 Hz) of the one before. */
+/* Every command the fake received: inside the limits, each step within the
+ * joint's velocity over the ticks since the one before (one tick at the
+ * stream's rate, more where a write was lost). */
 static void check_steps(const fake *f, double dt) {
   for (int w = 0; w < f->nw; w++)
     for (int i = 0; i < NJ; i++) {
@@ -471,7 +477,10 @@ static void check_steps(const fake *f, double dt) {
                 x / DEG);
         fail();
       }
-      if (w > 0 && fabs(x - f->wa[w - 1][i]) > VEL * dt * (1 + 1e-9)) {
+      double ticks =
+          w > 0 ? fmax(1, round((double)(f->wt[w] - f->wt[w - 1]) * 1e-9 / dt))
+                : 1;
+      if (w > 0 && fabs(x - f->wa[w - 1][i]) > VEL * dt * ticks * (1 + 1e-9)) {
         fprintf(stderr, "%s write %d ch %d: step %g deg > %g\n", f->name, w,
                 i, fabs(x - f->wa[w - 1][i]) / DEG, VEL * dt / DEG);
         fail();
@@ -511,11 +520,14 @@ static void test_lying_start(void **state) {
     assert_int_equal(js.start, TN_STREAM_START_FAILED);
   }
   check_steps(&r.f[0], 0.02);
-  /* The lies go on while playing: rejected, and they fault the device. */
+  /* The lies go on while playing: rejected, and with no read-back to
+   * believe for tracking_s the device is faulted (its polls answer, which
+   * does not make its positions true). */
   tn_stream_device_stats ds;
   tn_stream_device_stats_get(r.s, 0, &ds);
   assert_true(ds.readback_rejected > 0);
   assert_int_equal(r.res.end, TN_STREAM_END_FAULT);
+  assert_non_null(strstr(ds.fault_msg, "no read-back that could be believed"));
   assert_int_equal(r.rc, TN_ESAFETY);
   assert_false(r.res.complete);
   rig_free(&r);
@@ -552,12 +564,14 @@ static void test_corrupt_start_read(void **state) {
   rig_free(&r);
 }
 
-/* Reads that never agree (noise): unknown, so park; without read-back
- * asked that is a note, not a failure. */
+/* Reads that never agree (a wire that garbles every reply differently):
+ * unknown, so park; without read-back asked that is a note, not a
+ * failure. */
 static double lie_noise(fake *f, int ch, int call, double truth) {
   (void)truth;
   (void)ch;
-  return (double)(rng_next(&f->rng) % 1000) * 1e-3 - 0.5 + call * 0;
+  (void)f;
+  return (call % 2 ? 0.4 : -0.4) + 0.01 * (call % 7);
 }
 
 static void test_noisy_start_read(void **state) {
@@ -600,13 +614,14 @@ static void test_implausible_readback_rejected(void **state) {
   rig_free(&r);
 }
 
-/* Reads that lie only at start (four calls), then tell the truth: the
+/* Reads that lie only at start (before the first command), then tell the
+ * truth: the
  * joints start from their park pose and the show plays to the end; with
  * read-back asked the result is incomplete (the start could not be
  * established), without it a success. */
 static double lie_at_start(fake *f, int ch, int call, double truth) {
-  (void)f;
-  return call < 4 ? 40.0 + ch : truth;
+  (void)call;
+  return !f->written ? 40.0 + ch : truth;
 }
 
 static void test_start_unestablished(void **state) {
@@ -986,15 +1001,15 @@ static void test_drop_5_percent_plays(void **state) {
   rig_free(&r);
 }
 
-/* 30 % lost: with the retry 9 % of the ticks fail, seldom three in a row,
- * but far more than 5 % of a second's ticks: a fault by the window rule
- * (this seed's run never has three failures in a row first). */
+/* 30 % of the writes fail (a bridge whose buffer is full): with the retry
+ * 9 % of the ticks fail, seldom three in a row, but far more than 5 % of a
+ * second's ticks: a fault by the window rule (this seed's run never has
+ * three failures in a row first). */
 static void test_error_window(void **state) {
   (void)state;
   rig r;
   rig_init(&r, 1, CAPS_BUS, 0, 10.0);
-  r.sd[0].readback_every = 1;
-  r.f[0].drop_p = 0.3;
+  r.f[0].write_drop_p = 0.3;
   r.c.safety.max_errors = 3;
   rig_open(&r);
   rig_run(&r);
@@ -1002,21 +1017,21 @@ static void test_error_window(void **state) {
   tn_stream_device_stats ds;
   tn_stream_device_stats_get(r.s, 0, &ds);
   assert_non_null(strstr(ds.fault_msg, "of the last 50 ticks failed"));
+  check_steps(&r.f[0], 0.02);
   rig_free(&r);
 }
 
 /* At 10 Hz 5 % of a second is half a tick: the window rule never faults
- * on fewer failures than max_errors, so one lost read-back (its retry lost
- * too) is counted and the show goes on. */
+ * on fewer failures than max_errors, so one failed write (its retry too)
+ * is counted and the show goes on. */
 static void test_error_window_low_rate(void **state) {
   (void)state;
   rig r;
   rig_init(&r, 1, CAPS_BUS, 0, 3.0);
   r.c.rate_hz = 10;
-  r.sd[0].readback_every = 1;
   r.sd[0].status_every = -1;
-  r.f[0].silent_from = r.clk.t + (tn_ns)(1.95 * 1e9);
-  r.f[0].silent_to = r.f[0].silent_from + 60 * TN_NS_PER_MS;
+  r.f[0].deaf_from = r.clk.t + (tn_ns)(1.95 * 1e9);
+  r.f[0].deaf_to = r.f[0].deaf_from + 60 * TN_NS_PER_MS;
   rig_open(&r);
   rig_run(&r);
   tn_stream_device_stats ds;
@@ -1025,6 +1040,65 @@ static void test_error_window_low_rate(void **state) {
   assert_int_equal(ds.faulted, 0);
   assert_int_equal(r.rc, 0);
   rig_free(&r);
+}
+
+/* A lossy bus: 30 % of the replies lost, read-back every tick. Lost
+ * read-backs are retried and counted, never three in a row for a quarter
+ * of a second: the show plays to the end, the tracking still works on the
+ * read-backs that came. */
+static void test_lossy_replies_play_on(void **state) {
+  (void)state;
+  rig r;
+  rig_init(&r, 1, CAPS_BUS, 0, 10.0);
+  r.sd[0].readback_every = 1;
+  r.f[0].drop_p = 0.3;
+  rig_open(&r);
+  rig_run(&r);
+  tn_stream_device_stats ds;
+  tn_stream_device_stats_get(r.s, 0, &ds);
+  if (r.rc)
+    fprintf(stderr, "lossy: %s\n", r.res.msg);
+  assert_int_equal(r.rc, 0);
+  assert_true(ds.readbacks_failed > 10);
+  assert_true(ds.retries > 100);
+  assert_int_equal(ds.ticks_failed, 0);
+  tn_stream_joint_stats js;
+  tn_stream_joint_stats_get(r.s, 0, &js);
+  assert_true(js.track_n > 300);
+  rig_free(&r);
+}
+
+/* Read-backs that stop coming (the polls too): after tracking_s of
+ * silence, a fault; the polls alone (no read-back asked) likewise. */
+static void test_silent_replies_fault(void **state) {
+  (void)state;
+  for (int rb = 0; rb < 2; rb++) {
+    rig r;
+    rig_init(&r, 1, CAPS_BUS, 0, 4.0);
+    r.sd[0].readback_every = rb;
+    r.f[0].silent_from = r.clk.t + (tn_ns)(1.5 * 1e9);
+    r.f[0].silent_to = INT64_MAX;
+    rig_open(&r);
+    rig_run(&r);
+    assert_int_equal(r.res.end, TN_STREAM_END_FAULT);
+    tn_stream_device_stats ds;
+    tn_stream_device_stats_get(r.s, 0, &ds);
+    if (!strstr(ds.fault_msg, rb ? "no read-back" : "health poll"))
+      fprintf(stderr, "silent (read-back %d): %s\n", rb, ds.fault_msg);
+    assert_non_null(strstr(ds.fault_msg, rb ? "no read-back" : "health poll"));
+    /* Seen once the silence has lasted tracking_s (0.25 s): the silence
+     * starts 1.5 s after the clock's start, a little less after the first
+     * tick (the checks and start reads came first); with polls only, the
+     * first lost poll may come up to a poll period (0.1 s) later. */
+    double silent_at = 1.5 - 0.1;
+    if (ds.fault_at_s < silent_at + 0.25 ||
+        ds.fault_at_s > 1.5 + 0.25 + (rb ? 0.04 : 0.14))
+      fprintf(stderr, "silent rb %d: fault at %.3f s: %s\n", rb,
+              ds.fault_at_s, ds.fault_msg);
+    assert_true(ds.fault_at_s >= silent_at + 0.25);
+    assert_true(ds.fault_at_s <= 1.5 + 0.25 + (rb ? 0.04 : 0.14));
+    rig_free(&r);
+  }
 }
 
 /* ---- item 9: a device that is not there ----------------------------------------------------- */
@@ -1133,6 +1207,8 @@ int main(void) {
       cmocka_unit_test(test_drop_5_percent_plays),
       cmocka_unit_test(test_error_window),
       cmocka_unit_test(test_error_window_low_rate),
+      cmocka_unit_test(test_lossy_replies_play_on),
+      cmocka_unit_test(test_silent_replies_fault),
       cmocka_unit_test(test_missing_device),
       cmocka_unit_test(test_gone),
       cmocka_unit_test(test_deterministic),

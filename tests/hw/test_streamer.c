@@ -711,10 +711,13 @@ static void test_lost_link(void **state) {
 
 /* Reads fail on every 12th link read (the link's fault hook; a Maestro
  * read-back of 3 channels is 3 reads, so a retry starts clear of the next
- * failure), `burst` reads in a row: with TN_ECRC a corrupted reply, with TN_ETIMEOUT a dropped one
- * (the hook fails the read at once, so the tick has time left for the
- * retry). burst 1: the streamer's retry reads the next reply, which is good,
- * so no tick fails; burst 2: the retry fails too and the tick fails. */
+ * failure), `burst` reads in a row (12: every read): with TN_ECRC a
+ * corrupted reply, with TN_ETIMEOUT a dropped one (the hook fails the read
+ * at once, so the tick has time left for the retry). burst 1: the
+ * streamer's retry reads the next reply, which is good, so no read-back is
+ * lost; burst 2: the retry fails too, and that read-back is lost, counted,
+ * and the show goes on; burst 12: no read-back for tracking_s is a
+ * fault. */
 typedef struct crcfault {
   int reads, injected, burst, code;
 } crcfault;
@@ -725,7 +728,8 @@ static int crc_hook(void *user, tn_link_op op, uint8_t *buf, size_t *len) {
   (void)len;
   if (op != TN_LINK_OP_READ)
     return 0;
-  if (++cf->reads % 12 < cf->burst || cf->reads % 12 == 0) {
+  if (cf->burst >= 12 || ++cf->reads % 12 < cf->burst || cf->reads % 12 == 0) {
+    cf->reads += cf->burst >= 12;
     cf->injected++;
     return cf->code;
   }
@@ -736,8 +740,7 @@ static void crc_run(tn_stream_fault_policy pol, int max_errors, int burst,
                     int code, int expect_rc) {
   rigfix r;
   /* 50 Hz for 1.5 s: 20 ms ticks leave a retry room even when a loaded
-   * machine under ASan takes several milliseconds over the failed try (at
-   * 100 Hz CI once skipped a retry and faulted with max_errors 1). */
+   * machine under ASan takes several milliseconds over the failed try. */
   rig_open(&r, NULL, 1.5, 21);
   crcfault cf = {0, 0, burst, code};
   tn_stream_config c;
@@ -762,52 +765,48 @@ static void crc_run(tn_stream_fault_policy pol, int max_errors, int burst,
   if (got_rc != expect_rc || cf.injected == 0)
     fprintf(stderr,
             "crc_run(%d, %d, %d, %d): rc %d %s; reads %d, skipped %llu; "
-            "%llu failed ticks\n",
+            "%llu read-backs lost\n",
             pol, max_errors, burst, code, got_rc, res.msg, cf.reads,
             (unsigned long long)ds.readbacks_skipped,
-            (unsigned long long)ds.ticks_failed);
+            (unsigned long long)ds.readbacks_failed);
   assert_int_equal(got_rc, expect_rc);
   assert_true(cf.injected >= 1);
   int kind = code == TN_ECRC ? TN_DEV_ERR_CRC : TN_DEV_ERR_TIMEOUT;
-  /* Every failed attempt is an error, retries included. A dropped reply
-   * may also leave the Maestro driver one late reply behind, which times
-   * out a second read of its own. */
-  if (code == TN_ECRC && !ds.faulted) {
+  /* Every failed attempt is an error of its kind, retries included (a
+   * dropped reply may also leave the Maestro driver one late reply behind,
+   * which times out a read of its own). */
+  if (code == TN_ECRC)
     assert_int_equal(ds.dev.err[kind], (uint64_t)cf.injected);
-    assert_int_equal(ds.read_errors, (uint64_t)cf.injected);
-  } else if (code == TN_ECRC) {
-    /* after a fault, reads outside the ticks (the stop) may fail too */
-    assert_int_equal(ds.dev.err[kind], (uint64_t)cf.injected);
-    assert_true(ds.read_errors >= 2 && ds.read_errors <= (uint64_t)cf.injected);
-  } else {
+  else
     assert_true(ds.dev.err[kind] >= (uint64_t)cf.injected);
-    assert_true(ds.read_errors >= (expect_rc == 0 ? 5u : 2u));
-  }
+  assert_true(ds.read_errors >= 1);
   assert_int_equal(ds.write_errors, 0);
-  /* Each failed first attempt was retried or had no time for it; a failed
-   * retry is not retried again. */
+  assert_int_equal(ds.ticks_failed, 0); /* writes never failed */
   assert_true(ds.retries >= 1);
-  if (burst == 1 && code == TN_ECRC)
+  if (burst == 1 && code == TN_ECRC) {
+    /* every injected failure retried, and saved by its retry */
     assert_int_equal(ds.retries + ds.retries_skipped, (uint64_t)cf.injected);
-  if (pol == TN_STREAM_FAULT_IGNORE) {
-    /* Played to the end, every fault counted, and the result says so. */
+    assert_int_equal(ds.readbacks_failed, 0);
+  }
+  if (burst == 2)
+    assert_true(ds.readbacks_failed >= 1);
+  if (burst < 12) {
     assert_int_equal(res.end, TN_STREAM_END_DONE);
-    assert_false(res.complete);
-    assert_true(res.faults >= 2);
-    assert_non_null(strstr(res.msg, "played to the end, but with"));
-  } else if (expect_rc == 0) {
-    assert_int_equal(res.end, TN_STREAM_END_DONE);
-    assert_true(cf.injected >= 5);
+    assert_true(res.complete);
     /* Read-back worked on the other reads (and on the retries): tracked. */
     tn_stream_joint_stats js;
     tn_stream_joint_stats_get(s, 0, &js);
     assert_true(js.track_n > 0);
+  } else if (pol == TN_STREAM_FAULT_IGNORE) {
+    /* Played to the end, every fault counted, and the result says so. */
+    assert_int_equal(res.end, TN_STREAM_END_DONE);
+    assert_false(res.complete);
+    assert_true(res.faults >= 1);
+    assert_non_null(strstr(res.msg, "played to the end, but with"));
   } else {
     assert_int_equal(res.end, TN_STREAM_END_FAULT);
     assert_int_equal(ds.fault_code, code);
-    /* max_errors 1: the first tick whose retry also failed faults (the
-     * stop's confirming read-backs may retry more afterwards). */
-    assert_true(ds.retries >= 1);
+    assert_non_null(strstr(ds.fault_msg, "no read-back"));
     assert_int_equal(ds.faulted, 1);
   }
   for (int j = 0; j < NCH; j++)
@@ -818,19 +817,19 @@ static void crc_run(tn_stream_fault_policy pol, int max_errors, int burst,
 
 static void test_crc_errors_policy(void **state) {
   (void)state;
-  /* isolated errors, each saved by its retry: play on, even when a single
-   * failed tick would be a fault */
+  /* isolated errors, each saved by its retry: play on */
   crc_run(TN_STREAM_FAULT_STOP, 3, 1, TN_ECRC, 0);
   crc_run(TN_STREAM_FAULT_STOP, 1, 1, TN_ECRC, 0);
-  /* a dropped reply mid-read-back leaves the Maestro driver (whose replies
-   * carry no channel) one reply behind until its next timeout, so a retry
-   * can fail once more: max_errors 3 */
   crc_run(TN_STREAM_FAULT_STOP, 3, 1, TN_ETIMEOUT, 0);
-  /* the retry fails too: one failed tick is a fault */
-  crc_run(TN_STREAM_FAULT_STOP, 1, 2, TN_ECRC, TN_ESAFETY);
-  crc_run(TN_STREAM_FAULT_STOP, 1, 2, TN_ETIMEOUT, TN_ESAFETY);
+  /* the retry fails too: that read-back is lost and counted; isolated
+   * losses are no fault, even at max_errors 1 */
+  crc_run(TN_STREAM_FAULT_STOP, 1, 2, TN_ECRC, 0);
+  crc_run(TN_STREAM_FAULT_STOP, 1, 2, TN_ETIMEOUT, 0);
+  /* no read-back at all: a fault after tracking_s */
+  crc_run(TN_STREAM_FAULT_STOP, 3, 12, TN_ECRC, TN_ESAFETY);
+  crc_run(TN_STREAM_FAULT_STOP, 3, 12, TN_ETIMEOUT, TN_ESAFETY);
   /* counted, ignored, and still not a success */
-  crc_run(TN_STREAM_FAULT_IGNORE, 1, 2, TN_ECRC, TN_ESAFETY);
+  crc_run(TN_STREAM_FAULT_IGNORE, 3, 12, TN_ECRC, TN_ESAFETY);
 }
 
 /* The host itself stalls (here: the observe hook blocks 150 ms once, on the
