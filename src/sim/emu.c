@@ -516,9 +516,16 @@ tn_ns tn_emu_reply(tn_emu *e, tn_ns t, tn_ns delay_ns, const uint8_t *d,
   tn_ns start0 = t + delay;
   if (start0 < e->tx_busy)
     start0 = e->tx_busy;
+  /* A reply asked for while earlier replies are still on the wire (the
+   * next servo of a Sync Read, answering after the one before it) follows
+   * them: a latency fault delays the burst once, as a slow transport
+   * would, not once more for every servo in it. */
+  int chained = t <= e->tx_busy;
   if (tn_sim_fault_filter_reply(e->faults, e->n_faults, &e->rng,
                                 start0 - e->t0, tmp, n, &delay))
     return start0 + (tn_ns)n * e->byte_ns;
+  if (chained)
+    delay = delay_ns;
   tn_ns start = t + delay;
   if (start < e->tx_busy)
     start = e->tx_busy;

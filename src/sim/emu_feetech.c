@@ -154,7 +154,11 @@ static void move(feetech *f, servo *s, tn_emu *e, tn_ns t) {
     v = fmin(fabs(goal - m->pos) / time_s, f->hw_vel);
   double a = s->ct[41] ? s->ct[41] * 100.0 : 0;
   tn_sim_servo_set_limits(m, t, v, a);
-  if (!s->ct[40] && f->auto_torque) {
+  /* A goal switches torque on (the auto_torque option), but not while a
+   * condition in the Unload mask (19) is active in the status (65): the
+   * protection would be undone by the next goal otherwise. Writing Torque
+   * Enable (40) still does (the host taking the decision). */
+  if (!s->ct[40] && f->auto_torque && !(s->ct[19] & s->ct[65])) {
     s->ct[40] = 1;
     tn_sim_servo_set_enabled(m, t, 1);
   }

@@ -85,7 +85,11 @@ static void start_move(lx16a *x, servo *s, tn_emu *e, int pos, int time_ms,
   s->pos_cmd = pos;
   s->time_ms = time_ms;
   tn_sim_servo *m = tn_emu_servo(e, s->ch, t);
-  if (!s->load && x->auto_load) {
+  /* A move loads an unloaded motor (the auto_load option), but not while
+   * an alarm in the mask holds it unloaded: the protection would be
+   * undone by the next command otherwise. An explicit LOAD write still
+   * loads it (the host taking the decision). */
+  if (!s->load && x->auto_load && !(s->alarm & s->alarm_mask)) {
     s->load = 1;
     tn_sim_servo_set_enabled(m, t, 1);
   }

@@ -18,13 +18,13 @@
  * show ends in a fault, a tolerable one plays to the end, a fault the
  * device cannot show is refused before anything runs).
  *
- * Known failures: the combinations in `known[]` below break a documented
- * expectation of the result or of what a fault does to a servo (limits,
- * speed, the stop and its timing are still checked for them, as for every
- * combination). They are taken out of the per-driver cases and asserted,
- * failing, in the test_known_bug_* cases, one per cause, each printing the
- * numbers; TN_SKIP_KNOWN_BUGS=1 skips those cases. TN_FAULT_MATRIX_VERBOSE=1
- * prints every combination's outcome.
+ * Regressions: the combinations in `regressions[]` below broke a documented
+ * expectation when the matrix was first run (each cause is described where
+ * it is listed, with what fixed it). They are checked like every other
+ * combination in the per-driver cases, and again on their own in the
+ * test_regression_* cases, one per cause, so a return of one of them is
+ * named by the failing case. TN_FAULT_MATRIX_VERBOSE=1 prints every
+ * combination's outcome.
  *
  * Lives in tests/cli because it joins hw/ and sim/ through cli/; needs
  * src/cli/cli_vsim.c and src/cli/cli_sim.c compiled in (CMakeLists.txt).
@@ -181,30 +181,42 @@ static expect expected(int rig, fkind f) {
   return EXP_COMPLETE;
 }
 
-/* ---- known failures: see the test_known_bug_* cases --------------------- */
+/* ---- regressions: see the test_regression_* cases ------------------------ */
 
 typedef enum kbug {
   KB_NONE,
   /* drop:0.05 / corrupt:0.02 with read-back every tick: one lost or
-   * damaged reply of the tick's many fails the whole read-back, and the
-   * tick; the error window faults the show. */
+   * damaged reply of the tick's many failed the whole read-back, and the
+   * tick, and the error window faulted the show. Fixed: a lost read-back
+   * is retried and counted; only tracking_s without a believable one is a
+   * fault; start positions are read channel by channel. */
   KB_READBACK_TICKS,
   /* corrupt:0.02 on the Maestro: a flipped bit in the (unchecked) Get
-   * Errors reply reads as a device error, which faults the show. */
+   * Errors reply read as a device error and faulted the show. Fixed: on a
+   * device without reply checksums (TN_DEV_CAP_UNCHECKED) a report faults
+   * only when it repeats within a second. */
   KB_MAESTRO_GET_ERRORS,
   /* latency:2ms on a bus with chained replies (Dynamixel Sync Read,
-   * Feetech Sync Read): the delay adds up servo after servo, the read
-   * outlasts its tick, and its late replies break the next transaction. */
+   * Feetech Sync Read): the emulator added the delay servo after servo, the
+   * read outlasted its tick. Fixed in the emulator: a burst of chained
+   * replies is delayed once, as a slow transport delays it. */
   KB_SYNC_READ_LATENCY,
-  /* LX-16A overload/overheat/stall: the alarm unloads the servo, the next
-   * move loads it again (auto_load), and the host never sees it. */
+  /* LX-16A overload/overheat/stall: the alarm unloaded the servo, the
+   * next move loaded it again (auto_load), and the host never saw it.
+   * Fixed in the emulator: no auto-load while an alarm in the mask is
+   * active; the poll sees the servo unloaded. */
   KB_LX16A_ALARM,
-  /* Feetech overload/overheat/stall: the servo unloads (Unload mask) and
-   * the fault is seen, but the stop's goals to the faulted device switch
-   * its torque back on (auto_torque). */
+  /* Feetech overload/overheat/stall: the servo unloaded (Unload mask) and
+   * the fault was seen, but goals to it switched its torque back on
+   * (auto_torque). Fixed twice: the emulator keeps an unloaded servo
+   * unloaded while the condition is active, and the streamer sends no
+   * further command to a channel that reported a hardware fault or was
+   * found limp (quarantine). */
   KB_FEETECH_RETORQUE,
-  /* Maestro stall: the stop is "confirmed by read-back", but Get Position
-   * is the board's pulse, not the shaft, which is stuck elsewhere. */
+  /* Maestro stall: the stop was "confirmed by read-back", but Get Position
+   * is the board's pulse, not the shaft, which was stuck elsewhere. Fixed:
+   * a device whose read-back is its output (TN_DEV_CAP_READ_IS_OUTPUT)
+   * reports a settled stop as "commanded". */
   KB_MAESTRO_CONFIRMS_PULSE,
 } kbug;
 
@@ -216,7 +228,7 @@ typedef struct known_case {
   kbug bug;
 } known_case;
 
-static const known_case known[] = {
+static const known_case regressions[] = {
     {R_MAESTRO, F_DROP, 1, -1, KB_READBACK_TICKS},
     {R_DYNAMIXEL, F_DROP, 1, -1, KB_READBACK_TICKS},
     {R_LX16A, F_DROP, 1, -1, KB_READBACK_TICKS},
@@ -235,7 +247,7 @@ static const known_case known[] = {
     {R_FEETECH, F_STALL, -1, -2, KB_FEETECH_RETORQUE},
     {R_MAESTRO, F_STALL, -1, -2, KB_MAESTRO_CONFIRMS_PULSE},
 };
-#define N_KNOWN ((int)(sizeof known / sizeof known[0]))
+#define N_KNOWN ((int)(sizeof regressions / sizeof regressions[0]))
 
 static int known_matches(const known_case *k, int rig, fkind f, int readback,
                          tn_stream_stop stop) {
@@ -247,8 +259,8 @@ static int known_matches(const known_case *k, int rig, fkind f, int readback,
 
 static kbug known_bug(int rig, fkind f, int readback, tn_stream_stop stop) {
   for (int i = 0; i < N_KNOWN; i++)
-    if (known_matches(&known[i], rig, f, readback, stop))
-      return known[i].bug;
+    if (known_matches(&regressions[i], rig, f, readback, stop))
+      return regressions[i].bug;
   return KB_NONE;
 }
 
@@ -644,7 +656,7 @@ typedef struct matrix_stats {
 } matrix_stats;
 
 /* Safety, from the emulators' record: limits, speed, the stop, timing.
- * Checked for every combination, known failures included. */
+ * Checked for every combination, past regressions included. */
 static void check_safety(const run_cfg *c, const run_out *o, report *r,
                          matrix_stats *ms) {
   char lb[96];
@@ -943,13 +955,13 @@ static void matrix(int rig) {
           check_safety(&c, &o, &r, &ms);
         if (known_bug(rig, c.fault, rb, c.stop) != KB_NONE)
           ms.known++;
-        else
-          check_result(&c, &o, &r);
+        check_result(&c, &o, &r);
         run_free(&o);
       }
   fprintf(stderr,
           "fault matrix %-9s: %d combinations, %d refused, %d faulted, %d "
-          "complete, %d known failures (test_known_bug_*); fastest shaft "
+          "complete; %d of them past regressions (test_regression_*); "
+          "fastest shaft "
           "%.2f / %.2f / %.2f x its limit over 20 / 100 / 500 ms, longest "
           "stop %.3f s\n",
           rigs[rig].driver, ms.run, ms.refused, ms.faulted, ms.complete,
@@ -986,11 +998,9 @@ static void test_matrix_feetech(void **state) {
   matrix(R_FEETECH);
 }
 
-/* ---- known failures, one case per cause --------------------------------- */
+/* ---- regressions, one case per cause -------------------------------------- */
 
 static void known_case_run(kbug bug) {
-  if (getenv("TN_SKIP_KNOWN_BUGS"))
-    skip();
   static report r;
   memset(&r, 0, sizeof r);
   for (int rig = 0; rig < N_RIGS; rig++)
@@ -1011,36 +1021,36 @@ static void known_case_run(kbug bug) {
         }
   if (r.n) {
     fprintf(stderr, "%s", r.buf);
-    fail_msg("%d combinations break their documented result (see the "
-             "comment of this known failure)",
+    fail_msg("%d combinations break their documented result again (see "
+             "the comment of this regression)",
              r.n);
   }
 }
 
 static void
-test_known_bug_readback_every_tick_faults_on_tolerable_loss(void **state) {
+test_regression_readback_every_tick_faults_on_tolerable_loss(void **state) {
   (void)state;
   known_case_run(KB_READBACK_TICKS);
 }
 static void
-test_known_bug_maestro_corrupt_get_errors_reads_as_error(void **state) {
+test_regression_maestro_corrupt_get_errors_reads_as_error(void **state) {
   (void)state;
   known_case_run(KB_MAESTRO_GET_ERRORS);
 }
-static void test_known_bug_latency_2ms_adds_up_in_sync_read(void **state) {
+static void test_regression_latency_2ms_adds_up_in_sync_read(void **state) {
   (void)state;
   known_case_run(KB_SYNC_READ_LATENCY);
 }
-static void test_known_bug_lx16a_alarm_reloaded_unseen(void **state) {
+static void test_regression_lx16a_alarm_reloaded_unseen(void **state) {
   (void)state;
   known_case_run(KB_LX16A_ALARM);
 }
 static void
-test_known_bug_feetech_stop_retorques_shut_down_servo(void **state) {
+test_regression_feetech_stop_retorques_shut_down_servo(void **state) {
   (void)state;
   known_case_run(KB_FEETECH_RETORQUE);
 }
-static void test_known_bug_maestro_confirms_stop_by_pulse(void **state) {
+static void test_regression_maestro_confirms_stop_by_pulse(void **state) {
   (void)state;
   known_case_run(KB_MAESTRO_CONFIRMS_PULSE);
 }
@@ -1083,17 +1093,17 @@ static void test_safety_over_seeds(void **state) {
 }
 
 /* drop:0.05 without read-back, over seeds: a tolerable loss must play to
- * the end whatever replies it happens to take. It does not for some: on
- * the SSC-32 a health poll's reply deadline (the batch still on the wire,
- * the 5 ms turnaround, the margin: 18 ms) leaves no room in a 20 ms tick
- * for its retry, so three lost replies within a second fault the show;
- * on the Dynamixel (and the Maestro: seeds 7 and 12 under hold) the reads
- * that confirm the stop need every channel's reply in one tick, and three
- * such ticks in a row fault a show that had played to the end. */
-static void test_known_bug_drop_5pct_faults_for_some_seeds(void **state) {
+ * the end whatever replies it happens to take. It once did not for some:
+ * on the SSC-32 a health poll's reply deadline (the batch still on the
+ * wire, the 5 ms turnaround, the margin: 18 ms) leaves no room in a 20 ms
+ * tick for its retry, so three lost replies within a second faulted the
+ * show; on the Dynamixel (and the Maestro: seeds 7 and 12 under hold) the
+ * reads that confirm the stop need every channel's reply in one tick, and
+ * three such ticks in a row faulted a show that had played to the end.
+ * Fixed: lost replies are counted, silence for tracking_s is the fault, and
+ * the reads that confirm a stop only decide how the stop is reported. */
+static void test_regression_drop_5pct_faults_for_some_seeds(void **state) {
   (void)state;
-  if (getenv("TN_SKIP_KNOWN_BUGS"))
-    skip();
   static report r;
   memset(&r, 0, sizeof r);
   int runs = 0;
@@ -1121,14 +1131,13 @@ static void test_known_bug_drop_5pct_faults_for_some_seeds(void **state) {
   }
 }
 
-/* Seed 5: the humanoid's stop under hold is "confirmed by read-back"
- * while servo 1, shut down by its overload, is limp: the read-back finds
- * it where the stop wants it (a limp shaft stays put), and nothing asks
- * whether it holds there. */
-static void test_known_bug_hold_confirmed_with_a_limp_servo(void **state) {
+/* Seed 5: the humanoid's stop under hold was "confirmed by read-back"
+ * while servo 1, shut down by its overload, was limp: the read-back found
+ * it where the stop wanted it (a limp shaft stays put), and nothing asked
+ * whether it held there. Fixed: a device with a channel out of the show
+ * (quarantined after its fault) cannot confirm its stop. */
+static void test_regression_hold_confirmed_with_a_limp_servo(void **state) {
   (void)state;
-  if (getenv("TN_SKIP_KNOWN_BUGS"))
-    skip();
   static report r;
   memset(&r, 0, sizeof r);
   run_cfg c = {.rig = R_DYNAMIXEL,
@@ -1197,15 +1206,15 @@ int main(void) {
       cmocka_unit_test(test_matrix_feetech),
       cmocka_unit_test(test_safety_over_seeds),
       cmocka_unit_test(
-          test_known_bug_readback_every_tick_faults_on_tolerable_loss),
+          test_regression_readback_every_tick_faults_on_tolerable_loss),
       cmocka_unit_test(
-          test_known_bug_maestro_corrupt_get_errors_reads_as_error),
-      cmocka_unit_test(test_known_bug_latency_2ms_adds_up_in_sync_read),
-      cmocka_unit_test(test_known_bug_lx16a_alarm_reloaded_unseen),
-      cmocka_unit_test(test_known_bug_feetech_stop_retorques_shut_down_servo),
-      cmocka_unit_test(test_known_bug_maestro_confirms_stop_by_pulse),
-      cmocka_unit_test(test_known_bug_drop_5pct_faults_for_some_seeds),
-      cmocka_unit_test(test_known_bug_hold_confirmed_with_a_limp_servo),
+          test_regression_maestro_corrupt_get_errors_reads_as_error),
+      cmocka_unit_test(test_regression_latency_2ms_adds_up_in_sync_read),
+      cmocka_unit_test(test_regression_lx16a_alarm_reloaded_unseen),
+      cmocka_unit_test(test_regression_feetech_stop_retorques_shut_down_servo),
+      cmocka_unit_test(test_regression_maestro_confirms_stop_by_pulse),
+      cmocka_unit_test(test_regression_drop_5pct_faults_for_some_seeds),
+      cmocka_unit_test(test_regression_hold_confirmed_with_a_limp_servo),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
