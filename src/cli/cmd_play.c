@@ -345,7 +345,8 @@ static void print_summary(FILE *f, const summary_in *S) {
             "  device %s (%s): %g Hz%s, %.0f B/s out, %.0f B/s in, bus %.0f "
             "%% of a tick, presence %s, watchdog %s; errors: %s; retries %llu "
             "(%llu without time), failed ticks %llu, health polls %llu, "
-            "read-backs rejected %llu; stop %s%s%s\n",
+            "read-backs lost %llu, rejected %llu; servos out of the show "
+            "%d; stop %s%s%s\n",
             S->pd[k].cfg.name, S->pd[k].cfg.driver, ds.rate_hz,
             ds.rate_lowered ? " (lowered by the budget)" : "",
             ds.tx_bytes_per_s, ds.rx_bytes_per_s, ds.budget.load * 100,
@@ -357,7 +358,8 @@ static void print_summary(FILE *f, const summary_in *S) {
             (unsigned long long)ds.retries_skipped,
             (unsigned long long)ds.ticks_failed,
             (unsigned long long)ds.polls,
-            (unsigned long long)ds.readback_rejected,
+            (unsigned long long)ds.readbacks_failed,
+            (unsigned long long)ds.readback_rejected, ds.quarantined,
             reach_words(ds.reach),
             ds.faulted ? "; FAULT: " : "", ds.faulted ? ds.fault_msg : "");
   }
@@ -465,7 +467,8 @@ static void print_json(FILE *f, const summary_in *S) {
                "\"ticks_failed\": %llu, \"polls\": %llu, "
                "\"polls_failed\": %llu, \"polls_skipped\": %llu, "
                "\"readback_rejected\": %llu, \"readbacks_skipped\": %llu, "
-               "\"errors\": {",
+               "\"readbacks_failed\": %llu, \"reports_unconfirmed\": %llu, "
+               "\"quarantined\": %d, \"errors\": {",
             ds.check == 1 ? "checked" : ds.check == 0 ? "not_checked"
                                                       : "failed",
             ds.watchdog == 1 ? "true" : "false",
@@ -478,7 +481,9 @@ static void print_json(FILE *f, const summary_in *S) {
             (unsigned long long)ds.polls_failed,
             (unsigned long long)ds.polls_skipped,
             (unsigned long long)ds.readback_rejected,
-            (unsigned long long)ds.readbacks_skipped);
+            (unsigned long long)ds.readbacks_skipped,
+            (unsigned long long)ds.readbacks_failed,
+            (unsigned long long)ds.reports_unconfirmed, ds.quarantined);
     for (int e = 0; e < TN_DEV_ERR_COUNT; e++)
       fprintf(f, "%s\"%s\": %llu", e ? ", " : "", tn_dev_err_kind_name(e),
               (unsigned long long)ds.dev.err[e]);

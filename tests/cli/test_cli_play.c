@@ -663,16 +663,32 @@ static void test_play_start_speed(void **state) {
     assert_string_equal(start, "off");
     double q = RAD2DEG / fabs(ch->units_per_rad);
     double vel = j->vel_rad_s * RAD2DEG;
-    double jump = rec_speed(&rr, j->name, 0, park_s, q);
+    /* The park phase, on the record's clock: from the first pulse (the
+     * output switching on) for park_s. */
+    double on = -1, x_on = 0, x_end = 0;
+    for (long i = 0; i < rr.n; i++)
+      if (!strcmp(rr.joint[i], j->name)) {
+        if (on < 0 && rr.hold[i]) {
+          on = rr.t[i];
+          x_on = rr.pos[i];
+        }
+        if (on >= 0 && rr.t[i] <= on + park_s)
+          x_end = rr.pos[i];
+      }
+    assert_true(on >= 0);
+    double jump = rec_speed(&rr, j->name, on - 0.01, on + park_s, q);
     double fm = json_joint(out, j->name, "first_move_deg_s");
     /* The streamer samples at the rig's rate, the record at 200 Hz: the
-     * summary never overstates, and sees at least half of it. */
+     * summary never overstates, and on a real move (5 degrees or more: a
+     * small one is over within one of the streamer's samples) it sees at
+     * least half of it. */
     if (jump > 0) {
       assert_true(fm <= jump * 1.05 + 1);
-      assert_true(fm >= jump * 0.5);
+      if (fabs(x_end - x_on) >= 5)
+        assert_true(fm >= jump * 0.5);
     }
     faster += jump > vel;
-    double after = rec_speed(&rr, j->name, park_s + 0.1, 1e9, q);
+    double after = rec_speed(&rr, j->name, on + park_s + 0.1, 1e9, q);
     if (after > vel * 1.25 + 1) {
       fprintf(stderr, "%s: %.1f deg/s after the park phase > %.1f\n", j->name,
               after, vel);
@@ -1038,8 +1054,10 @@ static void test_play_two_boards(void **state) {
   char st[32];
   json_str(json_device(out, "maestro"), "stop", st, sizeof st);
   assert_string_equal(st, "not_reached");
+  /* a Maestro's read-back is its own pulse: it confirms what it was told,
+   * not where the shafts are */
   json_str(json_device(out, "arms"), "stop", st, sizeof st);
-  assert_string_equal(st, "confirmed");
+  assert_string_equal(st, "commanded");
   rec rr;
   rec_load(rec_path, &rr);
   tn_rig *r = load_rig(rig_path);
