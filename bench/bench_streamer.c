@@ -87,8 +87,10 @@ static int bus_open(bus *b, const char *driver, int n, long baud) {
   int no = 0;
   if (!pwm)
     b->opts[no++] = (tn_hw_option){"ids", b->ids};
-  b->emu_cfg = (tn_hw_device_config){.name = "bus", .driver = driver,
-                                     .uri = uri, .options = b->opts,
+  b->emu_cfg = (tn_hw_device_config){.name = "bus",
+                                     .driver = driver,
+                                     .uri = uri,
+                                     .options = b->opts,
                                      .n_options = no};
   tn_sim_options so = {.seed = 1};
   int rc = tn_sim_new(&b->sim, &b->emu_cfg, 1, &so, NULL);
@@ -98,8 +100,8 @@ static int bus_open(bus *b, const char *driver, int n, long baud) {
     fprintf(stderr, "bench_streamer: sim %s: %s\n", driver, tn_strerror(rc));
     return rc;
   }
-  b->cfg = (tn_hw_device_config){.name = "bus", .driver = driver,
-                                 .uri = tn_sim_uri(b->sim, 0)};
+  b->cfg = (tn_hw_device_config){
+      .name = "bus", .driver = driver, .uri = tn_sim_uri(b->sim, 0)};
   char msg[256];
   rc = tn_dev_open(&b->cfg, b->ch, n, &b->dev, msg, sizeof msg);
   if (rc)
@@ -130,14 +132,17 @@ static tn_traj *make_traj(int n, double dur_s) {
   return t;
 }
 
-static int run_stream(bus *b, int n, double rate, double dur_s,
-                      double max_load, tn_ns start_at, tn_stream_result *res,
+static int run_stream(bus *b, int n, double rate, double dur_s, double max_load,
+                      tn_ns start_at, tn_stream_result *res,
                       tn_stream_device_stats *ds) {
   tn_traj *t = make_traj(n, dur_s);
   tn_stream_joint j[NMAX];
   for (int i = 0; i < n; i++)
-    j[i] = (tn_stream_joint){.name = "j", .lim = {-1, 1, 6, 60},
-                             .traj_index = i, .device = 0, .channel = i};
+    j[i] = (tn_stream_joint){.name = "j",
+                             .lim = {-1, 1, 6, 60},
+                             .traj_index = i,
+                             .device = 0,
+                             .channel = i};
   tn_stream_device dv = {.dev = b->dev};
   tn_stream_config c;
   tn_stream_config_init(&c);
@@ -292,8 +297,10 @@ static double load_cpu_s(const load *l) {
     buf[n] = '\0';
     const char *q = strrchr(buf, ')'); /* comm may hold spaces */
     unsigned long long ut = 0, st = 0;
-    if (q && sscanf(q + 2, "%*c %*d %*d %*d %*d %*d %*u %*u %*u %*u %*u "
-                           "%llu %llu", &ut, &st) == 2)
+    if (q && sscanf(q + 2,
+                    "%*c %*d %*d %*d %*d %*d %*u %*u %*u %*u %*u "
+                    "%llu %llu",
+                    &ut, &st) == 2)
       t += (double)(ut + st) / (double)hz;
   }
   return t;
@@ -311,8 +318,8 @@ static void machine_read(machine *m, const load *l) {
   FILE *f = fopen("/proc/stat", "r");
   if (f) {
     unsigned long long v[8] = {0};
-    if (fscanf(f, "cpu %llu %llu %llu %llu %llu %llu %llu %llu", &v[0],
-               &v[1], &v[2], &v[3], &v[4], &v[5], &v[6], &v[7]) == 8) {
+    if (fscanf(f, "cpu %llu %llu %llu %llu %llu %llu %llu %llu", &v[0], &v[1],
+               &v[2], &v[3], &v[4], &v[5], &v[6], &v[7]) == 8) {
       /* user nice system idle iowait irq softirq steal: busy is what is
        * neither idle nor waiting, steal is time the hypervisor ran someone
        * else on our virtual CPU (counted apart, not as busy). */
@@ -324,12 +331,13 @@ static void machine_read(machine *m, const load *l) {
   f = fopen("/proc/loadavg", "r");
   if (f) {
     if (fscanf(f, "%lf", &m->loadavg1) != 1)
-      m->loadavg1 = NAN;
+      m->loadavg1 = (double)NAN;
     fclose(f);
   }
   struct rusage ru;
   if (getrusage(RUSAGE_SELF, &ru) == 0)
-    m->self_s = (double)ru.ru_utime.tv_sec + 1e-6 * (double)ru.ru_utime.tv_usec +
+    m->self_s = (double)ru.ru_utime.tv_sec +
+                1e-6 * (double)ru.ru_utime.tv_usec +
                 (double)ru.ru_stime.tv_sec + 1e-6 * (double)ru.ru_stime.tv_usec;
   m->load_s = l ? load_cpu_s(l) : 0;
 }
@@ -350,7 +358,8 @@ static void wait_quiet(double max_wait_s) {
   if (la < 1.0)
     return;
   printf("  waiting up to %.0f s for the load average (%.2f) to fall below "
-         "1.0 ...", max_wait_s, la);
+         "1.0 ...",
+         max_wait_s, la);
   fflush(stdout);
   while (la >= 1.0 && tn_clock_now() < end) {
     tn_clock_sleep_until(tn_clock_now() + 5 * TN_NS_PER_S, NULL);
@@ -380,8 +389,11 @@ static int run_late_case(const late_case *lc, double dur_s, int spinners,
   tn_traj *t = make_traj(N, dur_s);
   tn_stream_joint j[N];
   for (int i = 0; i < N; i++)
-    j[i] = (tn_stream_joint){.name = "j", .lim = {-1, 1, 6, 60},
-                             .traj_index = i, .device = 0, .channel = i};
+    j[i] = (tn_stream_joint){.name = "j",
+                             .lim = {-1, 1, 6, 60},
+                             .traj_index = i,
+                             .device = 0,
+                             .channel = i};
   tn_stream_device dv = {.dev = b.dev, .no_check = 1, .status_every = -1};
   tn_stream_config c;
   tn_stream_config_init(&c);
@@ -444,8 +456,8 @@ static int run_late_case(const late_case *lc, double dur_s, int spinners,
     munlockall();
   if (rc)
     return -1;
-  double wall = m1.wall_s - m0.wall_s, ncpu = (double)sysconf(
-                                            _SC_NPROCESSORS_ONLN);
+  double wall = m1.wall_s - m0.wall_s,
+         ncpu = (double)sysconf(_SC_NPROCESSORS_ONLN);
   double busy = m1.busy_s - m0.busy_s, self = m1.self_s - m0.self_s,
          ld = m1.load_s - m0.load_s, steal = m1.steal_s - m0.steal_s;
   double others = busy - self - ld;
@@ -520,9 +532,9 @@ static void print_machine(void) {
   printf("  machine: %ld cores, %s, Linux %s; uid %d, RLIMIT_RTPRIO %s, "
          "RLIMIT_MEMLOCK %s, CAP_SYS_NICE %s, CAP_IPC_LOCK %s, "
          "sched_rt_runtime_us %ld\n",
-         sysconf(_SC_NPROCESSORS_ONLN), model, u.release, (int)getuid(),
-         lim[0], lim[1], (cap >> 23) & 1 ? "yes" : "no",
-         (cap >> 14) & 1 ? "yes" : "no", rt_runtime);
+         sysconf(_SC_NPROCESSORS_ONLN), model, u.release, (int)getuid(), lim[0],
+         lim[1], (cap >> 23) & 1 ? "yes" : "no", (cap >> 14) & 1 ? "yes" : "no",
+         rt_runtime);
 }
 
 static void bench_lateness(double case_s, int spinners, size_t churn_bytes,
@@ -595,7 +607,8 @@ int main(int argc, char **argv) {
     return 0;
   }
   printf("scheduling: %s\n", g_rt ? "SCHED_FIFO 50 + mlockall (when "
-                                     "permitted)" : "normal");
+                                    "permitted)"
+                                  : "normal");
   int fails = 0;
 
   printf("== 1. per-tick CPU time, 32 channels, 200 Hz, %.0f s\n", dur);
@@ -610,9 +623,8 @@ int main(int argc, char **argv) {
     run_stream(&b, 32, 200, dur, 1.0, 0, &r, &ds);
     printf("  %-9s %llu ticks: cpu mean %.1f us, max %.1f us (target mean "
            "<= 20 us: %s); %zu bytes per tick\n",
-           drivers[k], (unsigned long long)r.ticks, r.cpu_mean_us,
-           r.cpu_max_us, r.cpu_mean_us <= 20 ? "ok" : "MISSED",
-           ds.budget.wire.tx_bytes);
+           drivers[k], (unsigned long long)r.ticks, r.cpu_mean_us, r.cpu_max_us,
+           r.cpu_mean_us <= 20 ? "ok" : "MISSED", ds.budget.wire.tx_bytes);
     fails += r.cpu_mean_us > 20;
     bus_close(&b);
   }
@@ -684,8 +696,8 @@ int main(int argc, char **argv) {
            "capacity; link bytes say %.1f writes/s), %llu missed deadlines, "
            "p99 lateness %.3f ms, rc %d: %s\n",
            floor(cap * 10) / 10, (unsigned long long)ds.ticks, r.duration_s,
-           achieved, 100 * achieved / cap, bytes,
-           (unsigned long long)r.missed, (double)r.late_p99_ns * 1e-6, rc,
+           achieved, 100 * achieved / cap, bytes, (unsigned long long)r.missed,
+           (double)r.late_p99_ns * 1e-6, rc,
            achieved >= 0.95 * cap ? "ok" : "MISSED");
     fails += achieved < 0.95 * cap;
     bus_close(&b);
