@@ -881,9 +881,9 @@ static void print_rt_note(const tn_stream *s, int fast, int no_rt) {
   fprintf(stderr,
           "tendon: note: real-time scheduling is %s (%s): a loaded host may "
           "tick late; grant it with `ulimit -r 50 -l unlimited` (limits.conf: "
-          "'@USER - rtprio 50' and '@USER - memlock unlimited') or `sudo "
-          "setcap cap_sys_nice,cap_ipc_lock+ep $(command -v tendon)`; "
-          "--no-rt silences this\n",
+          "'USER - rtprio 50' and 'USER - memlock unlimited', or '@GROUP "
+          "...') or `sudo setcap cap_sys_nice,cap_ipc_lock+ep $(command -v "
+          "tendon)`; docs/bench-realtime.md; --no-rt silences this\n",
           active ? "partly in effect" : "not in effect",
           why[0] ? why : "refused");
 }

@@ -143,6 +143,7 @@ struct tn_stream {
   tn_stream_end end;
   int hurried;
   double cpu_sum_us;
+  long cpu_n;
   pthread_t th;
   int prepared, started, joined;
   volatile sig_atomic_t stop_req;
@@ -1509,6 +1510,7 @@ static void *stream_thread(void *arg) {
     if (s->ph == PH_DONE)
       break;
     s->last_tick = D;
+    int show_tick = s->ph != PH_STOP;
 
     if (s->res.ticks == 1) {
       /* Where everything is just before the first command, for the
@@ -1593,9 +1595,13 @@ static void *stream_thread(void *arg) {
     }
     tn_ns c1 = cpu_now();
     double us = (double)(c1 - c0) * 1e-3;
-    s->cpu_sum_us += us;
-    if (us > s->res.cpu_max_us)
-      s->res.cpu_max_us = us;
+    if (show_tick) {
+      /* The stop's confirming read-backs are not the show's cost. */
+      s->cpu_sum_us += us;
+      s->cpu_n++;
+      if (us > s->res.cpu_max_us)
+        s->res.cpu_max_us = us;
+    }
   }
   s->ph = PH_DONE;
   return NULL;
@@ -1896,7 +1902,7 @@ int tn_stream_wait(tn_stream *s, tn_stream_result *res) {
     }
     r->late_p50_ns = hist_pct(s, 0.50, r->late_max_ns);
     r->late_p99_ns = hist_pct(s, 0.99, r->late_max_ns);
-    r->cpu_mean_us = r->ticks ? s->cpu_sum_us / (double)r->ticks : 0;
+    r->cpu_mean_us = s->cpu_n ? s->cpu_sum_us / (double)s->cpu_n : 0;
     for (int j = 0; j < s->nj; j++)
       s->jst[j].track_rms_rad =
           s->jst[j].track_n

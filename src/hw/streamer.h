@@ -244,7 +244,9 @@ typedef struct tn_stream_result {
   double stall_max_s;  /* the longest host stall time was re-established
                           after (0: none) */
   tn_ns late_p50_ns, late_p99_ns, late_max_ns; /* tick lateness */
-  double cpu_mean_us, cpu_max_us; /* thread CPU time per tick */
+  /* Thread CPU time per tick, until the stop (whose confirming read-backs
+   * are not the show's cost). */
+  double cpu_mean_us, cpu_max_us;
   int n_start_readback; /* joints whose soft start began at a read-back */
   int n_start_unknown;  /* joints that began at their park pose */
   int n_start_failed;   /* of those, read-backs that failed or lied */
