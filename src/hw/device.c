@@ -474,15 +474,26 @@ void tn_dev_count_clamped(tn_dev *d) { d->stats.err[TN_DEV_ERR_CLAMPED]++; }
 void tn_dev_set_error_bits(tn_dev *d, uint32_t bits) {
   d->stats.last_error_bits = bits;
 }
+uint32_t tn_dev_fault_mask(const tn_dev *d) {
+  return d->ops->fault_mask ? d->ops->fault_mask : UINT32_MAX;
+}
 void tn_dev_report_error_bits(tn_dev *d, int ch, uint32_t bits) {
   d->stats.last_error_bits = bits;
-  uint32_t mask = d->ops->fault_mask ? d->ops->fault_mask : UINT32_MAX;
-  bits &= mask;
+  bits &= tn_dev_fault_mask(d);
   if (!bits)
     return;
   if (!d->pending_faults)
     d->pending_ch = ch;
   d->pending_faults |= bits;
+}
+void tn_dev_status_add(tn_dev *d, int ch, tn_dev_status *out, uint32_t bits,
+                       int torque, int torque_on) {
+  if (torque_on && !torque)
+    bits |= TN_DEV_FAULT_TORQUE_OFF;
+  if (bits)
+    tn_dev_report_error_bits(d, ch, bits);
+  out->error_bits |= bits;
+  out->torque = out->torque == 0 ? 0 : torque;
 }
 uint32_t tn_dev_faults_take(tn_dev *d, int *channel) {
   uint32_t b = d->pending_faults;

@@ -373,6 +373,15 @@ void tn_dev_set_error_bits(tn_dev *d, uint32_t bits);
  * error bits: record them as tn_dev_set_error_bits does, and keep the ones
  * in the fault mask for tn_dev_faults_take. */
 void tn_dev_report_error_bits(tn_dev *d, int ch, uint32_t bits);
+/* The bits of tn_dev_report_error_bits that are faults: ops->fault_mask,
+ * or every bit when the driver sets none. */
+uint32_t tn_dev_fault_mask(const tn_dev *d);
+/* A status read of channel index ch found error bits and torque (1 holds,
+ * 0 limp) on a servo the host switched on when torque_on: limp there adds
+ * TN_DEV_FAULT_TORQUE_OFF; the bits are reported and added to out, and
+ * out->torque stays 1 only while every channel read holds. */
+void tn_dev_status_add(tn_dev *d, int ch, tn_dev_status *out, uint32_t bits,
+                       int torque, int torque_on);
 /* Record a message for tn_dev_errmsg; returns code. */
 #if defined(__GNUC__)
 __attribute__((format(printf, 3, 4)))

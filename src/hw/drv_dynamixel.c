@@ -525,13 +525,7 @@ static int status_one(tn_dev *d, int i, tn_dev_status *out) {
     torque = s->pk.params[0] != 0;
     bits = (uint32_t)s->pk.error << 8;
   }
-  if (s->torque_on[i] && !torque)
-    bits |= TN_DEV_FAULT_TORQUE_OFF;
-  if (bits)
-    tn_dev_report_error_bits(d, i, bits);
-  out->error_bits |= bits;
-  /* The device as a whole holds only when every servo asked holds. */
-  out->torque = out->torque == 0 ? 0 : torque;
+  tn_dev_status_add(d, i, out, bits, torque, s->torque_on[i]);
   return 0;
 }
 

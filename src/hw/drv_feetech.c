@@ -315,14 +315,8 @@ static int ft_read_status(tn_dev *d, int ch, tn_dev_status *out) {
     int rc = read_one(d, id, TN_FT_STS_TORQUE_ENABLE, 1);
     if (rc < 0)
       return rc;
-    int torque = s->pk.params[0] == 1;
-    uint32_t bits = s->pk.status;
-    if (s->torque_on[i] && !torque)
-      bits |= TN_DEV_FAULT_TORQUE_OFF;
-    if (bits)
-      tn_dev_report_error_bits(d, i, bits);
-    out->error_bits |= bits;
-    out->torque = out->torque == 0 ? 0 : torque;
+    tn_dev_status_add(d, i, out, s->pk.status, s->pk.params[0] == 1,
+                      s->torque_on[i]);
   }
   return 0;
 }

@@ -176,12 +176,7 @@ static int lx_read_status(tn_dev *d, int ch, tn_dev_status *out) {
     int rc = query(d, id, TN_LX_LOAD_OR_UNLOAD_READ, 1);
     if (rc < 0)
       return rc;
-    int torque = s->pk.params[0] != 0;
-    if (s->torque_on[i] && !torque) {
-      tn_dev_report_error_bits(d, i, TN_DEV_FAULT_TORQUE_OFF);
-      out->error_bits |= TN_DEV_FAULT_TORQUE_OFF;
-    }
-    out->torque = out->torque == 0 ? 0 : torque;
+    tn_dev_status_add(d, i, out, 0, s->pk.params[0] != 0, s->torque_on[i]);
   }
   return 0;
 }

@@ -190,11 +190,7 @@ static int ssc32_read_status(tn_dev *d, int ch, tn_dev_status *out) {
   if ((rc = tn_ssc32_decode_pulses(rx, 1, 1, &pw)) < 0)
     return tn_dev_fail(d, rc, "ssc32: QP reply holds a pulse under 500 us");
   tn_dev_count_reply(d);
-  out->torque = pw != 0;
-  if (p->pulses_on[id] && pw == 0) {
-    out->error_bits |= TN_DEV_FAULT_TORQUE_OFF;
-    tn_dev_report_error_bits(d, idx, TN_DEV_FAULT_TORQUE_OFF);
-  }
+  tn_dev_status_add(d, idx, out, 0, pw != 0, p->pulses_on[id]);
   return 0;
 }
 

@@ -1197,14 +1197,12 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
         reply_code = rc;
       } else {
         poll_ok = 1;
-        const tn_dev_ops *ops = tn_dev_get_ops(d->dev);
-        uint32_t mask = ops->fault_mask ? ops->fault_mask : UINT32_MAX;
-        if (st.error_bits & mask)
-          tn_dev_report_error_bits(d->dev, pch, st.error_bits);
-        /* A limp servo whose device names why (overload, overheating) is
-         * reported below by those bits; a limp one without a reason here. */
+        /* The poll's bits are pending in the device (tn_dev_faults_take,
+         * below). A limp servo whose device names why (overload, overheating)
+         * is reported below by those bits; a limp one without a reason here. */
         if (st.torque == 0 && d->expect_holding &&
-            !(st.error_bits & mask & ~TN_DEV_FAULT_TORQUE_OFF) &&
+            !(st.error_bits & tn_dev_fault_mask(d->dev) &
+              ~TN_DEV_FAULT_TORQUE_OFF) &&
             report_counts(s, d, pch, TN_DEV_FAULT_TORQUE_OFF, t)) {
           char w[96];
           where(s, d, pch, w, sizeof w);
