@@ -725,6 +725,12 @@ static double stop_target_of(const tn_stream *s, int j, int hurry) {
   return tn_safety_stop_point(&s->fol[j], &jt->lim);
 }
 
+/* Device d's stop has ended, with what is known of where it ended. */
+static void stop_done(dev_state *d, tn_stream_reach reach) {
+  d->st.reach = reach;
+  d->mode = DM_IDLE;
+}
+
 /* A bounded attempt at torque off, for relax: the device may be the one
  * that faulted, so it gets its deadline and a second try, not more. */
 static void relax_device(tn_stream *s, dev_state *d) {
@@ -736,9 +742,19 @@ static void relax_device(tn_stream *s, dev_state *d) {
     if (rc == TN_EGONE || rc == TN_ECLOSED)
       break;
   }
-  d->st.reach = rc == 0 ? TN_STREAM_REACH_COMMANDED : TN_STREAM_REACH_NOT_REACHED;
   d->expect_holding = 0;
-  d->mode = DM_IDLE;
+  stop_done(d,
+            rc == 0 ? TN_STREAM_REACH_COMMANDED : TN_STREAM_REACH_NOT_REACHED);
+}
+
+/* Aim device d's joints at their stop targets; nothing of the new stop is
+ * settled or confirmed yet. */
+static void aim_stop(tn_stream *s, dev_state *d, int hurry) {
+  for (int i = 0; i < d->n; i++)
+    s->stop_target[d->jidx[i]] = stop_target_of(s, d->jidx[i], hurry);
+  d->cmd_settled = 0;
+  d->conf_next = 0;
+  memset(d->confirmed, 0, (size_t)d->n);
 }
 
 /* Device d begins its stop (the rig's, or its own under disable). */
@@ -749,13 +765,9 @@ static void device_begin_stop(tn_stream *s, dev_state *d) {
     relax_device(s, d);
     return;
   }
-  for (int i = 0; i < d->n; i++)
-    s->stop_target[d->jidx[i]] = stop_target_of(s, d->jidx[i], s->hurried);
+  aim_stop(s, d, s->hurried);
   d->mode = DM_STOP;
   d->stop_ticks = d->confirm_ticks = 0;
-  d->cmd_settled = 0;
-  d->conf_next = 0;
-  memset(d->confirmed, 0, (size_t)d->n);
 }
 
 static void enter_stop(tn_stream *s, tn_ns t, tn_stream_end why) {
@@ -779,13 +791,8 @@ static void hurry_stop(tn_stream *s) {
   s->hurried = 1;
   for (int k = 0; k < s->nd; k++) {
     dev_state *d = &s->ds[k];
-    if (d->mode != DM_STOP)
-      continue;
-    for (int i = 0; i < d->n; i++)
-      s->stop_target[d->jidx[i]] = stop_target_of(s, d->jidx[i], 1);
-    d->cmd_settled = 0;
-    d->conf_next = 0;
-    memset(d->confirmed, 0, (size_t)d->n);
+    if (d->mode == DM_STOP)
+      aim_stop(s, d, 1);
   }
 }
 
@@ -1257,11 +1264,10 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
   int silent = rb_silent || poll_silent;
   int fault = count_tick(s, d, failed);
   if (!d->in_fault && (gone || fault || silent)) {
+    const char *m = tn_dev_errmsg(d->dev);
     if (gone) {
       device_fault(s, d, failed ? code : reply_code, 0, t, NULL);
     } else if (fault && d->consec < s->cfg.safety.max_errors) {
-      char m[160];
-      snprintf(m, sizeof m, "%s", tn_dev_errmsg(d->dev));
       device_fault(s, d, code, 0, t,
                    "%d of the last %d ticks failed (limit %.0f %% over %g "
                    "s); last: %s%s%s",
@@ -1271,8 +1277,6 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     } else if (fault) {
       device_fault(s, d, code, 0, t, NULL);
     } else {
-      char m[160];
-      snprintf(m, sizeof m, "%s", tn_dev_errmsg(d->dev));
       device_fault(s, d, reply_code, 0, t,
                    "no %s for %.2f s (%d in a row lost); last: %s%s%s",
                    rb_silent ? "read-back that could be believed"
@@ -1288,8 +1292,7 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
   /* A lost link cannot be retried into a stop: the device is out of reach
    * (the OS says so), and every further write would fail the same way. */
   if (gone && d->mode == DM_STOP) {
-    d->st.reach = TN_STREAM_REACH_NOT_REACHED;
-    d->mode = DM_IDLE;
+    stop_done(d, TN_STREAM_REACH_NOT_REACHED);
     return;
   }
   /* A joint that cannot follow: stalled, overloaded, limp, or a
@@ -1334,14 +1337,12 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     }
     d->cmd_settled = ok;
     if (ok && !d->can_read) {
-      d->st.reach = d->last_write_ok && !d->n_quar
-                        ? TN_STREAM_REACH_COMMANDED
-                        : TN_STREAM_REACH_NOT_REACHED;
-      d->mode = DM_IDLE;
+      stop_done(d, d->last_write_ok && !d->n_quar
+                       ? TN_STREAM_REACH_COMMANDED
+                       : TN_STREAM_REACH_NOT_REACHED);
     }
     if (!ok && d->stop_ticks > d->stop_bound) {
-      d->st.reach = TN_STREAM_REACH_NOT_REACHED;
-      d->mode = DM_IDLE;
+      stop_done(d, TN_STREAM_REACH_NOT_REACHED);
     }
     return;
   }
@@ -1363,14 +1364,12 @@ static void device_tick(tn_stream *s, dev_state *d, tn_ns t) {
     /* A servo out of the show (limp, shut down) did not stop where the
      * stop wanted it, whatever its shaft reads; a board whose read-back is
      * its own pulse confirms only what it was told. */
-    d->st.reach = d->n_quar ? TN_STREAM_REACH_NOT_REACHED
-                  : (caps & TN_DEV_CAP_READ_IS_OUTPUT)
-                      ? TN_STREAM_REACH_COMMANDED
-                      : TN_STREAM_REACH_CONFIRMED;
-    d->mode = DM_IDLE;
+    stop_done(d, d->n_quar ? TN_STREAM_REACH_NOT_REACHED
+                 : (caps & TN_DEV_CAP_READ_IS_OUTPUT)
+                     ? TN_STREAM_REACH_COMMANDED
+                     : TN_STREAM_REACH_CONFIRMED);
   } else if (++d->confirm_ticks > d->confirm_max) {
-    d->st.reach = TN_STREAM_REACH_NOT_REACHED;
-    d->mode = DM_IDLE;
+    stop_done(d, TN_STREAM_REACH_NOT_REACHED);
   }
 }
 
