@@ -8,6 +8,12 @@
 #include <stdio.h>
 #include <string.h>
 
+tn_ns tn_budget_reply_ns(const tn_dev *d, int replies, tn_ns turnaround_ns) {
+  return (tn_ns)replies *
+         (tn_dev_return_delay_ns(d) + tn_link_latency_ns(tn_dev_link_const(d)) +
+          turnaround_ns);
+}
+
 int tn_budget_check(const tn_dev *d, int n, int readback, double rate_hz,
                     tn_ns turnaround_ns, double max_load,
                     tn_budget_report *out) {
@@ -31,9 +37,7 @@ int tn_budget_check(const tn_dev *d, int n, int readback, double rate_hz,
    * which the driver knows from the rig or the protocol's default), the
    * transport's latency (a USB-serial adapter's latency timer) and the
    * caller's host turnaround. */
-  out->reply_ns = (tn_ns)out->wire.replies *
-                  (tn_dev_return_delay_ns(d) +
-                   tn_link_latency_ns(tn_dev_link_const(d)) + turnaround_ns);
+  out->reply_ns = tn_budget_reply_ns(d, out->wire.replies, turnaround_ns);
   out->tick_ns = out->wire_ns + out->reply_ns;
   const tn_line_settings *line = tn_link_line(tn_dev_link_const(d));
   if (out->byte_ns <= 0) {

@@ -41,4 +41,8 @@ int tn_budget_check(const tn_dev *d, int n, int readback, double rate_hz,
                     tn_ns turnaround_ns, double max_load,
                     tn_budget_report *out);
 
+/* What `replies` replies of device d wait beyond their bytes: each the
+ * device's return delay, the link's latency and turnaround_ns. */
+tn_ns tn_budget_reply_ns(const tn_dev *d, int replies, tn_ns turnaround_ns);
+
 #endif

@@ -648,23 +648,23 @@ int tn_stream_new(tn_stream **out, const tn_stream_config *cfg, char *errmsg,
      * room (another device's timeouts used the tick) it waits for the next
      * tick rather than failing for want of time. */
     if (d->n > 0) {
-      tn_ns per_reply = tn_dev_return_delay_ns(d->dev) +
-                        tn_link_latency_ns(tn_dev_link_const(d->dev)) +
-                        dv->turnaround_ns;
+      tn_ns turn = dv->turnaround_ns;
       tn_dev_wire w0, w1;
       if (tn_dev_wire_get(d->dev, d->n, 0, &w0) == 0 &&
           tn_dev_wire_get(d->dev, d->n, TN_DEV_WIRE_READBACK, &w1) == 0) {
         tn_dev_wire r = {w1.tx_bytes - w0.tx_bytes, w1.rx_bytes - w0.rx_bytes,
                          w1.frames - w0.frames, w1.replies - w0.replies};
-        d->rb_ns = tn_dev_wire_time_ns(d->dev, &r) +
-                   (tn_ns)(r.replies > 0 ? r.replies : 1) * per_reply +
-                   TN_NS_PER_MS;
+        d->rb_ns =
+            tn_dev_wire_time_ns(d->dev, &r) +
+            tn_budget_reply_ns(d->dev, r.replies > 0 ? r.replies : 1, turn) +
+            TN_NS_PER_MS;
       }
       if (d->status_every &&
           tn_dev_wire_get(d->dev, 1, TN_DEV_WIRE_STATUS, &w1) == 0)
-        d->poll_ns = tn_dev_wire_time_ns(d->dev, &w1) +
-                     (tn_ns)(w1.replies > 0 ? w1.replies : 1) * per_reply +
-                     TN_NS_PER_MS;
+        d->poll_ns =
+            tn_dev_wire_time_ns(d->dev, &w1) +
+            tn_budget_reply_ns(d->dev, w1.replies > 0 ? w1.replies : 1, turn) +
+            TN_NS_PER_MS;
     }
   }
   if (s->min_period == INT64_MAX)
