@@ -9,9 +9,7 @@
 #include <string.h>
 
 tn_ns tn_budget_reply_ns(const tn_dev *d, int replies, tn_ns turnaround_ns) {
-  return (tn_ns)replies *
-         (tn_dev_return_delay_ns(d) + tn_link_latency_ns(tn_dev_link_const(d)) +
-          turnaround_ns);
+  return (tn_ns)replies * (tn_dev_reply_wait_ns(d) + turnaround_ns);
 }
 
 int tn_budget_check(const tn_dev *d, int n, int readback, double rate_hz,

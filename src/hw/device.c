@@ -517,6 +517,9 @@ void tn_dev_return_delay_set(tn_dev *d, tn_ns delay_ns) {
 tn_ns tn_dev_return_delay_ns(const tn_dev *d) {
   return d->return_delay_ns;
 }
+tn_ns tn_dev_reply_wait_ns(const tn_dev *d) {
+  return d->return_delay_ns + tn_link_latency_ns(d->link);
+}
 
 tn_ns tn_dev_deadline_capped(const tn_dev *d, tn_ns deadline) {
   return d->deadline_cap && deadline > d->deadline_cap ? d->deadline_cap
@@ -535,8 +538,8 @@ tn_ns tn_dev_reply_deadline(const tn_dev *d, size_t tx_bytes,
    * write) and means nothing. */
   if (queued > out && queued <= bt * 4096)
     out = queued;
-  tn_ns t = now + out + bt * (tn_ns)rx_bytes + d->return_delay_ns +
-            tn_link_latency_ns(d->link) + d->timeout_ns;
+  tn_ns t = now + out + bt * (tn_ns)rx_bytes + tn_dev_reply_wait_ns(d) +
+            d->timeout_ns;
   return tn_dev_deadline_capped(d, t);
 }
 

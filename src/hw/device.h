@@ -413,6 +413,9 @@ int tn_dev_option_int(tn_dev *d, const char *key, long lo, long hi, long def,
  * default or the rig's `return_delay_us`; 0 before that. */
 void tn_dev_return_delay_set(tn_dev *d, tn_ns delay_ns);
 tn_ns tn_dev_return_delay_ns(const tn_dev *d);
+/* What every reply waits beyond its bytes: the return delay and the link's
+ * latency (tn_link_latency_ns). */
+tn_ns tn_dev_reply_wait_ns(const tn_dev *d);
 /* deadline, or the cap of tn_dev_set_deadline when that comes first: for
  * the few waits that are not one reply (a servo rebooting, a USB control
  * transfer), so that no driver waits past the cap. */
