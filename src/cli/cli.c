@@ -364,40 +364,6 @@ void tn_cli_out_abort(tn_cli_out *o) {
   out_free(o);
 }
 
-/* The older interface on top of tn_cli_out: a few slots, found by stream. */
-#define LEGACY_SLOTS 8
-static tn_cli_out legacy[LEGACY_SLOTS];
-
-FILE *tn_cli_open_out(const char *path) {
-  if (!path || !strcmp(path, "-"))
-    return stdout;
-  for (int i = 0; i < LEGACY_SLOTS; i++)
-    if (!legacy[i].f)
-      return tn_cli_out_open(&legacy[i], path) == 0 ? legacy[i].f : NULL;
-  tn_cli_fail("open %s: too many outputs open", path);
-  return NULL;
-}
-
-int tn_cli_close_out(FILE *f, const char *path) {
-  for (int i = 0; f && i < LEGACY_SLOTS; i++)
-    if (legacy[i].f == f)
-      return tn_cli_out_commit(&legacy[i]) == TN_EXIT_OK ? 0 : -1;
-  errno = 0;
-  int bad = fflush(f) != 0;
-  int e = errno;
-  bad |= ferror(f) != 0;
-  if (f != stdout)
-    bad |= fclose(f) != 0;
-  if (!bad)
-    return 0;
-  if (f == stdout)
-    stdout_reported = 1;
-  tn_cli_fail("%s: write error: %s",
-              f == stdout || !path || !strcmp(path, "-") ? "stdout" : path,
-              strerror(e ? e : EIO));
-  return -1;
-}
-
 int tn_cli_finish(int rc) {
   errno = 0;
   int bad = fflush(stdout) != 0;

@@ -110,13 +110,6 @@ void tn_cli_out_abort(tn_cli_out *o);
  * returns TN_EXIT_FAIL. For a library writer that returned TN_EIO. */
 int tn_cli_out_fail(tn_cli_out *o);
 
-/* The older interface, kept for callers not yet moved to tn_cli_out: open
- * ("-" or NULL is stdout itself) and close-and-commit, with the same
- * temporary-file and never-delete rules and messages. NULL / -1 after
- * printing. At most 8 open at a time. */
-FILE *tn_cli_open_out(const char *path);
-int tn_cli_close_out(FILE *f, const char *path);
-
 /* The last check of standard output, for main() after the command: flush
  * stdout and, when it failed (and no tn_cli_out already said so), print
  * "tendon: stdout: write error: ..." and return TN_EXIT_FAIL; else rc. */
