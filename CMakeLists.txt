@@ -196,11 +196,13 @@ if(TN_TESTS)
   if(TARGET test_vsim)
     target_sources(test_vsim PRIVATE ${CMAKE_SOURCE_DIR}/src/cli/cli_vsim.c)
   endif()
-  # The fault matrix builds its emulators from the rigs as `play --sim
-  # --fast` does: the virtual-time bridge and the rig-to-emulator config.
+  # The fault matrix builds its emulators and streams from the rigs as
+  # `play --sim --fast` does: the virtual-time bridge, the rig-to-emulator
+  # config and the rig-to-stream conversions.
   if(TARGET test_fault_matrix)
     target_sources(test_fault_matrix PRIVATE
-        ${CMAKE_SOURCE_DIR}/src/cli/cli_vsim.c ${CMAKE_SOURCE_DIR}/src/cli/cli_sim.c)
+        ${CMAKE_SOURCE_DIR}/src/cli/cli_vsim.c ${CMAKE_SOURCE_DIR}/src/cli/cli_sim.c
+        ${CMAKE_SOURCE_DIR}/src/cli/cli_stream.c)
   endif()
 endif()
 

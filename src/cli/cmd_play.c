@@ -17,6 +17,7 @@
 #include "cli/cli_bvh.h"
 #include "cli/cli_retarget.h"
 #include "cli/cli_sim.h"
+#include "cli/cli_stream.h"
 #include "cli/cli_vsim.h"
 
 #include "core/err.h"
@@ -770,41 +771,6 @@ static int parse_args(int argc, char **argv, play_opts *o) {
   return 0;
 }
 
-static tn_stream_stop stop_of(tn_rig_stop s) {
-  switch (s) {
-  case TN_RIG_STOP_HOLD: return TN_STREAM_STOP_HOLD;
-  case TN_RIG_STOP_RELAX: return TN_STREAM_STOP_RELAX;
-  case TN_RIG_STOP_RAMP_TO_REST: return TN_STREAM_STOP_RAMP_TO_REST;
-  }
-  return TN_STREAM_STOP_RAMP_TO_REST;
-}
-
-static tn_stream_fault_policy fault_of(tn_rig_fault f) {
-  switch (f) {
-  case TN_RIG_FAULT_DISABLE: return TN_STREAM_FAULT_DISABLE;
-  case TN_RIG_FAULT_IGNORE: return TN_STREAM_FAULT_IGNORE;
-  case TN_RIG_FAULT_STOP: return TN_STREAM_FAULT_STOP;
-  }
-  return TN_STREAM_FAULT_STOP;
-}
-
-/* The rig's safety section as the streamer takes it. */
-static void stream_safety(const tn_rig *rig, const play_opts *o,
-                          tn_stream_safety *sf) {
-  const tn_rig_safety *rs = &rig->safety;
-  sf->soft_start_s = rs->soft_start_s;
-  sf->stop = stop_of(rs->stop);
-  sf->watchdog_ms =
-      o->watchdog_ms >= 0 ? (int)o->watchdog_ms : rs->watchdog_ms;
-  sf->on_fault = fault_of(rs->on_fault);
-  sf->max_errors = rs->max_errors > 0 ? rs->max_errors : 3;
-  sf->error_rate = rs->error_rate;
-  sf->error_window_s = rs->error_window_s;
-  sf->tracking_rad = rs->tracking_rad;
-  sf->tracking_s = rs->tracking_s;
-  sf->park_s = rs->park_s;
-}
-
 /* Exit status of an ended show: 128 + the first signal when a stop request
  * ended it; 0 only when complete. */
 static int exit_of(const tn_stream_result *res, const char **result) {
@@ -1015,20 +981,9 @@ int tn_cmd_play(int argc, char **argv) {
       const tn_rig_channel *rc_ = &rig->channels[k];
       if (rc_->device != d)
         continue;
-      p->ch[i] = (tn_dev_channel){(int)rc_->channel, rc_->zero,
-                                  rc_->units_per_rad, rc_->min, rc_->max};
-      const tn_rig_joint *rj = &rig->joints[rc_->joint];
-      joints[nj] = (tn_stream_joint){
-          .name = rj->name,
-          .lim = {rj->min_rad, rj->max_rad, rj->vel_rad_s, rj->acc_rad_s2},
-          .rest_rad = rj->rest_rad,
-          .park_rad = rc_->park_rad,
-          .track_rad = rj->track_rad,
-          .traj_index = tn_traj_find(t, rj->name),
-          .device = npd,
-          .channel = i};
-      if (joints[nj].traj_index < 0)
-        joints[nj].traj_index = -1;
+      p->ch[i] = tn_cli_stream_channel(rc_);
+      int col = tn_traj_find(t, rig->joints[rc_->joint].name);
+      joints[nj] = tn_cli_stream_joint(rig, rc_, col < 0 ? -1 : col, npd, i);
       nj++;
       i++;
     }
@@ -1198,7 +1153,7 @@ int tn_cmd_play(int argc, char **argv) {
   sc.devices = sdev;
   sc.n_devices = npd;
   sc.rate_hz = o.rate > 0 ? o.rate : rig->rate_hz;
-  stream_safety(rig, &o, &sc.safety);
+  tn_cli_stream_safety(rig, o.watchdog_ms, &sc.safety);
   double dur = tn_traj_duration(t);
   double from = o.from < dur ? o.from : dur;
   double to = o.to < 0 || o.to > dur ? dur : o.to;

@@ -34,6 +34,7 @@
 #include "testutil.h"
 
 #include "cli/cli_sim.h"
+#include "cli/cli_stream.h"
 #include "cli/cli_vsim.h"
 #include "core/err.h"
 #include "core/traj.h"
@@ -388,20 +389,11 @@ static void run(const run_cfg *c, run_out *o) {
   int nj = 0;
   for (int k = 0; k < rig->n_channels; k++) {
     const tn_rig_channel *ch = &rig->channels[k];
-    const tn_rig_joint *rj = &rig->joints[ch->joint];
     assert_true(nj < MAXJ);
-    o->cal[nj] = (tn_dev_channel){(int)ch->channel, ch->zero, ch->units_per_rad,
-                                  ch->min, ch->max};
-    snprintf(o->names[nj], sizeof o->names[nj], "%s", rj->name);
-    o->jt[nj] = (tn_stream_joint){
-        .name = o->names[nj],
-        .lim = {rj->min_rad, rj->max_rad, rj->vel_rad_s, rj->acc_rad_s2},
-        .rest_rad = rj->rest_rad,
-        .park_rad = ch->park_rad,
-        .track_rad = rj->track_rad,
-        .traj_index = nj,
-        .device = 0,
-        .channel = nj};
+    o->cal[nj] = tn_cli_stream_channel(ch);
+    o->jt[nj] = tn_cli_stream_joint(rig, ch, nj, 0, nj);
+    snprintf(o->names[nj], sizeof o->names[nj], "%s", o->jt[nj].name);
+    o->jt[nj].name = o->names[nj];
     nj++;
   }
   o->nj = nj;
@@ -480,19 +472,12 @@ static void run(const run_cfg *c, run_out *o) {
   sc.devices = &sd;
   sc.n_devices = 1;
   sc.rate_hz = rig->rate_hz;
-  /* The rig's safety (cmd_play.c stream_safety), with the policy under
-   * test, a short soft start and on_fault stop. */
-  const tn_rig_safety *rs = &rig->safety;
+  /* The rig's safety as play takes it, with the policy under test, a
+   * short soft start and on_fault stop. */
+  tn_cli_stream_safety(rig, -1, &sc.safety);
   sc.safety.soft_start_s = 0.5;
   sc.safety.stop = c->stop;
-  sc.safety.watchdog_ms = rs->watchdog_ms;
   sc.safety.on_fault = TN_STREAM_FAULT_STOP;
-  sc.safety.max_errors = rs->max_errors > 0 ? rs->max_errors : 3;
-  sc.safety.error_rate = rs->error_rate;
-  sc.safety.error_window_s = rs->error_window_s;
-  sc.safety.tracking_rad = rs->tracking_rad;
-  sc.safety.tracking_s = rs->tracking_s;
-  sc.safety.park_s = rs->park_s;
   sc.clock = tn_cli_vsim_clock(vs);
   sc.observe = observe;
   sc.observe_user = &oc;
