@@ -220,8 +220,13 @@ static void *record_main(void *arg) {
   for (;;) {
     int last = s->stopping;
     pthread_mutex_unlock(&s->mu);
-    /* The last row is the state at the moment of the stop. */
-    tn_ns at = last ? s->clock->now(s->clock->user) : next;
+    /* A row is the state at the time it is labelled with. The emulators'
+     * state cannot be read at a time already past (a command since has
+     * moved it on), so a late wake-up (a loaded host) samples now and says
+     * so, rather than put a later state at an earlier time; the last row is
+     * the state at the moment of the stop. */
+    tn_ns now = s->clock->now(s->clock->user);
+    tn_ns at = last || now > next ? now : next;
     int c = 0;
     for (int i = 0; i < s->n; i++)
       for (int k = 0; k < tn_emu_n_channels(s->dev[i].emu); k++)
@@ -232,6 +237,8 @@ static void *record_main(void *arg) {
       break;
     pthread_mutex_unlock(&s->mu);
     next += period;
+    if (next <= at)
+      next = at + period; /* missed samples are skipped, not bunched */
     struct timespec ts = {.tv_sec = (time_t)(next / TN_NS_PER_S),
                           .tv_nsec = (long)(next % TN_NS_PER_S)};
     pthread_mutex_lock(&s->mu);
